@@ -1,0 +1,81 @@
+# Paper Sec. IV-A: an RS007N handling a 12 kg parcel (rated payload: 7 kg) on a suction gripper,
+# under the paper's torque limits, gains and MPC weights. The paper's own trajectory is not
+# published; this ~30 s parcel-handling sequence (conveyor -> three pallet spots -> back) is fast
+# enough that OSC's demanded torques pass the limits: the actuators clip and the lower-priority
+# orientation task suffers first. The parcel stays on the gripper for the whole run (the return
+# moves carry it too; the plant's payload does not change mid-run).
+name: payload
+description: RS007N carrying a 12 kg parcel under torque limits (paper Sec. IV-A, Fig. 2-4)
+robot:
+  model: rs007n
+  ee_frame: link6
+  tool_offset_m: [0.0, 0.0, 0.05]      # suction cup face, 5 cm along the flange axis
+  initial_q_rad: [0.0, 0.6, -1.2, 0.0, -1.3, 0.0]
+  torque_limits_nm: [239, 239, 124.5, 32, 40.96, 25.6]
+payload:
+  mass_kg: 12.0
+  com_offset_m: [0.0, 0.0, 0.15]       # gripper 5 cm + half the parcel's height
+  size_m: [0.3, 0.3, 0.2]              # solid-box inertia
+  known_fraction: 1.0                  # the controller's model knows the parcel
+tasks:                                 # priority order
+  - kind: position
+    kp: [100, 100, 100]
+    kd: [7, 13, 7]
+    mpc_weight: 10
+  - kind: orientation
+    kp: [20, 20, 20]
+    kd: [1.5, 1.5, 1.5]
+    mpc_weight: 10
+joint_impedance:
+  kp: [100, 100, 100, 50, 50, 1]
+  kd: [3, 5, 5, 0.2, 0.2, 0.1]
+simulation:
+  dt_s: 1e-3
+trajectory:
+  start_dwell_s: 0.5
+  waypoints:
+    # cycle 1: conveyor -> pallet spot A (turned 90 deg about the vertical)
+    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.8, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.6}
+    - {position_m: [0.55, 0.05, 0.60], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 1.2}
+    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.6, dwell_s: 0.3}
+    - {position_m: [0.55, 0.05, 0.60], duration_s: 0.5}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.0}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    # cycle 2: conveyor -> spot B, tilted 0.4 rad to slide the parcel against a wall
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.5}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.4, 1.5707963267948966], duration_s: 1.1}
+    - {position_m: [0.45, -0.30, 0.35], duration_s: 0.5, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.5}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.0}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    # cycle 3: conveyor -> spot C on the other side
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.5}
+    - {position_m: [-0.55, 0.15, 0.60], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 1.0}
+    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    - {position_m: [-0.55, 0.15, 0.60], duration_s: 0.5}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.9}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    # cycle 4: the rush order - spot A again, faster
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.4}
+    - {position_m: [0.55, 0.05, 0.65], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 0.75}
+    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    - {position_m: [0.55, 0.05, 0.65], duration_s: 0.4}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.75}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    # cycle 5: spot B, tilted further (0.6 rad), fastest: the wrist and elbow hit their limits
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.35}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.7}
+    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.35, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.35}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.7}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    # cycle 6: spot C, fast, and back to the conveyor's waiting pose
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.4}
+    - {position_m: [-0.55, 0.15, 0.65], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 0.75}
+    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    - {position_m: [-0.55, 0.15, 0.65], duration_s: 0.4}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.8, dwell_s: 4.0}
+controllers:
+  osc:
+    svd_threshold: 1e-4

@@ -1,0 +1,37 @@
+# Paper Sec. IV-B: the RS020N moves its flange from the pose of q = [0, 0, -pi/2, 0, -pi/2, pi/2]
+# to the pose of q = [pi/2, 0, -pi/2, 0, pi/4, pi/2] in 4 s (cubic position, slerp orientation).
+# The straight task-space path drives joint 5 through 0, the wrist singularity, where plain
+# hierarchical IK with truncated SVD spikes the joint velocities past their limits.
+name: singularity
+description: RS020N through the wrist singularity q5 = 0 (paper Sec. IV-B, Fig. 5-6)
+robot:
+  model: rs020n
+  ee_frame: link6
+  initial_q_rad: [0.0, 0.0, -1.5707963267948966, 0.0, -1.5707963267948966, 1.5707963267948966]
+  # The paper gives none (the real robot is position controlled): generous limits, about 1.5x the
+  # largest torque the 4 s move needs.
+  torque_limits_nm: [3000, 3000, 1500, 500, 500, 300]
+tasks:
+  - kind: position
+    kp: [20, 20, 20]
+    kd: [0, 0, 0]
+    mpc_weight: 2000
+  - kind: orientation
+    kp: [20, 20, 20]
+    kd: [0, 0, 0]
+    mpc_weight: 2000
+position_loop:
+  natural_frequency_rad_s: 60
+  damping_ratio: 1.0
+  feedforward_acceleration: true
+simulation:
+  dt_s: 1e-3
+trajectory:
+  start_dwell_s: 0.5
+  waypoints:
+    - q_rad: [1.5707963267948966, 0.0, -1.5707963267948966, 0.0, 0.7853981633974483, 1.5707963267948966]
+      duration_s: 4.0
+      dwell_s: 0.5
+controllers:
+  hierarchical_ik:
+    svd_threshold: 0.02

@@ -1,0 +1,361 @@
+"""Scenario files: the schema and ``load_scenario(path, overrides)``.
+
+Every key carries its unit (``mass_kg``, ``dt_s``, ``torque_limits_nm``). Models are frozen and
+forbid unknown keys; NaN and infinity are rejected everywhere. Errors come out as one line:
+``configs/payload.yaml: payload.mass_kg: must be greater than or equal to 0 (got -1)``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from hmpc_cli import yamlio
+from hmpc_cli.errors import ConfigError
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Gains3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
+NonNegList = list[Annotated[float, Field(ge=0)]]
+PosList = list[Annotated[float, Field(gt=0)]]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class PositionLimits(_Strict):
+    lower: list[float]
+    upper: list[float]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> PositionLimits:
+        if len(self.lower) != len(self.upper):
+            raise ValueError("lower and upper must have the same length")
+        if any(lo >= hi for lo, hi in zip(self.lower, self.upper)):
+            raise ValueError("every lower limit must be below its upper limit")
+        return self
+
+
+class RobotConfig(_Strict):
+    """The robot: a built-in model or a URDF, its end-effector frame, limits and initial state."""
+
+    model: Literal["rs007n", "rs020n"] | None = Field(None, description="built-in robot")
+    urdf: str | None = Field(None, description="path to a URDF, relative to the scenario file")
+    ee_frame: str = Field("link6", description="link or frame of the end effector")
+    tool_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="task point, in the ee_frame")
+    initial_q_rad: list[float] | None = None
+    torque_limits_nm: PosList | None = Field(None, description="default: the URDF's effort limits")
+    velocity_limits_rad_s: PosList | None = Field(None, description="default: the URDF's limits")
+    acceleration_limits_rad_s2: PosList | None = Field(None, description="default: built-in facts")
+    position_limits_rad: PositionLimits | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotConfig:
+        if (self.model is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'model' (rs007n, rs020n) and 'urdf' (a path)")
+        return self
+
+
+class PayloadConfig(_Strict):
+    """A rigid body fixed to the end-effector link (gripper + parcel)."""
+
+    mass_kg: float = Field(ge=0)
+    com_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="centre of mass in the ee link frame")
+    size_m: Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    inertia_kg_m2: Annotated[NonNegList, Field(min_length=3, max_length=3)] | None = Field(
+        None, description="principal inertia about the CoM; default: a solid box of size_m"
+    )
+    known_fraction: float = Field(
+        1.0, ge=0, le=1, description="share of the payload the controller's model includes: 1 full, 0 none"
+    )
+
+
+class TaskConfig(_Strict):
+    kind: Literal["position", "orientation"]
+    kp: Gains3
+    kd: Gains3
+    mpc_weight: float = Field(1.0, ge=0, description="Q_e of this task in the MPCs")
+
+
+class JointImpedanceConfig(_Strict):
+    kp: NonNegList
+    kd: NonNegList
+
+
+class PositionLoopConfig(_Strict):
+    """Joint-position low-level loop for position-controlled robots: computed torque
+    tau = M(q) (ddq_ref + kp (q_ref - q) + kd (dq_ref - dq)) + b(q, dq), with kp = w^2, kd = 2 zeta w."""
+
+    natural_frequency_rad_s: float = Field(60.0, gt=0)
+    damping_ratio: float = Field(1.0, gt=0)
+    feedforward_acceleration: bool = Field(True, description="add the reference's acceleration")
+
+
+class SimulationConfig(_Strict):
+    dt_s: float = Field(0.001, gt=0, le=0.1)
+    duration_s: float | None = Field(None, gt=0, description="default: the trajectory's duration")
+    gravity_m_s2: float = 9.81
+
+
+class WaypointConfig(_Strict):
+    """A pose to reach: from joint angles (q_rad) or position/orientation; what is left out is kept."""
+
+    q_rad: list[float] | None = None
+    position_m: Vec3 | None = None
+    rpy_rad: Vec3 | None = None
+    duration_s: float = Field(gt=0, description="time of the move to this waypoint")
+    dwell_s: float = Field(0.0, ge=0, description="rest at the waypoint after arriving")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> WaypointConfig:
+        if self.q_rad is not None and (self.position_m is not None or self.rpy_rad is not None):
+            raise ValueError("give either q_rad or position_m/rpy_rad, not both")
+        return self
+
+
+class TrajectoryConfig(_Strict):
+    """Rest-to-rest moves from the initial pose through the waypoints: cubic time scaling of the
+    position (straight line) and quaternion slerp of the orientation along each move."""
+
+    start_dwell_s: float = Field(0.0, ge=0)
+    waypoints: Annotated[list[WaypointConfig], Field(min_length=1)]
+
+
+class OscConfig(_Strict):
+    kind: Literal["osc"] = "osc"
+    svd_threshold: float = Field(1e-4, gt=0, description="singular values below are truncated")
+    null_space_damping: float = Field(0.0, ge=0, description="joint damping in the remaining null space")
+
+
+class HierarchicalIkConfig(_Strict):
+    kind: Literal["hierarchical_ik"] = "hierarchical_ik"
+    svd_threshold: float = Field(0.02, gt=0, description="singular values below are truncated")
+    integrate_reference: bool = Field(
+        True, description="integrate the IK on its own joint reference (true) or on the measured q"
+    )
+
+
+ControllerConfig = Annotated[Union[OscConfig, HierarchicalIkConfig], Field(discriminator="kind")]
+CONTROLLER_KINDS = ("osc", "hierarchical_ik")
+
+
+class ScenarioConfig(_Strict):
+    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    description: str = ""
+    robot: RobotConfig
+    payload: PayloadConfig | None = None
+    tasks: Annotated[list[TaskConfig], Field(min_length=1)]
+    joint_impedance: JointImpedanceConfig | None = None
+    position_loop: PositionLoopConfig = PositionLoopConfig()
+    simulation: SimulationConfig = SimulationConfig()
+    trajectory: TrajectoryConfig
+    controllers: Annotated[dict[str, ControllerConfig], Field(min_length=1)]
+
+    @field_validator("tasks")
+    @classmethod
+    def _distinct_tasks(cls, tasks: list[TaskConfig]) -> list[TaskConfig]:
+        kinds = [t.kind for t in tasks]
+        if len(set(kinds)) != len(kinds):
+            raise ValueError(f"each task kind may appear once, got {kinds}")
+        return tasks
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+# ---------------------------------------------------------------------------------------------
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``a.b.c=value`` -> (['a', 'b', 'c'], parsed value); the value is read as YAML."""
+    if "=" not in text:
+        raise ConfigError(f"override '{text}': expected KEY=VALUE, e.g. simulation.duration_s=5")
+    key, raw = text.split("=", 1)
+    path = key.strip().split(".")
+    if not all(path):
+        raise ConfigError(f"override '{text}': the key '{key}' has an empty part")
+    try:
+        value = yamlio.loads(raw) if raw.strip() else None
+    except ConfigError as exc:
+        raise ConfigError(f"override '{text}': {exc}") from None
+    return path, value
+
+
+def apply_override(data: dict, path: list[str], value: Any, text: str) -> None:
+    node: Any = data
+    for depth, part in enumerate(path[:-1]):
+        if isinstance(node, list):
+            node = _list_item(node, part, path[: depth + 1], text)
+            continue
+        if part not in node or node[part] is None:
+            node[part] = {}
+        elif not isinstance(node[part], (dict, list)):
+            raise ConfigError(f"override '{text}': '{'.'.join(path[: depth + 1])}' is a value, not a section")
+        node = node[part]
+    last = path[-1]
+    if isinstance(node, list):
+        index = int(last) if last.isdigit() else None
+        if index is None or index >= len(node):
+            raise ConfigError(f"override '{text}': '{'.'.join(path)}' needs an index below {len(node)}")
+        node[index] = value
+    else:
+        node[last] = value
+
+
+def _list_item(node: list, part: str, where: list[str], text: str) -> Any:
+    if not part.isdigit() or int(part) >= len(node):
+        raise ConfigError(f"override '{text}': '{'.'.join(where)}' needs an index below {len(node)}")
+    return node[int(part)]
+
+
+def _field_names_at(loc: tuple, data: Any) -> list[str]:
+    """The valid keys of the model at ``loc`` (for 'did you mean' suggestions)."""
+    model: Any = ScenarioConfig
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        if model is ScenarioConfig and part == "controllers":
+            model = "controllers"
+            continue
+        if model == "controllers":
+            kind = (data.get("controllers", {}).get(part) or {}).get("kind", part)
+            model = {"osc": OscConfig, "hierarchical_ik": HierarchicalIkConfig}.get(kind)
+            if model is None:
+                return []
+            continue
+        if part in CONTROLLER_KINDS:
+            continue
+        field = model.model_fields.get(part) if isinstance(model, type) else None
+        if field is None:
+            return []
+        model = _model_in(field.annotation)
+        if model is None:
+            return []
+    return list(model.model_fields) if isinstance(model, type) else []
+
+
+def _model_in(annotation: Any) -> Any:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _format_errors(exc: ValidationError, data: Any) -> str:
+    msgs = []
+    for err in exc.errors():
+        loc = tuple(
+            p for i, p in enumerate(err["loc"]) if not (i >= 2 and err["loc"][0] == "controllers" and i == 2)
+        )
+        key = ".".join(str(p) for p in loc) or "(top level)"
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            known = _field_names_at(loc, data)
+            close = difflib.get_close_matches(str(loc[-1]), known, n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else (f"; expected one of {', '.join(known)}" if known else "")
+            msgs.append(f"{key}: unknown key{hint}")
+        elif kind == "missing":
+            msgs.append(f"{key}: required key is missing")
+        elif kind == "union_tag_invalid":
+            tag = err.get("ctx", {}).get("tag")
+            msgs.append(f"{key}.kind: '{tag}' is not one of {', '.join(CONTROLLER_KINDS)}")
+        else:
+            value = err.get("input")
+            shown = f" (got {value!r})" if not isinstance(value, (dict, list)) or len(repr(value)) < 60 else ""
+            msg = err["msg"]
+            msg = msg[0].lower() + msg[1:] if msg else msg
+            msg = msg.replace("input should be", "must be").replace("value error, ", "")
+            msgs.append(f"{key}: {msg}{shown}")
+    return msgs[0] if len(msgs) == 1 else msgs[0] + f" (and {len(msgs) - 1} more: " + "; ".join(msgs[1:]) + ")"
+
+
+def _prepare_controllers(data: dict) -> None:
+    ctrl = data.get("controllers")
+    if isinstance(ctrl, dict):
+        for name, settings in list(ctrl.items()):
+            if settings is None:
+                ctrl[name] = settings = {}
+            if isinstance(settings, dict):
+                settings.setdefault("kind", name)
+
+
+def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> ScenarioConfig:
+    """Read, override and validate a scenario file. Raises ConfigError naming file, key and value."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file")
+    if not path.is_file():
+        raise ConfigError(f"{path}: not a file")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc})") from None
+    try:
+        data = yamlio.loads(text)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    if data is None:
+        raise ConfigError(f"{path}: the file is empty; expected a scenario mapping (name, robot, tasks, ...)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of keys at the top level, got {type(data).__name__}")
+    data.setdefault("name", path.stem)
+    for text_override in overrides:
+        key_path, value = parse_override(text_override)
+        try:
+            apply_override(data, key_path, value, text_override)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+    _prepare_controllers(data)
+    try:
+        config = ScenarioConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{path}: {_format_errors(exc, data)}") from None
+    if config.robot.urdf is not None and not Path(config.robot.urdf).is_absolute():
+        robot = config.robot.model_copy(update={"urdf": str((path.parent / config.robot.urdf).resolve())})
+        config = config.model_copy(update={"robot": robot})
+    check_joint_counts(config, path)
+    return config
+
+
+def joint_count(config: ScenarioConfig) -> int:
+    """The number of actuated joints of the scenario's robot, read from its URDF."""
+    from hmpc_cli.robots.robot import count_actuated_joints, urdf_text
+
+    return count_actuated_joints(urdf_text(config.robot))
+
+
+def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
+    """Every per-joint list must have one value per joint of the robot."""
+    try:
+        n = joint_count(config)
+    except Exception as exc:  # noqa: BLE001 - any failure to read the URDF is a config error here
+        raise ConfigError(f"{path}: robot.urdf: {exc}") from None
+    lists: dict[str, list | None] = {
+        "robot.initial_q_rad": config.robot.initial_q_rad,
+        "robot.torque_limits_nm": config.robot.torque_limits_nm,
+        "robot.velocity_limits_rad_s": config.robot.velocity_limits_rad_s,
+        "robot.acceleration_limits_rad_s2": config.robot.acceleration_limits_rad_s2,
+    }
+    if config.robot.position_limits_rad is not None:
+        lists["robot.position_limits_rad.lower"] = config.robot.position_limits_rad.lower
+    if config.joint_impedance is not None:
+        lists["joint_impedance.kp"] = config.joint_impedance.kp
+        lists["joint_impedance.kd"] = config.joint_impedance.kd
+    for i, wp in enumerate(config.trajectory.waypoints):
+        lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
+    for key, values in lists.items():
+        if values is not None and len(values) != n:
+            raise ConfigError(f"{path}: {key}: has {len(values)} values, the robot has {n} joints")
+    if config.simulation.duration_s is not None and not math.isfinite(config.simulation.duration_s):
+        raise ConfigError(f"{path}: simulation.duration_s: must be finite")
+
+
+def to_plain(config: ScenarioConfig) -> dict:
+    """The resolved configuration as plain data (for writing next to the results)."""
+    return config.model_dump(mode="json")

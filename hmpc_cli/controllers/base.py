@@ -1,0 +1,103 @@
+"""The one controller interface, its command and per-step statistics, and the shared task stack.
+
+Every controller is built once per run (construction allocates), then ``reset(state)`` and, at
+every tick, ``compute(t, state) -> Command``. A command is either a joint torque (torque-controlled
+robots) or a joint-position reference for the robot's joint-position loop (position-controlled
+robots); ``Controller.mode`` says which. ``last_stats`` describes the last step (status, solver
+iterations, solve time, fallback), so QP-based controllers report through the same channel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+
+from hmpc_cli.config import TaskConfig
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.tasks import TASK_ROWS, orientation_error
+from hmpc_cli.trajectories import Reference
+
+
+@dataclass
+class RobotState:
+    q: np.ndarray
+    dq: np.ndarray
+
+
+@dataclass
+class Command:
+    """Torque mode: ``tau``. Position mode: ``q_ref``, ``dq_ref`` and ``ddq_ref`` for the joint loop."""
+
+    tau: np.ndarray | None = None
+    q_ref: np.ndarray | None = None
+    dq_ref: np.ndarray | None = None
+    ddq_ref: np.ndarray | None = None
+
+
+@dataclass
+class StepStats:
+    status: str = "ok"  # "ok" (no solver), a solver's status, or "fallback:<status>"
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    solver_failed: bool = False
+    fallback: bool = False
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+class Controller(Protocol):
+    name: str
+    mode: Literal["torque", "position"]
+    last_stats: StepStats
+
+    def reset(self, state: RobotState) -> None: ...
+
+    def compute(self, t: float, state: RobotState) -> Command: ...
+
+
+class TaskStack:
+    """The tasks in priority order, evaluated against the reference at a time index.
+
+    After ``evaluate(k)`` (the model updated first) ``errors[j]`` is e^(j) = desired − actual,
+    ``jacobians[j]`` the task's 3×n rows of the world-aligned Jacobian, and ``velocity_errors[j]``
+    the task velocity error (desired − J dq) when dq is given.
+    """
+
+    def __init__(self, tasks: list[TaskConfig], model: RobotModel, reference: Reference) -> None:
+        self.tasks = tasks
+        self.model = model
+        self.reference = reference
+        self.rows = [TASK_ROWS[t.kind] for t in tasks]
+        self.kp = [np.array(t.kp) for t in tasks]
+        self.kd = [np.array(t.kd) for t in tasks]
+        self.weights = np.array([t.mpc_weight for t in tasks])
+        self.errors = [np.zeros(3) for _ in tasks]
+        self.desired_velocity = [np.zeros(3) for _ in tasks]
+        self.desired_acceleration = [np.zeros(3) for _ in tasks]
+
+    def index(self, t: float) -> int:
+        ref = self.reference
+        dt = ref.t[1] - ref.t[0] if len(ref.t) > 1 else 1.0
+        return int(min(max(round((t - ref.t[0]) / dt), 0), len(ref.t) - 1))
+
+    @property
+    def jacobians(self) -> list[np.ndarray]:
+        return [self.model.J[rows] for rows in self.rows]
+
+    @property
+    def drifts(self) -> list[np.ndarray]:
+        return [self.model.dJdq[rows] for rows in self.rows]
+
+    def evaluate(self, k: int) -> None:
+        """Task errors and desired derivatives at reference index k (model already updated)."""
+        ref, model = self.reference, self.model
+        for j, task in enumerate(self.tasks):
+            if task.kind == "position":
+                self.errors[j] = ref.position[k] - model.position
+                self.desired_velocity[j] = ref.velocity[k]
+                self.desired_acceleration[j] = ref.acceleration[k]
+            else:
+                self.errors[j] = orientation_error(ref.rotation[k], model.rotation)
+                self.desired_velocity[j] = ref.angular_velocity[k]
+                self.desired_acceleration[j] = ref.angular_acceleration[k]

@@ -1,0 +1,62 @@
+"""Hierarchical inverse kinematics (paper eq. 8–10), the position-controlled baseline.
+
+Each task's velocity target is the reference velocity plus gain × error (k^(j) e^(j) with the
+task's ``kp``; ``kd`` is unused at the velocity level). The tasks are resolved in priority order
+with projected Jacobians and truncated-SVD pseudo-inverses. By default the IK integrates its own
+joint reference (the usual set-up for a robot with an embedded joint-position controller: task
+errors are taken at the reference, the joint loop tracks it); ``integrate_reference: false`` takes
+them at the measured q instead. The command to the joint loop is q_ref(t+dt), the commanded
+velocity, and (if the loop uses it) the finite-difference acceleration of the commanded velocity.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hmpc_cli.config import HierarchicalIkConfig, TaskConfig
+from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.tasks import hierarchical_velocity
+from hmpc_cli.trajectories import Reference
+
+
+class HierarchicalIk:
+    mode = "position"
+
+    def __init__(self, name: str, config: HierarchicalIkConfig, tasks: list[TaskConfig], model: RobotModel,
+                 reference: Reference, dt_s: float) -> None:
+        self.name = name
+        self.config = config
+        self.model = model
+        self.stack = TaskStack(tasks, model, reference)
+        self.dt = dt_s
+        self.q_ref = np.zeros(model.n)
+        self.dq_prev = np.zeros(model.n)
+        self.last_stats = StepStats()
+
+    def reset(self, state: RobotState) -> None:
+        self.q_ref = state.q.copy()
+        self.dq_prev = state.dq.copy()
+        self.last_stats = StepStats()
+
+    def velocity_command(self, k: int, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """The hierarchical IK joint velocity at reference index k from joint position q, and the
+        projected Jacobians J^(j|pre) (for the MPC's linearisation)."""
+        self.model.update_kinematics(q)
+        stack = self.stack
+        stack.evaluate(k)
+        targets = [stack.desired_velocity[j] + stack.kp[j] * stack.errors[j] for j in range(len(stack.tasks))]
+        return hierarchical_velocity(stack.jacobians, targets, self.config.svd_threshold)
+
+    def compute(self, t: float, state: RobotState) -> Command:
+        t0 = time.perf_counter()
+        base = self.q_ref if self.config.integrate_reference else state.q
+        dq, _ = self.velocity_command(self.stack.index(t), base)
+        q_next = base + dq * self.dt
+        ddq = (dq - self.dq_prev) / self.dt
+        self.q_ref = q_next
+        self.dq_prev = dq
+        self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
+        return Command(q_ref=q_next, dq_ref=dq, ddq_ref=ddq)

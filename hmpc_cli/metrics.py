@@ -1,0 +1,93 @@
+"""Summary figures of a rollout (pure functions). Column names are stable; see ``METRIC_COLUMNS``.
+
+- ``accumulated_*_error``: the paper's err = Σ_k ‖e_k‖₂ over all steps (Fig. 4a), in m and rad.
+- ``rms_*`` / ``max_*``: root-mean-square and maximum of ‖e_k‖₂.
+- ``max_torque_ratio``: max over steps and joints of |demanded τ| / limit (> 1: the actuator clipped).
+- ``saturated_steps``: steps where any joint's demanded torque exceeded its limit.
+- ``max_velocity_ratio``: max |measured q̇| / limit; ``max_command_velocity_ratio`` the same for the
+  commanded joint velocity of a position-controlled robot (empty for torque control).
+- ``velocity_fault``: a real controller would have stopped the robot (either ratio > 1);
+  ``first_fault_s`` when.
+- ``max_acceleration_ratio``: max |q̈| / acceleration limit, q̈ the finite difference of the measured q̇
+  (empty when the robot has no acceleration limits).
+- ``compute_time_*_ms``: the controller's compute() per step; ``deadline_misses``: steps over dt.
+- ``solver_failures``, ``fallback_steps``: QP steps not solved, and steps that used a fallback.
+- ``diverged_at_s``: when the simulation was stopped because the state blew up (empty if never).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hmpc_cli.runner import Rollout
+
+METRIC_COLUMNS = [
+    "controller", "kind", "mode", "steps", "duration_s",
+    "accumulated_position_error_m", "accumulated_orientation_error_rad",
+    "rms_position_error_m", "rms_orientation_error_rad", "max_position_error_m", "max_orientation_error_rad",
+    "max_torque_ratio", "saturated_steps", "max_velocity_ratio", "max_command_velocity_ratio",
+    "velocity_fault", "first_fault_s", "max_acceleration_ratio",
+    "compute_time_median_ms", "compute_time_p99_ms", "compute_time_max_ms", "deadline_misses",
+    "solver_failures", "fallback_steps", "diverged_at_s",
+]
+
+
+def _nan_if_empty(values: np.ndarray, fn) -> float:
+    return float(fn(values)) if values.size else float("nan")
+
+
+def compute_metrics(r: Rollout) -> dict:
+    lim = r.limits
+    pos_norm = np.linalg.norm(r.position_error, axis=1)
+    ori_norm = np.linalg.norm(r.orientation_error, axis=1)
+    torque_ratio = np.abs(r.tau_demanded) / lim["torque_nm"]
+    velocity_ratio = np.abs(r.dq) / lim["velocity_rad_s"]
+    measured_over = velocity_ratio.max(axis=1) if r.steps else np.zeros(0)
+    if r.mode == "position" and r.steps:
+        command_ratio = np.abs(r.dq_command) / lim["velocity_rad_s"]
+        command_over = np.nanmax(command_ratio, axis=1)
+        max_command = float(np.nanmax(command_over))
+    else:
+        command_over = np.zeros_like(measured_over)
+        max_command = float("nan")
+    fault_steps = np.flatnonzero((measured_over > 1.0) | (command_over > 1.0))
+    accel = lim.get("acceleration_rad_s2")
+    if accel is not None and r.steps > 1:
+        ddq = np.diff(r.dq, axis=0) / r.dt
+        max_accel = float((np.abs(ddq) / accel).max())
+    else:
+        max_accel = float("nan")
+    ct_ms = r.compute_time_s * 1e3
+    return {
+        "controller": r.controller,
+        "kind": r.kind,
+        "mode": r.mode,
+        "steps": r.steps,
+        "duration_s": r.steps * r.dt,
+        "accumulated_position_error_m": float(pos_norm.sum()),
+        "accumulated_orientation_error_rad": float(ori_norm.sum()),
+        "rms_position_error_m": _nan_if_empty(pos_norm, lambda v: np.sqrt(np.mean(v**2))),
+        "rms_orientation_error_rad": _nan_if_empty(ori_norm, lambda v: np.sqrt(np.mean(v**2))),
+        "max_position_error_m": _nan_if_empty(pos_norm, np.max),
+        "max_orientation_error_rad": _nan_if_empty(ori_norm, np.max),
+        "max_torque_ratio": _nan_if_empty(torque_ratio, np.max),
+        "saturated_steps": int((torque_ratio > 1.0 + 1e-12).any(axis=1).sum()),
+        "max_velocity_ratio": _nan_if_empty(velocity_ratio, np.max),
+        "max_command_velocity_ratio": max_command,
+        "velocity_fault": bool(fault_steps.size),
+        "first_fault_s": float(r.t[fault_steps[0]]) if fault_steps.size else float("nan"),
+        "max_acceleration_ratio": max_accel,
+        "compute_time_median_ms": _nan_if_empty(ct_ms, np.median),
+        "compute_time_p99_ms": _nan_if_empty(ct_ms, lambda v: np.percentile(v, 99)),
+        "compute_time_max_ms": _nan_if_empty(ct_ms, np.max),
+        "deadline_misses": int((r.compute_time_s > r.dt).sum()),
+        "solver_failures": int(r.solver_failed.sum()),
+        "fallback_steps": int(r.fallback.sum()),
+        "diverged_at_s": float(r.diverged_at_s) if r.diverged_at_s is not None else float("nan"),
+    }
+
+
+def accumulated_errors(r: Rollout) -> tuple[np.ndarray, np.ndarray]:
+    """Running Σ‖e‖ of the position and orientation tasks over time (Fig. 4a)."""
+    return (np.cumsum(np.linalg.norm(r.position_error, axis=1)),
+            np.cumsum(np.linalg.norm(r.orientation_error, axis=1)))

@@ -1,0 +1,107 @@
+"""The controller's model of the robot: Pinocchio kinematics and dynamics at the task frame.
+
+``RobotModel.update(q, dq)`` evaluates, once per call and in place, everything the hierarchical
+controllers need: the task-frame pose, its 6×n Jacobian in the world-aligned frame (rows 0–2
+linear, 3–5 angular), the drift J̇q̇, the mass matrix M, the nonlinear effects b = C q̇ + g. The
+arrays it exposes are owned by the model and overwritten by the next call.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from hmpc_cli.errors import ModelError
+from hmpc_cli.robots.robot import TOOL_FRAME, RobotSetup
+
+
+class RobotModel:
+    def __init__(self, urdf_xml: str, joint_names: tuple[str, ...], ee_link: str, tool_offset_m: np.ndarray,
+                 gravity_m_s2: float = 9.81) -> None:
+        try:
+            self.model = pin.buildModelFromXML(urdf_xml)
+        except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError
+            raise ModelError(f"Pinocchio cannot read the URDF ({exc})") from None
+        names = tuple(self.model.names[1:])
+        if self.model.nq != self.model.nv or names != joint_names:
+            raise ModelError(
+                f"the URDF's joints {names} (nq={self.model.nq}, nv={self.model.nv}) are not a chain of "
+                "revolute/prismatic joints in URDF order; continuous joints need limits"
+            )
+        self.model.gravity.linear = np.array([0.0, 0.0, -gravity_m_s2])
+        if not self.model.existFrame(ee_link):
+            raise ModelError(f"robot.ee_frame: no frame '{ee_link}' in the model")
+        link_id = self.model.getFrameId(ee_link)
+        link = self.model.frames[link_id]
+        placement = link.placement * pin.SE3(np.eye(3), np.asarray(tool_offset_m, dtype=float))
+        self.frame_id = self.model.addFrame(
+            pin.Frame(TOOL_FRAME, link.parentJoint, link_id, placement, pin.FrameType.OP_FRAME)
+        )
+        self.data = self.model.createData()
+        self.n = self.model.nv
+        self._zero = np.zeros(self.n)
+        self.J = np.zeros((6, self.n))
+        self.dJdq = np.zeros(6)
+        self.position = np.zeros(3)
+        self.rotation = np.eye(3)
+        self.M = np.zeros((self.n, self.n))
+        self.b = np.zeros(self.n)
+
+    @classmethod
+    def controller_model(cls, setup: RobotSetup) -> RobotModel:
+        """The model the controllers use: the payload as far as they know it."""
+        return cls(setup.model_urdf, setup.joint_names, setup.ee_link, setup.tool_offset_m, setup.gravity_m_s2)
+
+    @classmethod
+    def plant_model(cls, setup: RobotSetup) -> RobotModel:
+        """The true rigid-body model of the plant (full payload), for checks and measurements."""
+        return cls(setup.plant_urdf, setup.joint_names, setup.ee_link, setup.tool_offset_m, setup.gravity_m_s2)
+
+    # -- kinematics -------------------------------------------------------------------------------
+    def update_kinematics(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
+        """Pose and Jacobian (and J̇q̇ when dq is given) of the task frame."""
+        model, data = self.model, self.data
+        if dq is None:
+            pin.forwardKinematics(model, data, q)
+        else:
+            pin.forwardKinematics(model, data, q, dq, self._zero)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, self.frame_id)
+        oMf = data.oMf[self.frame_id]
+        self.position[:] = oMf.translation
+        self.rotation[:] = oMf.rotation
+        self.J[:] = pin.getFrameJacobian(model, data, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        if dq is not None:
+            acc = pin.getFrameClassicalAcceleration(model, data, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            self.dJdq[:3] = acc.linear
+            self.dJdq[3:] = acc.angular
+
+    def update(self, q: np.ndarray, dq: np.ndarray) -> None:
+        """Kinematics plus M(q) and b(q, dq)."""
+        self.update_kinematics(q, dq)
+        M = pin.crba(self.model, self.data, q)
+        self.M[:] = np.triu(M) + np.triu(M, 1).T
+        self.b[:] = pin.nonLinearEffects(self.model, self.data, q, dq)
+
+    def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position, rotation matrix) of the task frame at q; copies."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[self.frame_id]
+        return oMf.translation.copy(), oMf.rotation.copy()
+
+    # -- dynamics ---------------------------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        return pin.nonLinearEffects(self.model, self.data, q, dq).copy()
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        return pin.rnea(self.model, self.data, q, dq, ddq).copy()
+
+    def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        return pin.aba(self.model, self.data, q, dq, tau).copy()

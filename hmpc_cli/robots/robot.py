@@ -1,0 +1,158 @@
+"""Robot models: URDF resolution, the payload as a rigid body on the flange, limits, and the
+Pinocchio model the controllers use.
+
+One URDF text feeds both the controller model (Pinocchio) and the plant (PyBullet). The payload is
+added to the text as a link fixed to the end-effector link, so both engines see the same rigid body;
+the controller's copy can carry only a fraction of it (``payload.known_fraction``) to study model
+mismatch. Limits are resolved once here: the URDF's, then the scenario's overrides.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_cli.config import PayloadConfig, RobotConfig, ScenarioConfig
+from hmpc_cli.errors import ModelError
+from hmpc_cli.robots.catalog import BUILTIN, builtin_urdf_path
+
+ACTUATED = ("revolute", "continuous", "prismatic")
+PAYLOAD_LINK = "hmpc_payload"
+TOOL_FRAME = "hmpc_tool"
+
+
+def urdf_text(robot: RobotConfig) -> str:
+    path = builtin_urdf_path(robot.model) if robot.model is not None else Path(robot.urdf or "")
+    if not path.is_file():
+        raise ModelError(f"{path}: no such URDF file")
+    return path.read_text()
+
+
+def _parse(xml: str) -> ET.Element:
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise ModelError(f"not a valid URDF ({exc})") from None
+    if root.tag != "robot":
+        raise ModelError(f"not a URDF: the root element is <{root.tag}>, expected <robot>")
+    return root
+
+
+def count_actuated_joints(xml: str) -> int:
+    return sum(1 for j in _parse(xml).iter("joint") if j.get("type") in ACTUATED)
+
+
+def box_inertia(mass: float, size: list[float]) -> np.ndarray:
+    x, y, z = size
+    return mass / 12.0 * np.array([y * y + z * z, x * x + z * z, x * x + y * y])
+
+
+def with_payload(xml: str, ee_link: str, payload: PayloadConfig | None, fraction: float = 1.0) -> str:
+    """The URDF text with ``fraction`` of the payload fixed to ``ee_link`` (unchanged if none)."""
+    root = _parse(xml)
+    links = {link.get("name") for link in root.iter("link")}
+    if ee_link not in links:
+        raise ModelError(f"robot.ee_frame: '{ee_link}' is not a link of the URDF (links: {', '.join(sorted(links))})")
+    if payload is None or payload.mass_kg * fraction <= 0:
+        return xml
+    mass = payload.mass_kg * fraction
+    inertia = (
+        np.array(payload.inertia_kg_m2) * fraction
+        if payload.inertia_kg_m2 is not None
+        else box_inertia(mass, payload.size_m)
+    )
+    link = ET.SubElement(root, "link", name=PAYLOAD_LINK)
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.10g}" for v in payload.com_offset_m), rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=f"{mass:.10g}")
+    ET.SubElement(
+        inertial, "inertia",
+        ixx=f"{inertia[0]:.10g}", ixy="0", ixz="0", iyy=f"{inertia[1]:.10g}", iyz="0", izz=f"{inertia[2]:.10g}",
+    )
+    joint = ET.SubElement(root, "joint", name=f"{PAYLOAD_LINK}_joint", type="fixed")
+    ET.SubElement(joint, "parent", link=ee_link)
+    ET.SubElement(joint, "child", link=PAYLOAD_LINK)
+    ET.SubElement(joint, "origin", xyz="0 0 0", rpy="0 0 0")
+    return ET.tostring(root, encoding="unicode")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    lower_rad: np.ndarray
+    upper_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    torque_nm: np.ndarray
+    acceleration_rad_s2: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class RobotSetup:
+    """Everything a run needs to build the plant and the controller model, resolved once."""
+
+    name: str
+    plant_urdf: str
+    model_urdf: str
+    joint_names: tuple[str, ...]
+    ee_link: str
+    tool_offset_m: np.ndarray
+    limits: JointLimits
+    initial_q: np.ndarray
+    gravity_m_s2: float
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+
+def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
+    rc = config.robot
+    base = urdf_text(rc)
+    root = _parse(base)
+    joints = [j for j in root.iter("joint") if j.get("type") in ACTUATED]
+    names = tuple(j.get("name") for j in joints)
+    fraction = config.payload.known_fraction if config.payload is not None else 1.0
+    plant_urdf = with_payload(base, rc.ee_frame, config.payload, 1.0)
+    model_urdf = with_payload(base, rc.ee_frame, config.payload, fraction)
+
+    def urdf_limit(attr: str, default: float) -> np.ndarray:
+        values = []
+        for j in joints:
+            lim = j.find("limit")
+            values.append(float(lim.get(attr, default)) if lim is not None else default)
+        return np.array(values)
+
+    lower, upper = urdf_limit("lower", -np.inf), urdf_limit("upper", np.inf)
+    for j, (lo, hi) in zip(joints, zip(lower, upper)):
+        if j.get("type") == "continuous" or lo >= hi:
+            lower[names.index(j.get("name"))], upper[names.index(j.get("name"))] = -np.inf, np.inf
+    if rc.position_limits_rad is not None:
+        lower, upper = np.array(rc.position_limits_rad.lower), np.array(rc.position_limits_rad.upper)
+    velocity = np.array(rc.velocity_limits_rad_s) if rc.velocity_limits_rad_s else urdf_limit("velocity", np.inf)
+    torque = np.array(rc.torque_limits_nm) if rc.torque_limits_nm else urdf_limit("effort", np.inf)
+    if np.any(~np.isfinite(torque)) or np.any(torque <= 0):
+        raise ModelError("robot.torque_limits_nm: the URDF gives no effort limit for every joint; set them")
+    if np.any(~np.isfinite(velocity)) or np.any(velocity <= 0):
+        raise ModelError("robot.velocity_limits_rad_s: the URDF gives no velocity limit for every joint; set them")
+    if rc.acceleration_limits_rad_s2 is not None:
+        accel: np.ndarray | None = np.array(rc.acceleration_limits_rad_s2)
+    elif rc.model is not None:
+        accel = BUILTIN[rc.model].acceleration_limits
+    else:
+        accel = None
+    q0 = np.array(rc.initial_q_rad) if rc.initial_q_rad is not None else np.zeros(len(names))
+    if np.any(q0 < lower) or np.any(q0 > upper):
+        raise ModelError("robot.initial_q_rad: outside the joint position limits")
+    return RobotSetup(
+        name=rc.model or Path(rc.urdf or "robot").stem,
+        plant_urdf=plant_urdf,
+        model_urdf=model_urdf,
+        joint_names=names,
+        ee_link=rc.ee_frame,
+        tool_offset_m=np.array(rc.tool_offset_m, dtype=float),
+        limits=JointLimits(lower, upper, velocity, torque, accel),
+        initial_q=q0,
+        gravity_m_s2=config.simulation.gravity_m_s2,
+    )

@@ -1,0 +1,172 @@
+"""One rollout: a controller closing the loop on the simulated robot, at every tick.
+
+Setup (models, simulator, reference, controller, buffers) happens once; the hot loop reads the
+state, asks the controller for a command (timed), turns a position command into torque with the
+joint-position loop, lets the simulator saturate and apply it, and records into preallocated
+arrays. A rollout whose state stops being finite (or leaves any plausible range) is stopped there
+and marked diverged; its metrics say when.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from hmpc_cli.config import ScenarioConfig
+from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.controllers.lowlevel import JointPositionLoop, to_torque
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import RobotSetup, build_robot_setup
+from hmpc_cli.tasks import orientation_error
+from hmpc_cli.trajectories import PosePath, Reference, rpy_to_matrix
+
+DIVERGED_VELOCITY_RAD_S = 1e3
+
+
+@dataclass
+class Rollout:
+    controller: str
+    kind: str
+    mode: str
+    dt: float
+    t: np.ndarray
+    position_desired: np.ndarray
+    position: np.ndarray
+    quaternion_desired: np.ndarray
+    quaternion: np.ndarray
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    q_command: np.ndarray
+    dq_command: np.ndarray
+    tau_demanded: np.ndarray
+    tau_applied: np.ndarray
+    compute_time_s: np.ndarray
+    iterations: np.ndarray
+    solver_failed: np.ndarray
+    fallback: np.ndarray
+    status: list[str]
+    limits: dict[str, np.ndarray | None] = field(default_factory=dict)
+    diverged_at_s: float | None = None
+
+    @property
+    def steps(self) -> int:
+        return len(self.t)
+
+    def truncated(self, k: int) -> Rollout:
+        """The first k steps (for a rollout stopped early)."""
+        out = {}
+        for name, value in self.__dict__.items():
+            out[name] = value[:k] if isinstance(value, (np.ndarray, list)) and name != "limits" else value
+        return Rollout(**out)
+
+
+def build_path(config: ScenarioConfig, model: RobotModel, q0: np.ndarray) -> PosePath:
+    p, R = model.pose(q0)
+    p0, R0 = p, R
+    targets = []
+    for wp in config.trajectory.waypoints:
+        if wp.q_rad is not None:
+            p, R = model.pose(np.array(wp.q_rad))
+        else:
+            p = np.array(wp.position_m) if wp.position_m is not None else p
+            R = rpy_to_matrix(wp.rpy_rad) if wp.rpy_rad is not None else R
+        targets.append((p, R, wp.duration_s, wp.dwell_s))
+    return PosePath.from_poses(p0, R0, targets, config.trajectory.start_dwell_s)
+
+
+def steps_of(config: ScenarioConfig, path: PosePath) -> int:
+    duration = config.simulation.duration_s if config.simulation.duration_s is not None else path.duration
+    return max(1, int(round(duration / config.simulation.dt_s)))
+
+
+def build_reference(config: ScenarioConfig, setup: RobotSetup, margin_steps: int = 0) -> tuple[Reference, int]:
+    """The sampled reference (K + margin samples) and the number of steps K to simulate."""
+    model = RobotModel.controller_model(setup)
+    path = build_path(config, model, setup.initial_q)
+    K = steps_of(config, path)
+    dt = config.simulation.dt_s
+    return path.sample(np.arange(K + 1 + margin_steps) * dt), K
+
+
+def simulate(config: ScenarioConfig, name: str, progress: Callable[[int, int], None] | None = None,
+             setup: RobotSetup | None = None) -> Rollout:
+    """Run controller ``name`` of the scenario closed loop; returns the recorded rollout."""
+    from hmpc_cli.simulator import Simulator
+
+    setup = setup or build_robot_setup(config)
+    reference, K = build_reference(config, setup)
+    dt = config.simulation.dt_s
+    n = setup.n
+    ctrl_model = RobotModel.controller_model(setup)
+    measure = RobotModel.plant_model(setup)
+    controller = build_controller(name, config, ctrl_model, reference)
+    loop = JointPositionLoop(config.position_loop, RobotModel.controller_model(setup)) \
+        if controller.mode == "position" else None
+
+    def zeros(*shape: int) -> np.ndarray:
+        return np.zeros((K, *shape))
+
+    r = Rollout(
+        controller=name, kind=config.controllers[name].kind, mode=controller.mode, dt=dt,
+        t=np.arange(K) * dt, position_desired=reference.position[:K].copy(), position=zeros(3),
+        quaternion_desired=reference.quaternion_xyzw[:K].copy(), quaternion=zeros(4),
+        position_error=zeros(3), orientation_error=zeros(3), q=zeros(n), dq=zeros(n),
+        q_command=np.full((K, n), np.nan), dq_command=np.full((K, n), np.nan),
+        tau_demanded=zeros(n), tau_applied=zeros(n), compute_time_s=zeros(),
+        iterations=np.zeros(K, dtype=int), solver_failed=np.zeros(K, dtype=bool),
+        fallback=np.zeros(K, dtype=bool), status=[""] * K,
+        limits={
+            "lower_rad": setup.limits.lower_rad, "upper_rad": setup.limits.upper_rad,
+            "velocity_rad_s": setup.limits.velocity_rad_s, "torque_nm": setup.limits.torque_nm,
+            "acceleration_rad_s2": setup.limits.acceleration_rad_s2,
+        },
+    )
+    report_every = max(1, K // 200)
+    with Simulator(setup, dt) as sim:
+        q, dq = sim.state()
+        state = RobotState(q, dq)
+        controller.reset(state)
+        for k in range(K):
+            t = k * dt
+            if not (np.all(np.isfinite(q)) and np.all(np.abs(dq) < DIVERGED_VELOCITY_RAD_S)):
+                r = r.truncated(k)
+                r.diverged_at_s = t
+                break
+            state.q, state.dq = q, dq
+            t0 = time.perf_counter()
+            command = controller.compute(t, state)
+            r.compute_time_s[k] = time.perf_counter() - t0
+            tau = to_torque(command, state, loop)
+            stats = controller.last_stats
+            r.status[k] = stats.status
+            r.iterations[k] = stats.iterations
+            r.solver_failed[k] = stats.solver_failed
+            r.fallback[k] = stats.fallback
+            if command.q_ref is not None:
+                r.q_command[k] = command.q_ref
+                r.dq_command[k] = command.dq_ref
+            p, R = measure.pose(q)
+            r.position[k] = p
+            quat = Rotation.from_matrix(R).as_quat()
+            r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
+            r.position_error[k] = reference.position[k] - p
+            r.orientation_error[k] = orientation_error(reference.rotation[k], R)
+            r.q[k], r.dq[k] = q, dq
+            r.tau_demanded[k] = tau
+            if not np.all(np.isfinite(tau)):
+                r = r.truncated(k + 1)
+                r.diverged_at_s = t
+                break
+            r.tau_applied[k] = sim.step(tau)
+            q, dq = sim.state()
+            if progress is not None and (k + 1) % report_every == 0:
+                progress(k + 1, K)
+    if progress is not None:
+        progress(K, K)
+    return r

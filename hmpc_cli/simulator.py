@@ -1,0 +1,107 @@
+"""The plant: PyBullet in DIRECT mode, torque controlled, at the scenario's time step.
+
+This is the only module that imports pybullet. The robot is loaded from the same URDF text as the
+controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``; PyBullet's
+default link/joint damping is zeroed and its default velocity motors are switched off, so the
+dynamics are the rigid-body dynamics Pinocchio computes. The actuators saturate: ``step`` clips the
+demanded torque at the limits and returns what was applied. PyBullet enforces no joint limits under
+torque control; limit checks are the project's own (metrics).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+from hmpc_cli.errors import SimulationError
+from hmpc_cli.robots.robot import RobotSetup
+
+
+class Simulator:
+    def __init__(self, setup: RobotSetup, dt_s: float) -> None:
+        import pybullet as p
+
+        self._p = p
+        self.client = p.connect(p.DIRECT)
+        if self.client < 0:
+            raise SimulationError("PyBullet could not start a DIRECT client")
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="hmpc_plant_")
+        try:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(setup.plant_urdf)
+            self.body = p.loadURDF(
+                path, useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client
+            )
+        except p.error as exc:
+            p.disconnect(self.client)
+            raise SimulationError(f"PyBullet cannot load the robot URDF ({exc})") from None
+        finally:
+            os.unlink(path)
+        by_name = {}
+        for j in range(p.getNumJoints(self.body, physicsClientId=self.client)):
+            info = p.getJointInfo(self.body, j, physicsClientId=self.client)
+            by_name[info[1].decode()] = j
+        missing = [name for name in setup.joint_names if name not in by_name]
+        if missing:
+            raise SimulationError(f"PyBullet's model lacks the joints {missing}")
+        self.joints = [by_name[name] for name in setup.joint_names]
+        for link in [-1, *range(p.getNumJoints(self.body, physicsClientId=self.client))]:
+            p.changeDynamics(
+                self.body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
+                maxJointVelocity=1e4, physicsClientId=self.client,
+            )
+        p.setGravity(0, 0, -setup.gravity_m_s2, physicsClientId=self.client)
+        p.setTimeStep(dt_s, physicsClientId=self.client)
+        p.setJointMotorControlArray(
+            self.body, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints),
+            physicsClientId=self.client,
+        )
+        self.n = len(self.joints)
+        self.torque_limits = setup.limits.torque_nm.copy()
+        self.reset(setup.initial_q, np.zeros(self.n))
+
+    def reset(self, q: np.ndarray, dq: np.ndarray) -> None:
+        for j, qi, dqi in zip(self.joints, q, dq):
+            self._p.resetJointState(self.body, j, float(qi), float(dqi), physicsClientId=self.client)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        states = self._p.getJointStates(self.body, self.joints, physicsClientId=self.client)
+        q = np.fromiter((s[0] for s in states), float, self.n)
+        dq = np.fromiter((s[1] for s in states), float, self.n)
+        return q, dq
+
+    def step(self, tau: np.ndarray) -> np.ndarray:
+        """Apply ``tau`` clipped at the torque limits for one time step; returns the applied torque."""
+        applied = np.clip(tau, -self.torque_limits, self.torque_limits)
+        if not np.all(np.isfinite(applied)):
+            raise SimulationError(f"non-finite torque demanded: {tau}")
+        self._p.setJointMotorControlArray(
+            self.body, self.joints, self._p.TORQUE_CONTROL, forces=applied.tolist(), physicsClientId=self.client
+        )
+        self._p.stepSimulation(physicsClientId=self.client)
+        return applied
+
+    # -- model queries (tests compare these with Pinocchio) -------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        return np.array(self._p.calculateMassMatrix(self.body, list(map(float, q)), physicsClientId=self.client))
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        return np.array(
+            self._p.calculateInverseDynamics(
+                self.body, list(map(float, q)), list(map(float, dq)), list(map(float, ddq)),
+                physicsClientId=self.client,
+            )
+        )
+
+    def close(self) -> None:
+        if self.client >= 0:
+            self._p.disconnect(self.client)
+            self.client = -1
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

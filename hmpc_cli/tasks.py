@@ -1,0 +1,69 @@
+"""Task errors, truncated-SVD pseudo-inverses and the hierarchical resolutions (pure numpy).
+
+Conventions: the world-aligned frame for every task quantity; the orientation error is the SO(3)
+log map e = log(R_d Rᵀ) (a world-frame rotation vector, so it pairs with the angular rows of the
+world-aligned Jacobian). The threshold of the truncated SVD (paper eq. 9–10) is absolute: singular
+values below it are dropped, so J† J is the projector onto the kept row space and the null-space
+projectors stay projectors at and near singularities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+TASK_ROWS = {"position": slice(0, 3), "orientation": slice(3, 6)}
+
+
+def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
+    return Rotation.from_matrix(R_desired @ R.T).as_rotvec()
+
+
+def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
+    """Pseudo-inverse through the SVD with singular values below ``threshold`` removed (eq. 9–10)."""
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    keep = s > threshold
+    return (Vt[keep].T / s[keep]) @ U[:, keep].T
+
+
+def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
+    """Inverse of a symmetric positive semidefinite matrix with eigenvalues below ``threshold`` dropped."""
+    w, V = np.linalg.eigh(A)
+    keep = w > threshold
+    return (V[:, keep] / w[keep]) @ V[:, keep].T
+
+
+def hierarchical_velocity(jacobians: list[np.ndarray], targets: list[np.ndarray], threshold: float
+                          ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Hierarchical inverse kinematics, eq. (8): the joint velocity realising ``targets`` (task
+    velocities, highest priority first). Returns it and the projected Jacobians J^(j|pre)."""
+    n = jacobians[0].shape[1]
+    dq = np.zeros(n)
+    N = np.eye(n)
+    projected = []
+    for J, v in zip(jacobians, targets):
+        J_pre = J @ N
+        J_pre_pinv = truncated_pinv(J_pre, threshold)
+        dq = dq + J_pre_pinv @ (v - J @ dq)
+        N = N - J_pre_pinv @ J_pre
+        projected.append(J_pre)
+    return dq, projected
+
+
+def hierarchical_acceleration(jacobians: list[np.ndarray], targets: list[np.ndarray], M_inv: np.ndarray,
+                              threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hierarchical operational-space resolution at the acceleration level with dynamically
+    consistent inverses J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)† (the inverse by truncated eigen-
+    decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque
+    is then M ddq + b: each lower task acts only through N^(j−1)ᵀ, inside the higher tasks' dynamic
+    null space. Returns ddq and the final null-space projector N (joint space)."""
+    n = M_inv.shape[0]
+    ddq = np.zeros(n)
+    N = np.eye(n)
+    for J, a in zip(jacobians, targets):
+        J_pre = J @ N
+        Lambda = truncated_inv_psd(J_pre @ M_inv @ J_pre.T, threshold)
+        J_bar = M_inv @ J_pre.T @ Lambda
+        ddq = ddq + J_bar @ (a - J @ ddq)
+        N = N - J_bar @ J_pre
+    return ddq, N
