@@ -306,8 +306,8 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         raise ConfigError(f"{path}: expected a mapping of keys at the top level, got {type(data).__name__}")
     data.setdefault("name", path.stem)
     for text_override in overrides:
-        key_path, value = parse_override(text_override)
         try:
+            key_path, value = parse_override(text_override)
             apply_override(data, key_path, value, text_override)
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None

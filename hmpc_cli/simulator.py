@@ -10,6 +10,7 @@ torque control; limit checks are the project's own (metrics).
 
 from __future__ import annotations
 
+import ctypes
 import os
 import tempfile
 
@@ -19,9 +20,29 @@ from hmpc_cli.errors import SimulationError
 from hmpc_cli.robots.robot import RobotSetup
 
 
+def import_pybullet():
+    """pybullet, imported with its C-level 'build time' banner (on stderr) silenced."""
+    import sys
+
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), 2)
+            import pybullet
+
+            ctypes.CDLL(None).fflush(None)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    return pybullet
+
+
 class Simulator:
     def __init__(self, setup: RobotSetup, dt_s: float) -> None:
-        import pybullet as p
+        p = import_pybullet()
 
         self._p = p
         self.client = p.connect(p.DIRECT)

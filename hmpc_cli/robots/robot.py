@@ -143,8 +143,12 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
     else:
         accel = None
     q0 = np.array(rc.initial_q_rad) if rc.initial_q_rad is not None else np.zeros(len(names))
-    if np.any(q0 < lower) or np.any(q0 > upper):
-        raise ModelError("robot.initial_q_rad: outside the joint position limits")
+    outside = np.flatnonzero((q0 < lower) | (q0 > upper))
+    if outside.size:
+        i = int(outside[0])
+        raise ModelError(
+            f"robot.initial_q_rad: {names[i]} = {q0[i]:g} rad is outside its limits [{lower[i]:.4g}, {upper[i]:.4g}]"
+        )
     return RobotSetup(
         name=rc.model or Path(rc.urdf or "robot").stem,
         plant_urdf=plant_urdf,

@@ -1,0 +1,117 @@
+import math
+
+import pytest
+
+from hmpc_cli.config import load_scenario
+from hmpc_cli.errors import ConfigError
+from tests.conftest import CONFIGS, small_scenario
+
+
+@pytest.mark.parametrize("name", ["payload.yaml", "singularity.yaml"])
+def test_shipped_scenarios_validate(name):
+    config = load_scenario(CONFIGS / name)
+    assert config.controllers
+
+
+def test_overrides_apply_and_parse_values(write_scenario):
+    path = write_scenario(small_scenario())
+    config = load_scenario(path, ["simulation.duration_s=0.5", "tasks.0.kp=[1, 2, 3]", "controllers.osc.svd_threshold=1e-6"])
+    assert config.simulation.duration_s == 0.5
+    assert config.tasks[0].kp == [1, 2, 3]
+    assert config.controllers["osc"].svd_threshold == 1e-6
+
+
+def test_payload_override_creates_the_section(write_scenario):
+    config = load_scenario(write_scenario(small_scenario()), ["payload.mass_kg=8"])
+    assert config.payload.mass_kg == 8 and config.payload.known_fraction == 1.0
+
+
+def _error(path, overrides=()):
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path, list(overrides))
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith(str(path))
+    return message
+
+
+def test_unknown_key_suggests_the_right_one(write_scenario):
+    data = small_scenario()
+    data["simulation"]["durration_s"] = 3
+    assert "simulation.durration_s: unknown key; did you mean 'duration_s'?" in _error(write_scenario(data))
+
+
+def test_unknown_override_key_suggests(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["payload.mas_kg=3"])
+    assert "payload.mas_kg: unknown key; did you mean 'mass_kg'?" in msg
+
+
+def test_unknown_controller_setting_suggests(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["controllers.osc.svd_treshold=1"])
+    assert "controllers.osc.svd_treshold: unknown key; did you mean 'svd_threshold'?" in msg
+
+
+def test_unknown_controller_kind(write_scenario):
+    msg = _error(write_scenario(small_scenario(controllers={"ocs": {}})))
+    assert "controllers.ocs.kind: 'ocs' is not one of osc, hierarchical_ik" in msg
+
+
+def test_wrong_type(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["simulation.dt_s=fast"])
+    assert "simulation.dt_s" in msg and "'fast'" in msg
+
+
+def test_nan_is_refused(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["tasks.0.mpc_weight=.nan"])
+    assert "tasks.0.mpc_weight" in msg and "finite" in msg
+
+
+def test_negative_duration_is_refused(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["simulation.duration_s=-1"])
+    assert "simulation.duration_s: must be greater than 0 (got -1" in msg
+
+
+def test_list_length_must_match_the_joints(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["robot.torque_limits_nm=[1, 2, 3]"])
+    assert "robot.torque_limits_nm: has 3 values, the robot has 6 joints" in msg
+
+
+def test_gain_list_must_have_three_values(write_scenario):
+    msg = _error(write_scenario(small_scenario()), ["tasks.1.kd=[1, 2]"])
+    assert "tasks.1.kd" in msg and "at least 3" in msg
+
+
+def test_missing_required_key(write_scenario):
+    data = small_scenario()
+    del data["tasks"]
+    assert "tasks: required key is missing" in _error(write_scenario(data))
+
+
+def test_missing_empty_and_garbage_files(tmp_path, write_scenario):
+    assert "no such file" in _error(tmp_path / "nope.yaml")
+    assert "the file is empty" in _error(write_scenario("", "empty.yaml"))
+    assert "not valid YAML" in _error(write_scenario("robot: [1, 2\n  x: }", "garbage.yaml"))
+    assert "expected a mapping" in _error(write_scenario("- 1\n- 2\n", "list.yaml"))
+    assert "duplicate key 'robot'" in _error(write_scenario("robot: 1\nrobot: 2\n", "dup.yaml"))
+
+
+def test_override_without_equals(write_scenario):
+    assert "expected KEY=VALUE" in _error(write_scenario(small_scenario()), ["simulation.duration_s"])
+
+
+def test_robot_needs_exactly_one_source(write_scenario):
+    data = small_scenario()
+    data["robot"]["urdf"] = "x.urdf"
+    assert "exactly one of 'model'" in _error(write_scenario(data))
+
+
+def test_urdf_path_is_relative_to_the_scenario(write_scenario, tmp_path):
+    from hmpc_cli.robots.catalog import builtin_urdf_path
+
+    (tmp_path / "arm.urdf").write_text(builtin_urdf_path("rs007n").read_text())
+    data = small_scenario()
+    data["robot"] = {"urdf": "arm.urdf", "initial_q_rad": data["robot"]["initial_q_rad"],
+                     "acceleration_limits_rad_s2": [1, 1, 1, 1, 1, 1]}
+    config = load_scenario(write_scenario(data))
+    assert config.robot.urdf == str((tmp_path / "arm.urdf").resolve())
+    assert not math.isnan(config.tasks[0].kp[0])
