@@ -41,3 +41,10 @@ def write_scenario(tmp_path: Path):
         return path
 
     return write
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--regen-references", action="store_true", default=False,
+        help="rewrite tests/regression/references.json from fresh simulations (do this on purpose only)",
+    )

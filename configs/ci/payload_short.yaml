@@ -1,0 +1,41 @@
+# CI-sized variant of configs/payload.yaml (4.6 s instead of 30 s): the rush cycle to the tilted
+# pallet spot B, where OSC's demanded torques pass the limits. Same robot, payload, gains, limits.
+name: payload_short
+description: CI-sized payload scenario (the saturating cycle of configs/payload.yaml)
+robot:
+  model: rs007n
+  ee_frame: link6
+  tool_offset_m: [0.0, 0.0, 0.05]
+  initial_q_rad: [0.0, 0.6, -1.2, 0.0, -1.3, 0.0]
+  torque_limits_nm: [239, 239, 124.5, 32, 40.96, 25.6]
+payload:
+  mass_kg: 12.0
+  com_offset_m: [0.0, 0.0, 0.15]
+  size_m: [0.3, 0.3, 0.2]
+  known_fraction: 1.0
+tasks:
+  - kind: position
+    kp: [100, 100, 100]
+    kd: [7, 13, 7]
+    mpc_weight: 10
+  - kind: orientation
+    kp: [20, 20, 20]
+    kd: [1.5, 1.5, 1.5]
+    mpc_weight: 10
+joint_impedance:
+  kp: [100, 100, 100, 50, 50, 1]
+  kd: [3, 5, 5, 0.2, 0.2, 0.1]
+simulation:
+  dt_s: 1e-3
+trajectory:
+  start_dwell_s: 0.2
+  waypoints:
+    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.5, dwell_s: 0.1}
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.35}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.7}
+    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.35, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.35}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.7, dwell_s: 1.0}
+controllers:
+  osc:
+    svd_threshold: 1e-4

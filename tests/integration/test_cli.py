@@ -1,0 +1,106 @@
+"""The CLI end to end: a short real run writes everything; bad input leaves nothing behind."""
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hmpc_cli.cli import app
+from hmpc_cli.metrics import METRIC_COLUMNS
+from tests.conftest import CONFIGS, small_scenario
+
+runner = CliRunner()
+
+
+def _run(*args):
+    return runner.invoke(app, ["run", *map(str, args)])
+
+
+def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    result = _run(path, "simulation.duration_s=0.3", "--results-dir", tmp_path / "res", "-q")
+    assert result.exit_code == 0, result.output
+    runs = list((tmp_path / "res" / "small").iterdir())
+    assert len(runs) == 1
+    run_dir = runs[0]
+    names = {p.name for p in run_dir.iterdir()}
+    assert {"config.yaml", "meta.json", "metrics.csv", "timeseries_osc.csv", "timeseries_hierarchical_ik.csv",
+            "tracking.png", "accumulated_errors.png", "joints.png", "compute_time.png"} <= names
+    metrics = pd.read_csv(run_dir / "metrics.csv")
+    assert list(metrics.columns) == METRIC_COLUMNS
+    assert list(metrics.controller) == ["osc", "hierarchical_ik"]
+    assert (metrics.steps == 300).all()
+    ts = pd.read_csv(run_dir / "timeseries_osc.csv")
+    assert len(ts) == 300
+    for column in ("t_s", "position_desired_x_m", "position_x_m", "quaternion_w", "orientation_error_z_rad",
+                   "q_6_rad", "dq_1_rad_s", "tau_demanded_3_nm", "tau_applied_3_nm", "compute_time_ms",
+                   "solver_status"):
+        assert column in ts.columns
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert meta["status"] == "completed" and meta["controllers"] == ["osc", "hierarchical_ik"]
+    assert meta["packages"]["pin"] and meta["overrides"] == ["simulation.duration_s=0.3"]
+    assert "duration_s: 0.3" in (run_dir / "config.yaml").read_text()
+
+
+def test_controller_selection_and_no_overwrite(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    args = [path, "simulation.duration_s=0.05", "-c", "hierarchical_ik", "--results-dir", tmp_path, "-q"]
+    first, second = _run(*args), _run(*args)
+    assert first.exit_code == 0 and second.exit_code == 0
+    runs = sorted((tmp_path / "small").iterdir())
+    assert len(runs) == 2  # the second run of the same second did not replace the first
+    for run_dir in runs:
+        assert not (run_dir / "timeseries_osc.csv").exists()
+        assert (run_dir / "timeseries_hierarchical_ik.csv").exists()
+
+
+BAD = [
+    (["{missing}"], "no such file"),
+    (["{empty}"], "the file is empty"),
+    (["{garbage}"], "not valid YAML"),
+    (["{duplicate}"], "duplicate key 'name'"),
+    (["{good}", "simulation.duraton_s=3"], "simulation.duraton_s: unknown key; did you mean 'duration_s'?"),
+    (["{good}", "simulation.dt_s=abc"], "simulation.dt_s: must be a valid number"),
+    (["{good}", "payload.mass_kg=.nan"], "payload.mass_kg: must be a finite number"),
+    (["{good}", "simulation.duration_s=-2"], "simulation.duration_s: must be greater than 0"),
+    (["{good}", "robot.initial_q_rad=[0, 0, 0]"], "robot.initial_q_rad: has 3 values, the robot has 6 joints"),
+    (["{good}", "-c", "mpc"], "--controller: 'mpc' is not a controller of this scenario (available: osc, hierarchical_ik)"),
+    (["{good}", "controllers.osc.kind=ocs"], "controllers.osc.kind: 'ocs' is not one of osc, hierarchical_ik"),
+]
+
+
+@pytest.mark.parametrize(("args", "expected"), BAD)
+def test_bad_input_is_one_clear_line_and_leaves_nothing(tmp_path, write_scenario, args, expected):
+    files = {
+        "missing": tmp_path / "missing.yaml",
+        "empty": write_scenario("", "empty.yaml"),
+        "garbage": write_scenario("robot: {model: rs007n\n tasks: ]", "garbage.yaml"),
+        "duplicate": write_scenario("name: a\nname: b\n", "duplicate.yaml"),
+        "good": write_scenario(small_scenario(), "good.yaml"),
+    }
+    argv = [a.format(**files) for a in args]
+    result = _run(*argv, "--results-dir", tmp_path / "res")
+    assert result.exit_code == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("error: ") and expected in lines[0]
+    assert str(tmp_path) in lines[0]  # names the file
+    assert "Traceback" not in result.output
+    assert not (tmp_path / "res").exists()
+
+
+def test_help_is_quick_to_import():
+    import subprocess
+    import sys
+
+    code = "import sys, hmpc_cli.cli; print(sorted(m for m in ('pybullet', 'pinocchio', 'matplotlib') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_shipped_configs_expose_their_controllers():
+    from hmpc_cli.config import load_scenario
+
+    assert list(load_scenario(CONFIGS / "payload.yaml").controllers) == ["osc"]
+    assert list(load_scenario(CONFIGS / "singularity.yaml").controllers) == ["hierarchical_ik"]
