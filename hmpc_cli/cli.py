@@ -55,7 +55,9 @@ def run(
     config_path: Annotated[Path, typer.Argument(metavar="CONFIG", help="scenario file (YAML)")],
     overrides: Annotated[
         list[str] | None,
-        typer.Argument(metavar="[KEY=VALUE]...", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"),
+        typer.Argument(
+            metavar="[KEY=VALUE]...", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"
+        ),
     ] = None,
     controller: Annotated[
         list[str] | None,
@@ -102,8 +104,13 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
     with results.RunDirectory(results_dir, config.name, started) as run_dir:
         results.write_config(run_dir.tmp / "config.yaml", to_plain(config))
         with Progress(
-            TextColumn("{task.description:<18}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-            TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False,
+            TextColumn("{task.description:<18}"),
+            BarColumn(),
+            TextColumn("{task.percentage:>5.1f}%"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            console=console,
+            transient=False,
         ) as progress:
             for name in names:
                 task = progress.add_task(name, total=1.0)
@@ -118,8 +125,13 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
         results.write_metrics(run_dir.tmp / "metrics.csv", rows)
         results.write_plots(run_dir.tmp, rollouts)
         results.write_meta(
-            run_dir.tmp / "meta.json", scenario=config.name, config_file=str(config_path), overrides=overrides,
-            controllers=names, started=started.isoformat(), finished=dt.datetime.now().isoformat(),
+            run_dir.tmp / "meta.json",
+            scenario=config.name,
+            config_file=str(config_path),
+            overrides=overrides,
+            controllers=names,
+            started=started.isoformat(),
+            finished=dt.datetime.now().isoformat(),
             status="completed",
         )
     _print_summary(console, rows)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import math
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -139,7 +139,7 @@ class HierarchicalIkConfig(_Strict):
     )
 
 
-ControllerConfig = Annotated[Union[OscConfig, HierarchicalIkConfig], Field(discriminator="kind")]
+ControllerConfig = Annotated[OscConfig | HierarchicalIkConfig, Field(discriminator="kind")]
 CONTROLLER_KINDS = ("osc", "hierarchical_ik")
 
 
@@ -250,15 +250,16 @@ def _model_in(annotation: Any) -> Any:
 def _format_errors(exc: ValidationError, data: Any) -> str:
     msgs = []
     for err in exc.errors():
-        loc = tuple(
-            p for i, p in enumerate(err["loc"]) if not (i >= 2 and err["loc"][0] == "controllers" and i == 2)
-        )
+        loc = tuple(p for i, p in enumerate(err["loc"]) if not (i >= 2 and err["loc"][0] == "controllers" and i == 2))
         key = ".".join(str(p) for p in loc) or "(top level)"
         kind = err["type"]
         if kind == "extra_forbidden":
             known = _field_names_at(loc, data)
             close = difflib.get_close_matches(str(loc[-1]), known, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else (f"; expected one of {', '.join(known)}" if known else "")
+            if close:
+                hint = f"; did you mean '{close[0]}'?"
+            else:
+                hint = f"; expected one of {', '.join(known)}" if known else ""
             msgs.append(f"{key}: unknown key{hint}")
         elif kind == "missing":
             msgs.append(f"{key}: required key is missing")

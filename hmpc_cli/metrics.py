@@ -22,13 +22,31 @@ import numpy as np
 from hmpc_cli.runner import Rollout
 
 METRIC_COLUMNS = [
-    "controller", "kind", "mode", "steps", "duration_s",
-    "accumulated_position_error_m", "accumulated_orientation_error_rad",
-    "rms_position_error_m", "rms_orientation_error_rad", "max_position_error_m", "max_orientation_error_rad",
-    "max_torque_ratio", "saturated_steps", "max_velocity_ratio", "max_command_velocity_ratio",
-    "velocity_fault", "first_fault_s", "max_acceleration_ratio",
-    "compute_time_median_ms", "compute_time_p99_ms", "compute_time_max_ms", "deadline_misses",
-    "solver_failures", "fallback_steps", "diverged_at_s",
+    "controller",
+    "kind",
+    "mode",
+    "steps",
+    "duration_s",
+    "accumulated_position_error_m",
+    "accumulated_orientation_error_rad",
+    "rms_position_error_m",
+    "rms_orientation_error_rad",
+    "max_position_error_m",
+    "max_orientation_error_rad",
+    "max_torque_ratio",
+    "saturated_steps",
+    "max_velocity_ratio",
+    "max_command_velocity_ratio",
+    "velocity_fault",
+    "first_fault_s",
+    "max_acceleration_ratio",
+    "compute_time_median_ms",
+    "compute_time_p99_ms",
+    "compute_time_max_ms",
+    "deadline_misses",
+    "solver_failures",
+    "fallback_steps",
+    "diverged_at_s",
 ]
 
 
@@ -89,5 +107,4 @@ def compute_metrics(r: Rollout) -> dict:
 
 def accumulated_errors(r: Rollout) -> tuple[np.ndarray, np.ndarray]:
     """Running Σ‖e‖ of the position and orientation tasks over time (Fig. 4a)."""
-    return (np.cumsum(np.linalg.norm(r.position_error, axis=1)),
-            np.cumsum(np.linalg.norm(r.orientation_error, axis=1)))
+    return (np.cumsum(np.linalg.norm(r.position_error, axis=1)), np.cumsum(np.linalg.norm(r.orientation_error, axis=1)))

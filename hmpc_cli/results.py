@@ -66,8 +66,11 @@ def git_commit() -> str | None:
         if out.returncode != 0:
             return None
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=Path(__file__).parent,
-            capture_output=True, text=True, timeout=5,
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
         ).stdout.strip()
         return out.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
@@ -118,8 +121,11 @@ def timeseries_frame(r: Rollout):
     cols["position_error_norm_m"] = np.linalg.norm(r.position_error, axis=1)
     cols["orientation_error_norm_rad"] = np.linalg.norm(r.orientation_error, axis=1)
     for name, arr, unit in (
-        ("q", r.q, "rad"), ("dq", r.dq, "rad_s"), ("q_command", r.q_command, "rad"),
-        ("dq_command", r.dq_command, "rad_s"), ("tau_demanded", r.tau_demanded, "nm"),
+        ("q", r.q, "rad"),
+        ("dq", r.dq, "rad_s"),
+        ("q_command", r.q_command, "rad"),
+        ("dq_command", r.dq_command, "rad_s"),
+        ("tau_demanded", r.tau_demanded, "nm"),
         ("tau_applied", r.tau_applied, "nm"),
     ):
         for j in range(n):
@@ -221,8 +227,10 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
             axes[1, j].plot(r.t, r.dq[:, j], color=color, lw=1, label=r.controller)
             if r.mode == "position":
                 axes[1, j].plot(r.t, r.dq_command[:, j], color=color, lw=0.6, ls=":", label=f"{r.controller} command")
-        for row, (lo, hi) in ((0, (lim["lower_rad"][j], lim["upper_rad"][j])),
-                              (1, (-lim["velocity_rad_s"][j], lim["velocity_rad_s"][j]))):
+        for row, (lo, hi) in (
+            (0, (lim["lower_rad"][j], lim["upper_rad"][j])),
+            (1, (-lim["velocity_rad_s"][j], lim["velocity_rad_s"][j])),
+        ):
             for value in (lo, hi):
                 if np.isfinite(value):
                     axes[row, j].axhline(value, color="r", lw=0.8, ls="--")

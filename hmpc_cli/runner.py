@@ -94,8 +94,12 @@ def build_reference(config: ScenarioConfig, setup: RobotSetup, margin_steps: int
     return path.sample(np.arange(K + 1 + margin_steps) * dt), K
 
 
-def simulate(config: ScenarioConfig, name: str, progress: Callable[[int, int], None] | None = None,
-             setup: RobotSetup | None = None) -> Rollout:
+def simulate(
+    config: ScenarioConfig,
+    name: str,
+    progress: Callable[[int, int], None] | None = None,
+    setup: RobotSetup | None = None,
+) -> Rollout:
     """Run controller ``name`` of the scenario closed loop; returns the recorded rollout."""
     from hmpc_cli.simulator import Simulator
 
@@ -106,24 +110,43 @@ def simulate(config: ScenarioConfig, name: str, progress: Callable[[int, int], N
     ctrl_model = RobotModel.controller_model(setup)
     measure = RobotModel.plant_model(setup)
     controller = build_controller(name, config, ctrl_model, reference)
-    loop = JointPositionLoop(config.position_loop, RobotModel.controller_model(setup)) \
-        if controller.mode == "position" else None
+    loop = (
+        JointPositionLoop(config.position_loop, RobotModel.controller_model(setup))
+        if controller.mode == "position"
+        else None
+    )
 
     def zeros(*shape: int) -> np.ndarray:
         return np.zeros((K, *shape))
 
     r = Rollout(
-        controller=name, kind=config.controllers[name].kind, mode=controller.mode, dt=dt,
-        t=np.arange(K) * dt, position_desired=reference.position[:K].copy(), position=zeros(3),
-        quaternion_desired=reference.quaternion_xyzw[:K].copy(), quaternion=zeros(4),
-        position_error=zeros(3), orientation_error=zeros(3), q=zeros(n), dq=zeros(n),
-        q_command=np.full((K, n), np.nan), dq_command=np.full((K, n), np.nan),
-        tau_demanded=zeros(n), tau_applied=zeros(n), compute_time_s=zeros(),
-        iterations=np.zeros(K, dtype=int), solver_failed=np.zeros(K, dtype=bool),
-        fallback=np.zeros(K, dtype=bool), status=[""] * K,
+        controller=name,
+        kind=config.controllers[name].kind,
+        mode=controller.mode,
+        dt=dt,
+        t=np.arange(K) * dt,
+        position_desired=reference.position[:K].copy(),
+        position=zeros(3),
+        quaternion_desired=reference.quaternion_xyzw[:K].copy(),
+        quaternion=zeros(4),
+        position_error=zeros(3),
+        orientation_error=zeros(3),
+        q=zeros(n),
+        dq=zeros(n),
+        q_command=np.full((K, n), np.nan),
+        dq_command=np.full((K, n), np.nan),
+        tau_demanded=zeros(n),
+        tau_applied=zeros(n),
+        compute_time_s=zeros(),
+        iterations=np.zeros(K, dtype=int),
+        solver_failed=np.zeros(K, dtype=bool),
+        fallback=np.zeros(K, dtype=bool),
+        status=[""] * K,
         limits={
-            "lower_rad": setup.limits.lower_rad, "upper_rad": setup.limits.upper_rad,
-            "velocity_rad_s": setup.limits.velocity_rad_s, "torque_nm": setup.limits.torque_nm,
+            "lower_rad": setup.limits.lower_rad,
+            "upper_rad": setup.limits.upper_rad,
+            "velocity_rad_s": setup.limits.velocity_rad_s,
+            "torque_nm": setup.limits.torque_nm,
             "acceleration_rad_s2": setup.limits.acceleration_rad_s2,
         },
     )

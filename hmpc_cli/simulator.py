@@ -70,13 +70,21 @@ class Simulator:
         self.joints = [by_name[name] for name in setup.joint_names]
         for link in [-1, *range(p.getNumJoints(self.body, physicsClientId=self.client))]:
             p.changeDynamics(
-                self.body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0,
-                maxJointVelocity=1e4, physicsClientId=self.client,
+                self.body,
+                link,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                jointDamping=0.0,
+                maxJointVelocity=1e4,
+                physicsClientId=self.client,
             )
         p.setGravity(0, 0, -setup.gravity_m_s2, physicsClientId=self.client)
         p.setTimeStep(dt_s, physicsClientId=self.client)
         p.setJointMotorControlArray(
-            self.body, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints),
+            self.body,
+            self.joints,
+            p.VELOCITY_CONTROL,
+            forces=[0.0] * len(self.joints),
             physicsClientId=self.client,
         )
         self.n = len(self.joints)
@@ -111,7 +119,10 @@ class Simulator:
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         return np.array(
             self._p.calculateInverseDynamics(
-                self.body, list(map(float, q)), list(map(float, dq)), list(map(float, ddq)),
+                self.body,
+                list(map(float, q)),
+                list(map(float, dq)),
+                list(map(float, ddq)),
                 physicsClientId=self.client,
             )
         )

@@ -33,8 +33,9 @@ def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
     return (V[:, keep] / w[keep]) @ V[:, keep].T
 
 
-def hierarchical_velocity(jacobians: list[np.ndarray], targets: list[np.ndarray], threshold: float
-                          ) -> tuple[np.ndarray, list[np.ndarray]]:
+def hierarchical_velocity(
+    jacobians: list[np.ndarray], targets: list[np.ndarray], threshold: float
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """Hierarchical inverse kinematics, eq. (8): the joint velocity realising ``targets`` (task
     velocities, highest priority first). Returns it and the projected Jacobians J^(j|pre)."""
     n = jacobians[0].shape[1]
@@ -50,8 +51,9 @@ def hierarchical_velocity(jacobians: list[np.ndarray], targets: list[np.ndarray]
     return dq, projected
 
 
-def hierarchical_acceleration(jacobians: list[np.ndarray], targets: list[np.ndarray], M_inv: np.ndarray,
-                              threshold: float) -> tuple[np.ndarray, np.ndarray]:
+def hierarchical_acceleration(
+    jacobians: list[np.ndarray], targets: list[np.ndarray], M_inv: np.ndarray, threshold: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Hierarchical operational-space resolution at the acceleration level with dynamically
     consistent inverses J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)† (the inverse by truncated eigen-
     decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque

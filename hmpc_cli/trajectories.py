@@ -36,8 +36,13 @@ class PosePath:
     duration: float
 
     @classmethod
-    def from_poses(cls, p0: np.ndarray, R0: np.ndarray, targets: list[tuple[np.ndarray, np.ndarray, float, float]],
-                   start_dwell_s: float = 0.0) -> PosePath:
+    def from_poses(
+        cls,
+        p0: np.ndarray,
+        R0: np.ndarray,
+        targets: list[tuple[np.ndarray, np.ndarray, float, float]],
+        start_dwell_s: float = 0.0,
+    ) -> PosePath:
         """``targets``: (position, rotation, move duration, dwell after arrival) per waypoint."""
         moves = []
         t = start_dwell_s

@@ -23,8 +23,9 @@ def small_scenario(**changes) -> dict:
         "simulation": {"dt_s": 0.001},
         "trajectory": {
             "start_dwell_s": 0.1,
-            "waypoints": [{"position_m": [0.1, 0.5, 0.45], "rpy_rad": [3.14159, 0.0, 0.3], "duration_s": 1.5,
-                           "dwell_s": 0.2}],
+            "waypoints": [
+                {"position_m": [0.1, 0.5, 0.45], "rpy_rad": [3.14159, 0.0, 0.3], "duration_s": 1.5, "dwell_s": 0.2}
+            ],
         },
         "controllers": {"osc": {}, "hierarchical_ik": {}},
     }
@@ -45,6 +46,8 @@ def write_scenario(tmp_path: Path):
 
 def pytest_addoption(parser):
     parser.addoption(
-        "--regen-references", action="store_true", default=False,
+        "--regen-references",
+        action="store_true",
+        default=False,
         help="rewrite tests/regression/references.json from fresh simulations (do this on purpose only)",
     )

@@ -25,8 +25,15 @@ from hmpc_cli.trajectories import Reference
 class HierarchicalIk:
     mode = "position"
 
-    def __init__(self, name: str, config: HierarchicalIkConfig, tasks: list[TaskConfig], model: RobotModel,
-                 reference: Reference, dt_s: float) -> None:
+    def __init__(
+        self,
+        name: str,
+        config: HierarchicalIkConfig,
+        tasks: list[TaskConfig],
+        model: RobotModel,
+        reference: Reference,
+        dt_s: float,
+    ) -> None:
         self.name = name
         self.config = config
         self.model = model

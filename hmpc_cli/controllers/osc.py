@@ -24,8 +24,9 @@ from hmpc_cli.trajectories import Reference
 class Osc:
     mode = "torque"
 
-    def __init__(self, name: str, config: OscConfig, tasks: list[TaskConfig], model: RobotModel,
-                 reference: Reference) -> None:
+    def __init__(
+        self, name: str, config: OscConfig, tasks: list[TaskConfig], model: RobotModel, reference: Reference
+    ) -> None:
         self.name = name
         self.config = config
         self.model = model

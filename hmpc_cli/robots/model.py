@@ -16,8 +16,14 @@ from hmpc_cli.robots.robot import TOOL_FRAME, RobotSetup
 
 
 class RobotModel:
-    def __init__(self, urdf_xml: str, joint_names: tuple[str, ...], ee_link: str, tool_offset_m: np.ndarray,
-                 gravity_m_s2: float = 9.81) -> None:
+    def __init__(
+        self,
+        urdf_xml: str,
+        joint_names: tuple[str, ...],
+        ee_link: str,
+        tool_offset_m: np.ndarray,
+        gravity_m_s2: float = 9.81,
+    ) -> None:
         try:
             self.model = pin.buildModelFromXML(urdf_xml)
         except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError

@@ -69,8 +69,14 @@ def with_payload(xml: str, ee_link: str, payload: PayloadConfig | None, fraction
     ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.10g}" for v in payload.com_offset_m), rpy="0 0 0")
     ET.SubElement(inertial, "mass", value=f"{mass:.10g}")
     ET.SubElement(
-        inertial, "inertia",
-        ixx=f"{inertia[0]:.10g}", ixy="0", ixz="0", iyy=f"{inertia[1]:.10g}", iyz="0", izz=f"{inertia[2]:.10g}",
+        inertial,
+        "inertia",
+        ixx=f"{inertia[0]:.10g}",
+        ixy="0",
+        ixz="0",
+        iyy=f"{inertia[1]:.10g}",
+        iyz="0",
+        izz=f"{inertia[2]:.10g}",
     )
     joint = ET.SubElement(root, "joint", name=f"{PAYLOAD_LINK}_joint", type="fixed")
     ET.SubElement(joint, "parent", link=ee_link)

@@ -29,6 +29,7 @@ def built(write_scenario):
         state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
         controller.reset(state)
         return controller, state, model
+
     return make
 
 

@@ -25,17 +25,36 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
     assert len(runs) == 1
     run_dir = runs[0]
     names = {p.name for p in run_dir.iterdir()}
-    assert {"config.yaml", "meta.json", "metrics.csv", "timeseries_osc.csv", "timeseries_hierarchical_ik.csv",
-            "tracking.png", "accumulated_errors.png", "joints.png", "compute_time.png"} <= names
+    assert {
+        "config.yaml",
+        "meta.json",
+        "metrics.csv",
+        "timeseries_osc.csv",
+        "timeseries_hierarchical_ik.csv",
+        "tracking.png",
+        "accumulated_errors.png",
+        "joints.png",
+        "compute_time.png",
+    } <= names
     metrics = pd.read_csv(run_dir / "metrics.csv")
     assert list(metrics.columns) == METRIC_COLUMNS
     assert list(metrics.controller) == ["osc", "hierarchical_ik"]
     assert (metrics.steps == 300).all()
     ts = pd.read_csv(run_dir / "timeseries_osc.csv")
     assert len(ts) == 300
-    for column in ("t_s", "position_desired_x_m", "position_x_m", "quaternion_w", "orientation_error_z_rad",
-                   "q_6_rad", "dq_1_rad_s", "tau_demanded_3_nm", "tau_applied_3_nm", "compute_time_ms",
-                   "solver_status"):
+    for column in (
+        "t_s",
+        "position_desired_x_m",
+        "position_x_m",
+        "quaternion_w",
+        "orientation_error_z_rad",
+        "q_6_rad",
+        "dq_1_rad_s",
+        "tau_demanded_3_nm",
+        "tau_applied_3_nm",
+        "compute_time_ms",
+        "solver_status",
+    ):
         assert column in ts.columns
     meta = json.loads((run_dir / "meta.json").read_text())
     assert meta["status"] == "completed" and meta["controllers"] == ["osc", "hierarchical_ik"]
@@ -65,7 +84,10 @@ BAD = [
     (["{good}", "payload.mass_kg=.nan"], "payload.mass_kg: must be a finite number"),
     (["{good}", "simulation.duration_s=-2"], "simulation.duration_s: must be greater than 0"),
     (["{good}", "robot.initial_q_rad=[0, 0, 0]"], "robot.initial_q_rad: has 3 values, the robot has 6 joints"),
-    (["{good}", "-c", "mpc"], "--controller: 'mpc' is not a controller of this scenario (available: osc, hierarchical_ik)"),
+    (
+        ["{good}", "-c", "mpc"],
+        "--controller: 'mpc' is not a controller of this scenario (available: osc, hierarchical_ik)",
+    ),
     (["{good}", "controllers.osc.kind=ocs"], "controllers.osc.kind: 'ocs' is not one of osc, hierarchical_ik"),
 ]
 

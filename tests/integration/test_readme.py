@@ -2,7 +2,7 @@
 
 from tests.conftest import REPO
 
-MAIN = 'pip install -c constraints.txt -e . && hmpc run configs/payload.yaml'
+MAIN = "pip install -c constraints.txt -e . && hmpc run configs/payload.yaml"
 TESTS = 'pip install -c constraints.txt -e ".[dev]" && python -m pytest'
 
 

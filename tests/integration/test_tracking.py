@@ -31,10 +31,14 @@ def test_baseline_tracks_a_slow_path(slow_config, name):
 
 
 def test_osc_loses_tracking_when_the_payload_is_unknown(write_scenario):
-    data = small_scenario(payload={"mass_kg": 5.0, "com_offset_m": [0, 0, 0.1], "size_m": [0.2, 0.2, 0.2],
-                                   "known_fraction": 0.0})
+    data = small_scenario(
+        payload={"mass_kg": 5.0, "com_offset_m": [0, 0, 0.1], "size_m": [0.2, 0.2, 0.2], "known_fraction": 0.0}
+    )
     config = load_scenario(write_scenario(data), ["simulation.duration_s=1.0"])
     unknown = compute_metrics(simulate(config, "osc"))
-    known = compute_metrics(simulate(load_scenario(write_scenario(data), [
-        "simulation.duration_s=1.0", "payload.known_fraction=1.0"]), "osc"))
+    known = compute_metrics(
+        simulate(
+            load_scenario(write_scenario(data), ["simulation.duration_s=1.0", "payload.known_fraction=1.0"]), "osc"
+        )
+    )
     assert unknown["accumulated_position_error_m"] > 3 * known["accumulated_position_error_m"]

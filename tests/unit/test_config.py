@@ -15,7 +15,9 @@ def test_shipped_scenarios_validate(name):
 
 def test_overrides_apply_and_parse_values(write_scenario):
     path = write_scenario(small_scenario())
-    config = load_scenario(path, ["simulation.duration_s=0.5", "tasks.0.kp=[1, 2, 3]", "controllers.osc.svd_threshold=1e-6"])
+    config = load_scenario(
+        path, ["simulation.duration_s=0.5", "tasks.0.kp=[1, 2, 3]", "controllers.osc.svd_threshold=1e-6"]
+    )
     assert config.simulation.duration_s == 0.5
     assert config.tasks[0].kp == [1, 2, 3]
     assert config.controllers["osc"].svd_threshold == 1e-6
@@ -110,8 +112,11 @@ def test_urdf_path_is_relative_to_the_scenario(write_scenario, tmp_path):
 
     (tmp_path / "arm.urdf").write_text(builtin_urdf_path("rs007n").read_text())
     data = small_scenario()
-    data["robot"] = {"urdf": "arm.urdf", "initial_q_rad": data["robot"]["initial_q_rad"],
-                     "acceleration_limits_rad_s2": [1, 1, 1, 1, 1, 1]}
+    data["robot"] = {
+        "urdf": "arm.urdf",
+        "initial_q_rad": data["robot"]["initial_q_rad"],
+        "acceleration_limits_rad_s2": [1, 1, 1, 1, 1, 1],
+    }
     config = load_scenario(write_scenario(data))
     assert config.robot.urdf == str((tmp_path / "arm.urdf").resolve())
     assert not math.isnan(config.tasks[0].kp[0])

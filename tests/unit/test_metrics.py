@@ -9,13 +9,35 @@ def _rollout(K=5, mode="torque"):
     n = 2
     z = lambda *s: np.zeros((K, *s))  # noqa: E731
     r = Rollout(
-        controller="c", kind="osc", mode=mode, dt=0.001, t=np.arange(K) * 0.001,
-        position_desired=z(3), position=z(3), quaternion_desired=z(4), quaternion=z(4),
-        position_error=z(3), orientation_error=z(3), q=z(n), dq=z(n), q_command=z(n), dq_command=z(n),
-        tau_demanded=z(n), tau_applied=z(n), compute_time_s=np.full(K, 2e-4), iterations=np.zeros(K, int),
-        solver_failed=np.zeros(K, bool), fallback=np.zeros(K, bool), status=["ok"] * K,
-        limits={"lower_rad": -np.ones(n), "upper_rad": np.ones(n), "velocity_rad_s": np.array([1.0, 2.0]),
-                "torque_nm": np.array([10.0, 5.0]), "acceleration_rad_s2": np.array([100.0, 100.0])},
+        controller="c",
+        kind="osc",
+        mode=mode,
+        dt=0.001,
+        t=np.arange(K) * 0.001,
+        position_desired=z(3),
+        position=z(3),
+        quaternion_desired=z(4),
+        quaternion=z(4),
+        position_error=z(3),
+        orientation_error=z(3),
+        q=z(n),
+        dq=z(n),
+        q_command=z(n),
+        dq_command=z(n),
+        tau_demanded=z(n),
+        tau_applied=z(n),
+        compute_time_s=np.full(K, 2e-4),
+        iterations=np.zeros(K, int),
+        solver_failed=np.zeros(K, bool),
+        fallback=np.zeros(K, bool),
+        status=["ok"] * K,
+        limits={
+            "lower_rad": -np.ones(n),
+            "upper_rad": np.ones(n),
+            "velocity_rad_s": np.array([1.0, 2.0]),
+            "torque_nm": np.array([10.0, 5.0]),
+            "acceleration_rad_s2": np.array([100.0, 100.0]),
+        },
     )
     return r
 
