@@ -79,3 +79,8 @@ trajectory:
 controllers:
   osc:
     svd_threshold: 1e-4
+  kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
+    horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
+    damping_weight: 1e-4    # the paper's Q_d of this scenario
+    acceleration_weight: 1e-9
+    keep_residual: true

@@ -33,5 +33,20 @@ trajectory:
       duration_s: 4.0
       dwell_s: 0.5
 controllers:
-  hierarchical_ik:
+  hierarchical_ik:             # the nominal alone (paper: "plain hierarchical IK + truncated SVD")
+    svd_threshold: 0.02
+  kinematic_mpc:               # the paper's form: eq. (5) drops the nominal's residual
+    horizon: 10
+    damping_weight: 0.01       # paper: Q_d = 0.01 I (Q_e = 2000 I is each task's mpc_weight)
+    acceleration_weight: 1e-6  # not given in the paper; with Q_a = 0 the truncated SVD's switches
+                               # reach the joints as acceleration spikes (hmpc's choice, see README)
+    solver: clarabel
+    nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
+    svd_threshold: 0.02
+  kinematic_mpc_residual:      # the same, keeping the nominal's task residual in the linearisation
+    kind: kinematic_mpc
+    horizon: 10
+    damping_weight: 0.01
+    acceleration_weight: 1e-6
+    keep_residual: true
     svd_threshold: 0.02

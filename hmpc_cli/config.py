@@ -139,8 +139,44 @@ class HierarchicalIkConfig(_Strict):
     )
 
 
-ControllerConfig = Annotated[OscConfig | HierarchicalIkConfig, Field(discriminator="kind")]
-CONTROLLER_KINDS = ("osc", "hierarchical_ik")
+PerJoint = Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]]
+
+
+class KinematicMpcConfig(_Strict):
+    """Kinematic MPC (paper Sec. II) for position-controlled robots; task weights Q_e come from
+    each task's ``mpc_weight``."""
+
+    kind: Literal["kinematic_mpc"] = "kinematic_mpc"
+    horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
+    damping_weight: PerJoint = Field(0.01, description="Q_d on the finite-difference joint velocity")
+    acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
+    solver: Literal["clarabel", "daqp", "quadprog"] = "clarabel"
+    nominal: Literal["shifted", "fresh"] = Field(
+        "shifted",
+        description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
+        "fresh: hierarchical IK rolled out from the measured state every tick (horizon + 1 IK steps)",
+    )
+    reanchor_tolerance_rad: float = Field(
+        0.01,
+        ge=0,
+        description="shifted nominal: roll it out afresh from the measured state when its current joint "
+        "position is further than this from the measured one (max over joints); 0: every tick",
+    )
+    keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
+    anchor: Literal["measured", "command"] = Field(
+        "command",
+        description="the known present of each plan (q_i, q_i-1): the measured state, or the last command "
+        "(the plan then runs open loop on its own reference and the joint loop absorbs tracking errors)",
+    )
+    svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
+    velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
+    terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
+    terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
+
+
+ControllerConfig = Annotated[OscConfig | HierarchicalIkConfig | KinematicMpcConfig, Field(discriminator="kind")]
+CONTROLLER_MODELS = {"osc": OscConfig, "hierarchical_ik": HierarchicalIkConfig, "kinematic_mpc": KinematicMpcConfig}
+CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)
 
 
 class ScenarioConfig(_Strict):
@@ -222,7 +258,7 @@ def _field_names_at(loc: tuple, data: Any) -> list[str]:
             continue
         if model == "controllers":
             kind = (data.get("controllers", {}).get(part) or {}).get("kind", part)
-            model = {"osc": OscConfig, "hierarchical_ik": HierarchicalIkConfig}.get(kind)
+            model = CONTROLLER_MODELS.get(kind)
             if model is None:
                 return []
             continue
@@ -350,6 +386,16 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         lists["joint_impedance.kd"] = config.joint_impedance.kd
     for i, wp in enumerate(config.trajectory.waypoints):
         lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
+    for name, ctrl in config.controllers.items():
+        for key in ("damping_weight", "acceleration_weight"):
+            value = getattr(ctrl, key, None)
+            if isinstance(value, list):
+                lists[f"controllers.{name}.{key}"] = value
+    for name, ctrl in config.controllers.items():
+        for key in ("damping_weight", "acceleration_weight"):
+            value = getattr(ctrl, key, None)
+            if isinstance(value, list):
+                lists[f"controllers.{name}.{key}"] = value
     for key, values in lists.items():
         if values is not None and len(values) != n:
             raise ConfigError(f"{path}: {key}: has {len(values)} values, the robot has {n} joints")

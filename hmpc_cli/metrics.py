@@ -12,6 +12,9 @@
   (empty when the robot has no acceleration limits).
 - ``compute_time_*_ms``: the controller's compute() per step; ``deadline_misses``: steps over dt.
 - ``solver_failures``, ``fallback_steps``: QP steps not solved, and steps that used a fallback.
+- ``{nominal,build,solve}_time_{median,p99}_ms``: the MPCs' split of the compute time (nominal
+  rollout, QP build, QP solve; empty for controllers without a QP); ``solver_iterations_median``;
+  ``nominal_rollouts``: ticks whose nominal was rolled out afresh (the rest were shifted).
 - ``diverged_at_s``: when the simulation was stopped because the state blew up (empty if never).
 """
 
@@ -46,8 +49,17 @@ METRIC_COLUMNS = [
     "deadline_misses",
     "solver_failures",
     "fallback_steps",
+    "nominal_time_median_ms",
+    "nominal_time_p99_ms",
+    "build_time_median_ms",
+    "build_time_p99_ms",
+    "solve_time_median_ms",
+    "solve_time_p99_ms",
+    "solver_iterations_median",
+    "nominal_rollouts",
     "diverged_at_s",
 ]
+PHASES = ("nominal", "build", "solve")
 
 
 def _nan_if_empty(values: np.ndarray, fn) -> float:
@@ -101,8 +113,20 @@ def compute_metrics(r: Rollout) -> dict:
         "deadline_misses": int((r.compute_time_s > r.dt).sum()),
         "solver_failures": int(r.solver_failed.sum()),
         "fallback_steps": int(r.fallback.sum()),
+        **_phase_times(r),
+        "solver_iterations_median": float(np.median(r.iterations)) if "solve" in r.timings_s else float("nan"),
+        "nominal_rollouts": int(r.nominal_rollout.sum()),
         "diverged_at_s": float(r.diverged_at_s) if r.diverged_at_s is not None else float("nan"),
     }
+
+
+def _phase_times(r: Rollout) -> dict:
+    out = {}
+    for phase in PHASES:
+        ms = r.timings_s.get(phase, np.zeros(0)) * 1e3
+        out[f"{phase}_time_median_ms"] = _nan_if_empty(ms, np.median)
+        out[f"{phase}_time_p99_ms"] = _nan_if_empty(ms, lambda v: np.percentile(v, 99))
+    return out
 
 
 def accumulated_errors(r: Rollout) -> tuple[np.ndarray, np.ndarray]:

@@ -130,10 +130,15 @@ def timeseries_frame(r: Rollout):
     ):
         for j in range(n):
             cols[f"{name}_{j + 1}_{unit}"] = arr[:, j]
+    for j in range(n):
+        cols[f"q_nominal_{j + 1}_rad"] = r.q_nominal[:, j]
     cols["compute_time_ms"] = r.compute_time_s * 1e3
+    for phase, seconds in r.timings_s.items():
+        cols[f"{phase}_time_ms"] = seconds * 1e3
     cols["solver_iterations"] = r.iterations
     cols["solver_status"] = r.status
     cols["fallback"] = r.fallback
+    cols["nominal_rollout"] = r.nominal_rollout
     return pd.DataFrame(cols)
 
 

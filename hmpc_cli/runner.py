@@ -47,9 +47,12 @@ class Rollout:
     tau_demanded: np.ndarray
     tau_applied: np.ndarray
     compute_time_s: np.ndarray
+    timings_s: dict[str, np.ndarray]  # split of compute_time_s by phase (MPCs: nominal, build, solve)
+    q_nominal: np.ndarray  # MPCs: the nominal's next joint position per tick (NaN otherwise)
     iterations: np.ndarray
     solver_failed: np.ndarray
     fallback: np.ndarray
+    nominal_rollout: np.ndarray  # MPCs: ticks whose nominal was rolled out afresh
     status: list[str]
     limits: dict[str, np.ndarray | None] = field(default_factory=dict)
     diverged_at_s: float | None = None
@@ -62,7 +65,12 @@ class Rollout:
         """The first k steps (for a rollout stopped early)."""
         out = {}
         for name, value in self.__dict__.items():
-            out[name] = value[:k] if isinstance(value, (np.ndarray, list)) and name != "limits" else value
+            if name == "timings_s":
+                out[name] = {phase: times[:k] for phase, times in value.items()}
+            elif isinstance(value, (np.ndarray, list)) and name != "limits":
+                out[name] = value[:k]
+            else:
+                out[name] = value
         return Rollout(**out)
 
 
@@ -85,13 +93,17 @@ def steps_of(config: ScenarioConfig, path: PosePath) -> int:
     return max(1, int(round(duration / config.simulation.dt_s)))
 
 
-def build_reference(config: ScenarioConfig, setup: RobotSetup, margin_steps: int = 0) -> tuple[Reference, int]:
-    """The sampled reference (K + margin samples) and the number of steps K to simulate."""
+def build_reference(config: ScenarioConfig, setup: RobotSetup) -> tuple[Reference, int, int]:
+    """The reference sampled on the simulation grid, the number of ticks K to simulate, and the
+    tick at which the trajectory ends (its last waypoint and dwell). The reference is sampled far
+    enough past K for any MPC horizon of the scenario (it holds its final pose there)."""
     model = RobotModel.controller_model(setup)
     path = build_path(config, model, setup.initial_q)
     K = steps_of(config, path)
     dt = config.simulation.dt_s
-    return path.sample(np.arange(K + 1 + margin_steps) * dt), K
+    margin = max((getattr(c, "horizon", 0) for c in config.controllers.values()), default=0)
+    end_index = int(round(path.duration / dt))
+    return path.sample(np.arange(K + 1 + margin) * dt), K, end_index
 
 
 def simulate(
@@ -104,14 +116,14 @@ def simulate(
     from hmpc_cli.simulator import Simulator
 
     setup = setup or build_robot_setup(config)
-    reference, K = build_reference(config, setup)
+    reference, K, end_index = build_reference(config, setup)
     dt = config.simulation.dt_s
     n = setup.n
     ctrl_model = RobotModel.controller_model(setup)
     measure = RobotModel.plant_model(setup)
-    controller = build_controller(name, config, ctrl_model, reference)
+    controller = build_controller(name, config, ctrl_model, reference, setup.limits, end_index)
     loop = (
-        JointPositionLoop(config.position_loop, RobotModel.controller_model(setup))
+        JointPositionLoop(config.position_loop, RobotModel.controller_model(setup), dt)
         if controller.mode == "position"
         else None
     )
@@ -138,9 +150,12 @@ def simulate(
         tau_demanded=zeros(n),
         tau_applied=zeros(n),
         compute_time_s=zeros(),
+        timings_s={},
+        q_nominal=np.full((K, n), np.nan),
         iterations=np.zeros(K, dtype=int),
         solver_failed=np.zeros(K, dtype=bool),
         fallback=np.zeros(K, dtype=bool),
+        nominal_rollout=np.zeros(K, dtype=bool),
         status=[""] * K,
         limits={
             "lower_rad": setup.limits.lower_rad,
@@ -171,9 +186,16 @@ def simulate(
             r.iterations[k] = stats.iterations
             r.solver_failed[k] = stats.solver_failed
             r.fallback[k] = stats.fallback
+            r.nominal_rollout[k] = stats.nominal_rollout
             if command.q_ref is not None:
                 r.q_command[k] = command.q_ref
                 r.dq_command[k] = command.dq_ref
+            if command.q_nominal is not None:
+                r.q_nominal[k] = command.q_nominal
+            for phase, seconds in stats.timings_s.items():
+                if phase not in r.timings_s:
+                    r.timings_s[phase] = np.full(K, np.nan)
+                r.timings_s[phase][k] = seconds
             p, R = measure.pose(q)
             r.position[k] = p
             quat = Rotation.from_matrix(R).as_quat()

@@ -39,3 +39,9 @@ trajectory:
 controllers:
   osc:
     svd_threshold: 1e-4
+  hierarchical_ik: {}          # the RS007N as a position-controlled robot (joint loop: computed torque)
+  kinematic_mpc:
+    horizon: 10
+    damping_weight: 1e-4
+    acceleration_weight: 1e-9
+    keep_residual: true

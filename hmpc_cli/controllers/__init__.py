@@ -2,21 +2,35 @@
 
 from __future__ import annotations
 
-from hmpc_cli.config import HierarchicalIkConfig, OscConfig, ScenarioConfig
+from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, OscConfig, ScenarioConfig
 from hmpc_cli.controllers.base import Command, Controller, RobotState, StepStats, TaskStack
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
+from hmpc_cli.controllers.kinematic_mpc import KinematicMpc
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
 
 __all__ = ["Command", "Controller", "RobotState", "StepStats", "TaskStack", "build_controller"]
 
 
-def build_controller(name: str, scenario: ScenarioConfig, model: RobotModel, reference: Reference) -> Controller:
+def build_controller(
+    name: str,
+    scenario: ScenarioConfig,
+    model: RobotModel,
+    reference: Reference,
+    limits: JointLimits,
+    end_index: int,
+) -> Controller:
+    """The controller ``name`` of the scenario. ``end_index``: the tick at which the reference
+    trajectory comes to its final rest (MPCs put their terminal box there)."""
     cfg = scenario.controllers[name]
     tasks = list(scenario.tasks)
+    dt = scenario.simulation.dt_s
     if isinstance(cfg, OscConfig):
         return Osc(name, cfg, tasks, model, reference)
     if isinstance(cfg, HierarchicalIkConfig):
-        return HierarchicalIk(name, cfg, tasks, model, reference, scenario.simulation.dt_s)
+        return HierarchicalIk(name, cfg, tasks, model, reference, dt)
+    if isinstance(cfg, KinematicMpcConfig):
+        return KinematicMpc(name, cfg, tasks, model, reference, limits, dt, end_index)
     raise TypeError(f"no controller for {type(cfg).__name__}")  # unreachable: the schema lists the kinds

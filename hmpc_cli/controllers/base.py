@@ -34,6 +34,7 @@ class Command:
     q_ref: np.ndarray | None = None
     dq_ref: np.ndarray | None = None
     ddq_ref: np.ndarray | None = None
+    q_nominal: np.ndarray | None = None  # MPCs: the nominal's next joint position (for Fig. 6)
 
 
 @dataclass
@@ -43,6 +44,7 @@ class StepStats:
     solve_time_s: float = 0.0
     solver_failed: bool = False
     fallback: bool = False
+    nominal_rollout: bool = False  # MPCs: the nominal was rolled out afresh this tick
     timings_s: dict[str, float] = field(default_factory=dict)
 
 

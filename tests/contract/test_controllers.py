@@ -21,11 +21,11 @@ def built(write_scenario):
     def make(name, reference_change=None):
         config = load_scenario(write_scenario(small_scenario()))
         setup = build_robot_setup(config)
-        reference, _ = build_reference(config, setup)
+        reference, _, end_index = build_reference(config, setup)
         if reference_change is not None:
             reference = reference_change(reference)
         model = RobotModel.controller_model(setup)
-        controller = build_controller(name, config, model, reference)
+        controller = build_controller(name, config, model, reference, setup.limits, end_index)
         state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
         controller.reset(state)
         return controller, state, model

@@ -26,8 +26,8 @@ REFERENCES = Path(__file__).with_name("references.json")
 
 # case name -> (scenario file, overrides, controllers)
 CASES = {
-    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ["osc"]),
-    "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik"]),
+    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ["osc", "hierarchical_ik", "kinematic_mpc"]),
+    "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc", "kinematic_mpc_residual"]),
 }
 
 # metric -> (relative tolerance, absolute tolerance)
@@ -38,6 +38,8 @@ TOLERANCES = {
     "max_orientation_error_rad": (1e-4, 1e-9),
     "max_torque_ratio": (1e-4, 1e-9),
     "max_velocity_ratio": (1e-4, 1e-9),
+    "max_acceleration_ratio": (1e-3, 1e-6),
+    "solver_failures": (0, 0),
     "saturated_steps": (0.01, 1),
     "velocity_fault": (0, 0),
     "steps": (0, 0),

@@ -27,9 +27,12 @@ def _rollout(K=5, mode="torque"):
         tau_demanded=z(n),
         tau_applied=z(n),
         compute_time_s=np.full(K, 2e-4),
+        timings_s={},
+        q_nominal=z(n),
         iterations=np.zeros(K, int),
         solver_failed=np.zeros(K, bool),
         fallback=np.zeros(K, bool),
+        nominal_rollout=np.zeros(K, bool),
         status=["ok"] * K,
         limits={
             "lower_rad": -np.ones(n),

@@ -1,0 +1,242 @@
+"""Kinematic MPC (paper Sec. II, eq. 1–7) for position-controlled robots.
+
+Decision: the joint positions x_s = q_{i+s}, s = 1..N, of the next N ticks. The measured state
+fixes q_i and q_{i−1} = q_i − dt q̇_i, so the finite-difference velocity (x_s − x_{s−1})/dt and
+acceleration (x_s − 2x_{s−1} + x_{s−2})/dt² are affine in x (eq. 1, 3). Cost, per stage:
+
+    ‖r_s + Ĵ_s (q̂_s − x_s)‖²_W  +  ‖q̇_s‖²_{Q_d}  +  ‖q̈_s‖²_{Q_a}
+
+with q̂ the nominal (hierarchical IK rolled out along the reference), Ĵ_s the stacked projected
+Jacobians J^(j|pre) of the nominal at stage s (the hierarchy carries into the MPC), W one weight per
+task (``mpc_weight``), and r_s the nominal's own task error, kept only with ``keep_residual`` (the
+paper's eq. 5 drops it). Constraints: joint position limits and finite-difference velocity limits
+(times ``velocity_limit_margin``) on every stage, and, once the horizon reaches the end of the
+trajectory, the terminal box |x_N − q̂_N| ≤ ε_q, |q̇_N − q̂̇_N| ≤ ε_v on the last stage.
+
+The QP's patterns are fixed at construction (P block-banded: dense n×n diagonal blocks plus the
+diagonal couplings of the damping and acceleration terms; C = [I; difference]); each tick writes
+only values. The first planned position goes to the joint-position loop. A step whose QP is not
+solved falls back to the previous plan shifted by one step, else to the nominal, and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import sparse
+
+from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
+from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
+from hmpc_cli.qp import INFINITY, QpData, QpSolver
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import JointLimits
+from hmpc_cli.trajectories import Reference
+
+
+def per_joint(value: float | list[float], n: int) -> np.ndarray:
+    return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
+
+
+class KinematicMpc:
+    mode = "position"
+
+    def __init__(
+        self,
+        name: str,
+        config: KinematicMpcConfig,
+        tasks: list[TaskConfig],
+        model: RobotModel,
+        reference: Reference,
+        limits: JointLimits,
+        dt_s: float,
+        end_index: int,
+    ) -> None:
+        self.name = name
+        self.config = config
+        self.dt = dt_s
+        self.end_index = end_index
+        self.n = n = model.n
+        self.N = N = config.horizon
+        self.ik = HierarchicalIk(
+            f"{name}/nominal", HierarchicalIkConfig(svd_threshold=config.svd_threshold), tasks, model, reference, dt_s
+        )
+        self.reference_length = len(reference)
+        task_rows = 3 * len(tasks)
+        self.w = np.repeat([t.mpc_weight for t in tasks], 3)
+        # nominal over stages 0..N (stage 0 = now): positions, stacked projected Jacobians, residuals
+        self.q_nom = np.zeros((N + 1, n))
+        self.J_nom = np.zeros((N + 1, task_rows, n))
+        self.r_nom = np.zeros((N + 1, task_rows))
+        self.dq_nom_next = np.zeros(n)  # the IK velocity leaving the last stage
+        self.nominal_step = 0  # tick index the nominal's stage 0 belongs to
+        self.Q_d = per_joint(config.damping_weight, n)
+        self.Q_a = per_joint(config.acceleration_weight, n)
+        self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)
+        self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
+        self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
+        self._setup_qp()
+        self.solver = QpSolver(self.qp, config.solver)
+        self.plan = np.zeros((N, n))
+        self.plan_left = 0  # stages of the previous plan not yet used
+        self.dq_ref_prev = np.zeros(n)
+        self.q_cmd = np.zeros(n)
+        self.last_stats = StepStats()
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def _setup_qp(self) -> None:
+        n, N, dt = self.n, self.N, self.dt
+        nx = n * N
+        eye = sparse.identity(N, format="csc")
+        sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
+        sub2 = sparse.diags([np.ones(N - 2)], [-2], shape=(N, N), format="csc") if N > 2 else sparse.csc_matrix((N, N))
+        In = sparse.identity(n, format="csc")
+        self.D = sparse.kron(eye - sub, In, format="csc") / dt  # velocity = D x + d0
+        self.S = sparse.kron(eye - 2 * sub + sub2, In, format="csc") / dt**2  # acceleration = S x + a0
+        Qd = sparse.diags(np.tile(self.Q_d, N))
+        Qa = sparse.diags(np.tile(self.Q_a, N))
+        P_const = sparse.triu(2 * (self.D.T @ Qd @ self.D + self.S.T @ Qa @ self.S), format="coo")
+        block_pattern = sparse.kron(eye, np.ones((n, n)), format="csc")
+        band = sparse.kron(eye + sub + sub.T + sub2 + sub2.T, In, format="csc")
+        P_pattern = sparse.csc_matrix(block_pattern + band)
+        P_pattern.data[:] = 1.0
+        C_pattern = sparse.vstack([sparse.identity(nx), dt * self.D], format="csc")
+        self.qp = QpData(P_pattern, C_pattern)
+        self.qp.C_data[:] = C_pattern.data  # C is constant: position rows, then x_s − x_{s−1}
+        self.qp.P_data[:] = 0.0
+        np.add.at(self.qp.P_data, self.qp.positions("P", P_const.row, P_const.col), P_const.data)
+        self.P_const_data = self.qp.P_data.copy()
+        iu, ju = np.triu_indices(n)
+        offsets = np.arange(N) * n
+        self.block_rows, self.block_cols = iu, ju
+        block_r = (offsets[:, None] + iu[None, :]).ravel()
+        block_c = (offsets[:, None] + ju[None, :]).ravel()
+        self.block_index = self.qp.positions("P", block_r, block_c).reshape(N, iu.size)
+
+    # -- nominal --------------------------------------------------------------------------------
+    def _ik_stage(self, stage: int, k: int, q: np.ndarray) -> None:
+        """Evaluate hierarchical IK at q for reference index k into nominal stage ``stage``."""
+        k = min(k, self.reference_length - 1)
+        dq, projected = self.ik.velocity_command(k, q)
+        self.q_nom[stage] = q
+        self.J_nom[stage] = np.vstack(projected)
+        self.r_nom[stage] = np.concatenate(self.ik.stack.errors)
+        self.dq_nom_next = dq
+
+    def rollout_fresh(self, i: int, q: np.ndarray) -> None:
+        """Hierarchical IK rolled out over the horizon from q at tick i (N + 1 IK evaluations)."""
+        self._ik_stage(0, i, q)
+        for s in range(1, self.N + 1):
+            self._ik_stage(s, i + s, self.q_nom[s - 1] + self.dt * self.dq_nom_next)
+        self.nominal_step = i
+
+    def advance_nominal(self, i: int) -> None:
+        """Shift the nominal to tick i and extend it (one IK evaluation per tick)."""
+        while self.nominal_step < i:
+            self.q_nom[:-1] = self.q_nom[1:]
+            self.J_nom[:-1] = self.J_nom[1:]
+            self.r_nom[:-1] = self.r_nom[1:]
+            self.nominal_step += 1
+            last = self.q_nom[-2] + self.dt * self.dq_nom_next
+            self._ik_stage(self.N, self.nominal_step + self.N, last)
+
+    # -- QP -------------------------------------------------------------------------------------
+    def build_qp(self, i: int, q: np.ndarray, dq: np.ndarray) -> QpData:
+        """Write the QP of tick i (measured state q, dq) into ``self.qp`` from the current nominal."""
+        n, N, dt = self.n, self.N, self.dt
+        qp = self.qp
+        J = self.J_nom[1:]  # (N, m, n)
+        WJ = J * self.w[None, :, None]
+        H = 2.0 * np.einsum("smi,smj->sij", J, WJ)  # (N, n, n)
+        qp.P_data[:] = self.P_const_data
+        qp.P_data[self.block_index] += H[:, self.block_rows, self.block_cols]
+        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
+        if self.config.keep_residual:
+            target = target + self.r_nom[1:]
+        lin = -2.0 * np.einsum("smi,sm->si", WJ, target).reshape(-1)
+        # known past: x_0 = q, x_{-1} = q − dt dq enter the first one or two stages
+        q_prev = q - dt * dq
+        d0 = np.zeros(n * N)
+        d0[:n] = -q / dt
+        a0 = np.zeros(n * N)
+        a0[:n] = (-2.0 * q + q_prev) / dt**2
+        if N > 1:
+            a0[n : 2 * n] = q / dt**2
+        lin += 2.0 * (self.D.T @ (np.tile(self.Q_d, N) * d0)) + 2.0 * (self.S.T @ (np.tile(self.Q_a, N) * a0))
+        qp.q[:] = lin
+        lo_x = np.tile(self.lower, N)
+        hi_x = np.tile(self.upper, N)
+        lo_v = np.tile(-self.v_max * dt, N)
+        hi_v = np.tile(self.v_max * dt, N)
+        lo_v[:n] += q
+        hi_v[:n] += q
+        if i + N >= self.end_index:  # terminal box on the last stage
+            eq, ev = self.config.terminal_position_tolerance_rad, self.config.terminal_velocity_tolerance_rad_s
+            last = slice(n * (N - 1), n * N)
+            q_hat = self.q_nom[N]
+            v_hat = (self.q_nom[N] - self.q_nom[N - 1]) / dt
+            lo_x[last] = np.maximum(lo_x[last], q_hat - eq)
+            hi_x[last] = np.minimum(hi_x[last], q_hat + eq)
+            lo_v[last] = np.maximum(lo_v[last], (v_hat - ev) * dt)
+            hi_v[last] = np.minimum(hi_v[last], (v_hat + ev) * dt)
+        qp.l[: n * N] = lo_x
+        qp.u[: n * N] = hi_x
+        qp.l[n * N :] = lo_v
+        qp.u[n * N :] = hi_v
+        return qp
+
+    def terminal_box_active(self, i: int) -> bool:
+        return i + self.N >= self.end_index
+
+    # -- the controller interface -----------------------------------------------------------------
+    def reset(self, state: RobotState) -> None:
+        self.rollout_fresh(0, state.q)
+        self.plan_left = 0
+        self.dq_ref_prev = state.dq.copy()
+        self.q_cmd = state.q.copy()
+        self.last_stats = StepStats()
+
+    def compute(self, t: float, state: RobotState) -> Command:
+        i = self.ik.stack.index(t)
+        if self.config.anchor == "measured":
+            q, dq = state.q, state.dq
+        else:
+            q, dq = self.q_cmd, self.dq_ref_prev
+        t0 = time.perf_counter()
+        reanchored = self.config.nominal == "fresh"
+        if not reanchored:
+            self.advance_nominal(i)
+            reanchored = np.abs(self.q_nom[0] - q).max() > self.config.reanchor_tolerance_rad
+        if reanchored:
+            self.rollout_fresh(i, q)
+        t1 = time.perf_counter()
+        self.build_qp(i, q, dq)
+        t2 = time.perf_counter()
+        result = self.solver.solve()
+        t3 = time.perf_counter()
+        stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
+        stats.nominal_rollout = reanchored
+        if result.solved:
+            self.plan[:] = result.x.reshape(self.N, self.n)
+            self.plan_left = self.N
+            x1 = self.plan[0].copy()
+        else:
+            stats.solver_failed = True
+            stats.fallback = True
+            if self.plan_left >= 2:  # the previous plan, moved on by one step
+                self.plan[:-1] = self.plan[1:]
+                self.plan_left -= 1
+                x1 = self.plan[0].copy()
+                stats.status = f"fallback_plan:{result.status}"
+            else:
+                x1 = self.q_nom[1].copy()
+                self.plan_left = 0
+                stats.status = f"fallback_nominal:{result.status}"
+        dq_ref = (x1 - q) / self.dt
+        ddq_ref = (dq_ref - self.dq_ref_prev) / self.dt
+        self.dq_ref_prev = dq_ref
+        self.q_cmd = x1
+        stats.timings_s = {"nominal": t1 - t0, "build": t2 - t1, "solve": t3 - t2}
+        self.last_stats = stats
+        return Command(q_ref=x1, dq_ref=dq_ref, ddq_ref=ddq_ref, q_nominal=self.q_nom[1].copy())

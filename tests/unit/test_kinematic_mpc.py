@@ -1,0 +1,187 @@
+"""The kinematic MPC's QP: data, solution, constraints, terminal box, fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hmpc_cli.config import load_scenario
+from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.qp import QpResult, QpSolver, available_solvers
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import build_robot_setup
+from hmpc_cli.runner import build_reference
+from tests.conftest import CONFIGS
+
+
+def make_mpc(name="kinematic_mpc", overrides=()):
+    config = load_scenario(CONFIGS / "singularity.yaml", list(overrides))
+    setup = build_robot_setup(config)
+    reference, K, end_index = build_reference(config, setup)
+    model = RobotModel.controller_model(setup)
+    mpc = build_controller(name, config, model, reference, setup.limits, end_index)
+    state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
+    mpc.reset(state)
+    return mpc, state, setup, end_index
+
+
+def drive_to(mpc, state, tick):
+    """Run the MPC open loop (the state follows its commands exactly) up to ``tick``."""
+    for k in range(tick):
+        command = mpc.compute(k * mpc.dt, state)
+        state = RobotState(command.q_ref.copy(), command.dq_ref.copy())
+    return state
+
+
+def dense_objective(qp, x):
+    P, q, *_ = qp.dense()
+    return 0.5 * x @ P @ x + q @ x
+
+
+def test_at_rest_on_the_path_the_mpc_returns_the_nominal():
+    mpc, state, _, _ = make_mpc()
+    command = mpc.compute(0.0, state)  # before the move: zero task error, nominal at rest
+    assert mpc.last_stats.status == "Solved"
+    np.testing.assert_allclose(command.q_ref, mpc.q_nom[1], atol=1e-6)
+    np.testing.assert_allclose(mpc.plan, mpc.q_nom[1:], atol=1e-6)
+    np.testing.assert_allclose(command.dq_ref, 0.0, atol=1e-4)
+
+
+def test_without_damping_a_moving_nominal_inside_the_limits_is_returned():
+    mpc, state, _, _ = make_mpc(
+        overrides=[
+            "controllers.kinematic_mpc.damping_weight=0",
+            "controllers.kinematic_mpc.acceleration_weight=0",
+            "controllers.kinematic_mpc.keep_residual=false",
+        ]
+    )
+    state = drive_to(mpc, state, 900)  # mid-move, far from the singularity
+    mpc.compute(900 * mpc.dt, state)
+    assert mpc.last_stats.status == "Solved"
+    assert np.abs(np.diff(mpc.q_nom, axis=0)).max() > 1e-4  # the nominal does move
+    np.testing.assert_allclose(mpc.plan, mpc.q_nom[1:], atol=1e-6)
+
+
+@pytest.mark.parametrize("tick", [600, 2450])
+def test_solution_is_the_optimum_and_satisfies_every_constraint(tick):
+    mpc, state, _, _ = make_mpc()
+    state = drive_to(mpc, state, tick)
+    mpc.compute(tick * mpc.dt, state)
+    qp = mpc.qp
+    x = mpc.plan.reshape(-1)
+    P, q, C, lo, hi = qp.dense()
+    Cx = C @ x
+    assert np.all(Cx >= lo - 1e-7) and np.all(Cx <= hi + 1e-7)
+    # optimality (KKT): the gradient is balanced by multipliers of the active bounds only
+    grad = P @ x + q
+    active = (np.abs(Cx - lo) < 1e-7) | (np.abs(Cx - hi) < 1e-7)
+    if not active.any():
+        np.testing.assert_allclose(x, np.linalg.solve(P, -q), rtol=1e-6, atol=1e-6)
+    else:
+        lam, *_ = np.linalg.lstsq(C[active].T, -grad, rcond=None)
+        np.testing.assert_allclose(C[active].T @ lam, -grad, atol=1e-5 * max(1.0, np.abs(grad).max()))
+
+
+@pytest.mark.parametrize("solver", ["daqp", "quadprog"])
+def test_clarabel_matches_an_active_set_solver(solver):
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed (optional extra)")
+    mpc, state, _, _ = make_mpc()
+    state = drive_to(mpc, state, 2450)  # near the singularity: velocity limits active
+    mpc.compute(2450 * mpc.dt, state)
+    clarabel_x = mpc.plan.reshape(-1).copy()
+    other = QpSolver(mpc.qp, solver).solve()
+    assert other.solved
+    scale = max(1.0, np.abs(clarabel_x).max())
+    np.testing.assert_allclose(other.x, clarabel_x, atol=2e-6 * scale)
+    assert dense_objective(mpc.qp, other.x) == pytest.approx(dense_objective(mpc.qp, clarabel_x), rel=1e-6, abs=1e-6)
+
+
+def test_velocity_limits_are_active_where_the_nominal_spikes():
+    mpc, state, setup, _ = make_mpc()
+    peak = 0.0
+    for k in range(2800, 3100):
+        command = mpc.compute(k * mpc.dt, state)
+        state = RobotState(command.q_ref.copy(), command.dq_ref.copy())
+        nominal_speed = np.abs(np.diff(mpc.q_nom, axis=0)).max() / mpc.dt
+        peak = max(peak, nominal_speed)
+        assert np.all(np.abs(command.dq_ref) <= setup.limits.velocity_rad_s * 0.95 + 1e-6)
+    assert peak > setup.limits.velocity_rad_s.max()  # the nominal itself breaks the limits there
+
+
+def test_horizon_one_works():
+    mpc, state, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.horizon=1"])
+    state = drive_to(mpc, state, 800)
+    assert mpc.plan.shape == (1, 6) and mpc.last_stats.status == "Solved"
+
+
+def test_horizon_longer_than_the_remaining_trajectory_works_and_boxes_the_end():
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    end_q = [1.5707963267948966, 0.0, -1.5707963267948966, 0.0, 0.7853981633974483, 1.5707963267948966]
+    start_q = (np.array(end_q) + [0.03, -0.02, 0.02, 0.0, 0.03, 0.0]).tolist()
+    overrides = [
+        f"robot.initial_q_rad={start_q}",
+        "trajectory.start_dwell_s=0",
+        f"trajectory.waypoints=[{{q_rad: {end_q}, duration_s: 0.05}}]",
+        "simulation.duration_s=0.2",
+        "controllers.kinematic_mpc.horizon=80",  # every tick's horizon runs past the 50 ms trajectory
+    ]
+    mpc, state, _, end_index = make_mpc(overrides=overrides)
+    assert end_index == 50 and mpc.terminal_box_active(0)
+    config = load_scenario(CONFIGS / "singularity.yaml", overrides)
+    m = compute_metrics(simulate(config, "kinematic_mpc"))
+    assert m["steps"] == 200 and m["solver_failures"] == 0
+    assert m["max_position_error_m"] < 0.05
+
+
+def test_terminal_box_is_active_at_the_end():
+    mpc, state, _, end_index = make_mpc()
+    tick = end_index - 5
+    state = drive_to(mpc, state, tick)
+    assert mpc.terminal_box_active(tick) and not mpc.terminal_box_active(end_index - 11)
+    mpc.compute(tick * mpc.dt, state)
+    n, N = mpc.n, mpc.N
+    eps = mpc.config.terminal_position_tolerance_rad
+    last = slice(n * (N - 1), n * N)
+    assert np.all(mpc.qp.u[last] <= mpc.q_nom[N] + eps + 1e-12)
+    assert np.all(mpc.qp.l[last] >= mpc.q_nom[N] - eps - 1e-12)
+    assert np.all(np.abs(mpc.plan[-1] - mpc.q_nom[N]) <= eps + 1e-7)
+
+
+def test_an_infeasible_step_falls_back_and_is_counted():
+    mpc, state, _, end_index = make_mpc()
+    state = drive_to(mpc, state, 300)
+    previous_plan = mpc.plan.copy()
+    # a terminal box the joints cannot reach within the velocity limits: infeasible
+    mpc.end_index = 0
+    mpc.q_nom[-1] += 1.0
+    mpc.config = mpc.config.model_copy(update={"reanchor_tolerance_rad": 1e9})
+    mpc.advance_nominal = lambda i: None
+    command = mpc.compute(300 * mpc.dt, state)
+    stats = mpc.last_stats
+    assert stats.solver_failed and stats.fallback and stats.status.startswith("fallback_plan:")
+    np.testing.assert_allclose(command.q_ref, previous_plan[1])
+    assert np.all(np.isfinite(command.q_ref))
+
+
+def test_failures_in_a_run_are_counted_and_the_run_completes(monkeypatch):
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    real_solve = QpSolver.solve
+    calls = {"n": 0}
+
+    def flaky(self):
+        calls["n"] += 1
+        if calls["n"] % 7 == 0:
+            return QpResult(None, "NumericalError", False, 0, 0.0)
+        return real_solve(self)
+
+    monkeypatch.setattr(QpSolver, "solve", flaky)
+    config = load_scenario(CONFIGS / "singularity.yaml", ["simulation.duration_s=0.7"])
+    m = compute_metrics(simulate(config, "kinematic_mpc"))
+    assert m["steps"] == 700
+    assert m["solver_failures"] == 100 and m["fallback_steps"] == 100
+    assert np.isfinite(m["accumulated_position_error_m"]) and m["max_position_error_m"] < 0.01
