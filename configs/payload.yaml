@@ -79,6 +79,11 @@ trajectory:
 controllers:
   osc:
     svd_threshold: 1e-4
+  dynamic_mpc:              # paper Sec. III with the paper's weights: Q_e = 10 (mpc_weight), Q_d = 1e-4
+    horizon: 10             # (on the normalised-time velocity), no Q_u; impedance gains: joint_impedance
+    damping_weight: 1e-4
+    torque_weight: 0.0
+    keep_residual: true     # hmpc's improvement over eq. (5); false: the paper's form
   kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario

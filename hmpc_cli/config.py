@@ -174,8 +174,58 @@ class KinematicMpcConfig(_Strict):
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
 
 
-ControllerConfig = Annotated[OscConfig | HierarchicalIkConfig | KinematicMpcConfig, Field(discriminator="kind")]
-CONTROLLER_MODELS = {"osc": OscConfig, "hierarchical_ik": HierarchicalIkConfig, "kinematic_mpc": KinematicMpcConfig}
+class DynamicMpcConfig(_Strict):
+    """Dynamic MPC (paper Sec. III) for torque-controlled robots; task weights Q_e come from each
+    task's ``mpc_weight``, the impedance gains from the scenario's ``joint_impedance``."""
+
+    kind: Literal["dynamic_mpc"] = "dynamic_mpc"
+    horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
+    damping_weight: PerJoint = Field(1e-4, description="Q_d on the joint velocity")
+    normalized_time: bool = Field(
+        True,
+        description="read Q_d as the paper's, on the velocity in the horizon's normalised time (eq. 14: "
+        "dq/dtau = sigma dq/dt, sigma = N dt), i.e. Q_d sigma^2 on dq/dt; false: Q_d on dq/dt as given",
+    )
+    torque_weight: PerJoint = Field(0.0, description="Q_u on the torque (0: the paper's 'without Q_u')")
+    solver: Literal["clarabel", "daqp", "quadprog"] = "clarabel"
+    formulation: Literal["sparse", "condensed"] = Field(
+        "sparse",
+        description="sparse: dynamics as stage-wise equalities (banded, linear in N); condensed: the "
+        "paper's eq. (20)-(23), states eliminated (dense)",
+    )
+    nominal: Literal["shifted", "fresh"] = "shifted"
+    reanchor_tolerance_rad: float = Field(0.01, ge=0, description="re-roll the shifted nominal past this drift")
+    anchor: Literal["command", "measured"] = Field(
+        "command",
+        description="the plan's present state: the last plan's next state (the impedance loop tracks the "
+        "plan) or the measured state; a command anchor further than anchor_tolerance_rad from the "
+        "measured q falls back to the measured state",
+    )
+    anchor_tolerance_rad: float = Field(0.05, gt=0)
+    keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
+    svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
+    torque_limit_margin: float = Field(
+        1.0,
+        gt=0,
+        le=1,
+        description="the plan's torques stay within this share of the limits; the impedance feedback "
+        "is added on top and the sum clipped at the limits (payload_short: 0.85, 0.95, 1.0 gave "
+        "sum|e_pos| 33.6, 18.6, 11.6 m)",
+    )
+    velocity_limit_margin: float = Field(0.95, gt=0, le=1)
+    terminal_position_tolerance_rad: float = Field(0.01, gt=0)
+    terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
+
+
+ControllerConfig = Annotated[
+    OscConfig | HierarchicalIkConfig | KinematicMpcConfig | DynamicMpcConfig, Field(discriminator="kind")
+]
+CONTROLLER_MODELS = {
+    "osc": OscConfig,
+    "hierarchical_ik": HierarchicalIkConfig,
+    "kinematic_mpc": KinematicMpcConfig,
+    "dynamic_mpc": DynamicMpcConfig,
+}
 CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)
 
 
@@ -357,6 +407,11 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         robot = config.robot.model_copy(update={"urdf": str((path.parent / config.robot.urdf).resolve())})
         config = config.model_copy(update={"robot": robot})
     check_joint_counts(config, path)
+    needs_impedance = [n for n, c in config.controllers.items() if c.kind == "dynamic_mpc"]
+    if needs_impedance and config.joint_impedance is None:
+        raise ConfigError(
+            f"{path}: joint_impedance: required by the dynamic MPC '{needs_impedance[0]}' (kp, kd per joint)"
+        )
     return config
 
 
@@ -387,12 +442,12 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
     for i, wp in enumerate(config.trajectory.waypoints):
         lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
     for name, ctrl in config.controllers.items():
-        for key in ("damping_weight", "acceleration_weight"):
+        for key in ("damping_weight", "acceleration_weight", "torque_weight"):
             value = getattr(ctrl, key, None)
             if isinstance(value, list):
                 lists[f"controllers.{name}.{key}"] = value
     for name, ctrl in config.controllers.items():
-        for key in ("damping_weight", "acceleration_weight"):
+        for key in ("damping_weight", "acceleration_weight", "torque_weight"):
             value = getattr(ctrl, key, None)
             if isinstance(value, list):
                 lists[f"controllers.{name}.{key}"] = value

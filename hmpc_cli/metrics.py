@@ -12,8 +12,9 @@
   (empty when the robot has no acceleration limits).
 - ``compute_time_*_ms``: the controller's compute() per step; ``deadline_misses``: steps over dt.
 - ``solver_failures``, ``fallback_steps``: QP steps not solved, and steps that used a fallback.
-- ``{nominal,build,solve}_time_{median,p99}_ms``: the MPCs' split of the compute time (nominal
-  rollout, QP build, QP solve; empty for controllers without a QP); ``solver_iterations_median``;
+- ``{nominal,linearization,build,solve}_time_{median,p99}_ms``: the MPCs' split of the compute
+  time (nominal rollout, dynamics linearisation, QP build, QP solve; empty for controllers without
+  a QP); ``solver_iterations_median``;
   ``nominal_rollouts``: ticks whose nominal was rolled out afresh (the rest were shifted).
 - ``diverged_at_s``: when the simulation was stopped because the state blew up (empty if never).
 """
@@ -51,6 +52,8 @@ METRIC_COLUMNS = [
     "fallback_steps",
     "nominal_time_median_ms",
     "nominal_time_p99_ms",
+    "linearization_time_median_ms",
+    "linearization_time_p99_ms",
     "build_time_median_ms",
     "build_time_p99_ms",
     "solve_time_median_ms",
@@ -59,7 +62,7 @@ METRIC_COLUMNS = [
     "nominal_rollouts",
     "diverged_at_s",
 ]
-PHASES = ("nominal", "build", "solve")
+PHASES = ("nominal", "linearization", "build", "solve")
 
 
 def _nan_if_empty(values: np.ndarray, fn) -> float:

@@ -52,18 +52,25 @@ def hierarchical_velocity(
 
 
 def hierarchical_acceleration(
-    jacobians: list[np.ndarray], targets: list[np.ndarray], M_inv: np.ndarray, threshold: float
+    jacobians: list[np.ndarray],
+    targets: list[np.ndarray],
+    M_inv: np.ndarray,
+    threshold: float,
+    projected: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Hierarchical operational-space resolution at the acceleration level with dynamically
     consistent inverses J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)† (the inverse by truncated eigen-
     decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque
     is then M ddq + b: each lower task acts only through N^(j−1)ᵀ, inside the higher tasks' dynamic
-    null space. Returns ddq and the final null-space projector N (joint space)."""
+    null space. Returns ddq and the final null-space projector N (joint space); the projected
+    Jacobians J^(j|pre) = J^(j) N^(j−1) are appended to ``projected`` when it is given."""
     n = M_inv.shape[0]
     ddq = np.zeros(n)
     N = np.eye(n)
     for J, a in zip(jacobians, targets):
         J_pre = J @ N
+        if projected is not None:
+            projected.append(J_pre)
         Lambda = truncated_inv_psd(J_pre @ M_inv @ J_pre.T, threshold)
         J_bar = M_inv @ J_pre.T @ Lambda
         ddq = ddq + J_bar @ (a - J @ ddq)

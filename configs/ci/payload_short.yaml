@@ -45,3 +45,8 @@ controllers:
     damping_weight: 1e-4
     acceleration_weight: 1e-9
     keep_residual: true
+  dynamic_mpc:
+    horizon: 10
+    damping_weight: 1e-4     # the paper's Q_d (on the normalised-time velocity); Q_e = 10 is each task's mpc_weight
+    torque_weight: 0.0       # no Q_u
+    keep_residual: true

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, OscConfig, ScenarioConfig
+from hmpc_cli.config import DynamicMpcConfig, HierarchicalIkConfig, KinematicMpcConfig, OscConfig, ScenarioConfig
 from hmpc_cli.controllers.base import Command, Controller, RobotState, StepStats, TaskStack
+from hmpc_cli.controllers.dynamic_mpc import DynamicMpc
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
 from hmpc_cli.controllers.kinematic_mpc import KinematicMpc
 from hmpc_cli.controllers.osc import Osc
@@ -33,4 +34,6 @@ def build_controller(
         return HierarchicalIk(name, cfg, tasks, model, reference, dt)
     if isinstance(cfg, KinematicMpcConfig):
         return KinematicMpc(name, cfg, tasks, model, reference, limits, dt, end_index)
+    if isinstance(cfg, DynamicMpcConfig):
+        return DynamicMpc(name, cfg, tasks, model, reference, limits, scenario.joint_impedance, dt, end_index)
     raise TypeError(f"no controller for {type(cfg).__name__}")  # unreachable: the schema lists the kinds

@@ -32,6 +32,7 @@ class Osc:
         self.model = model
         self.stack = TaskStack(tasks, model, reference)
         self.last_stats = StepStats()
+        self.projected: list[np.ndarray] = []  # J^(j|pre) of the last compute_torque (MPC linearisation)
 
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -52,7 +53,8 @@ class Osc:
             a = stack.desired_acceleration[j] + stack.kd[j] * velocity_error + stack.kp[j] * stack.errors[j]
             targets.append(a - drift)
         M_inv = np.linalg.inv(model.M)
-        ddq, N = hierarchical_acceleration(jacobians, targets, M_inv, self.config.svd_threshold)
+        self.projected = []
+        ddq, N = hierarchical_acceleration(jacobians, targets, M_inv, self.config.svd_threshold, self.projected)
         tau = model.M @ ddq + model.b
         if self.config.null_space_damping > 0:
             tau -= N.T @ (self.config.null_space_damping * dq)

@@ -26,7 +26,11 @@ REFERENCES = Path(__file__).with_name("references.json")
 
 # case name -> (scenario file, overrides, controllers)
 CASES = {
-    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ["osc", "hierarchical_ik", "kinematic_mpc"]),
+    "payload_short": (
+        CONFIGS / "ci" / "payload_short.yaml",
+        [],
+        ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"],
+    ),
     "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc", "kinematic_mpc_residual"]),
 }
 

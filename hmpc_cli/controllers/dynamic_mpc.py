@@ -1,0 +1,406 @@
+"""Dynamic MPC (paper Sec. III, eq. 11–26) for torque-controlled robots.
+
+State x = [q; q̇], input u = joint torque. The nominal is the hierarchical OSC rolled out with the
+model's forward dynamics (explicit Euler, as the linearisation). Along it the dynamics are
+linearised with Pinocchio's analytical ABA derivatives and discretised as in eq. (19):
+A_k = I + dt ∂f/∂x, B_k = dt ∂f/∂u, r_k = dt (f(x̂_k, û_k) − ∂f/∂x x̂_k − ∂f/∂u û_k), so the model is
+exact on the nominal. A shifted nominal needs fresh derivatives for its new last stage only.
+
+Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + Σ_{s=0..N−1} u_sᵀ Q_u u_s, with Ĵ_s the
+stacked projected Jacobians of the nominal OSC (ρ_s its task residual, kept only with
+``keep_residual``). Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14,
+σ = N dt): taken on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan
+slows the motion by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it
+literally). Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position
+and velocity limits, and the terminal box once the horizon reaches the end of the trajectory.
+
+Two formulations of the same QP: ``sparse`` keeps x_{k+1} = A_k x_k + B_k u_k + r_k as stage-wise
+equalities over z = [x_1..x_N, u_0..u_{N−1}] (banded KKT, time linear in N, fixed patterns, values
+written in place); ``condensed`` eliminates the states as the paper's eq. (20)–(23) (dense in u).
+
+Output: τ = u_0 + K_p (q_plan − q) + K_d (q̇_plan − q̇) (the joint impedance loop on the plan's
+present state, gains ``joint_impedance``), clipped at the torque limits, so the demanded torque
+never exceeds them; a ``torque_limit_margin`` below 1 leaves the feedback room inside the limits. A tick whose QP is not solved uses the
+previous plan's next torque (else the nominal's, clipped) and is counted.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+from scipy import sparse
+
+from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
+from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.kinematic_mpc import per_joint
+from hmpc_cli.controllers.osc import Osc
+from hmpc_cli.qp import INFINITY, QpData, QpSolver
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import JointLimits
+from hmpc_cli.trajectories import Reference
+
+
+class Linearisation:
+    """The nominal over stages 0..N and its discrete linear model, kept in arrays that shift."""
+
+    def __init__(self, N: int, n: int, task_rows: int) -> None:
+        self.x = np.zeros((N + 1, 2 * n))
+        self.u = np.zeros((N + 1, n))
+        self.A = np.zeros((N + 1, 2 * n, 2 * n))
+        self.B = np.zeros((N + 1, 2 * n, n))
+        self.r = np.zeros((N + 1, 2 * n))
+        self.J = np.zeros((N + 1, task_rows, n))
+        self.residual = np.zeros((N + 1, task_rows))
+
+    def shift(self) -> None:
+        for a in (self.x, self.u, self.A, self.B, self.r, self.J, self.residual):
+            a[:-1] = a[1:]
+
+
+class DynamicMpc:
+    mode = "torque"
+
+    def __init__(
+        self,
+        name: str,
+        config: DynamicMpcConfig,
+        tasks: list[TaskConfig],
+        model: RobotModel,
+        reference: Reference,
+        limits: JointLimits,
+        impedance: JointImpedanceConfig,
+        dt_s: float,
+        end_index: int,
+    ) -> None:
+        self.name = name
+        self.config = config
+        self.model = model
+        self.dt = dt_s
+        self.end_index = end_index
+        self.n = n = model.n
+        self.N = N = config.horizon
+        self.osc = Osc(f"{name}/nominal", OscConfig(svd_threshold=config.svd_threshold), tasks, model, reference)
+        self.reference_length = len(reference)
+        self.w = np.repeat([t.mpc_weight for t in tasks], 3)
+        self.lin = Linearisation(N, n, 3 * len(tasks))
+        self.nominal_step = 0
+        sigma = N * dt_s if config.normalized_time else 1.0
+        self.Q_d = per_joint(config.damping_weight, n) * sigma**2
+        self.Q_u = per_joint(config.torque_weight, n)
+        self.kp = np.asarray(impedance.kp, float)
+        self.kd = np.asarray(impedance.kd, float)
+        self.tau_max = limits.torque_nm.copy()
+        self.u_max = config.torque_limit_margin * limits.torque_nm
+        self.x_lo = np.concatenate(
+            [np.clip(limits.lower_rad, -INFINITY, INFINITY), -config.velocity_limit_margin * limits.velocity_rad_s]
+        )
+        self.x_hi = np.concatenate(
+            [np.clip(limits.upper_rad, -INFINITY, INFINITY), config.velocity_limit_margin * limits.velocity_rad_s]
+        )
+        self._eye2n = np.eye(2 * n)
+        if config.formulation == "sparse":
+            self._setup_sparse()
+        else:
+            self._setup_condensed()
+        self.solver = QpSolver(self.qp, config.solver)
+        self.plan_x = np.zeros((N, 2 * n))
+        self.plan_u = np.zeros((N, n))
+        self.plan_left = 0
+        self.anchor = np.zeros(2 * n)
+        self._linearisation_s = 0.0
+        self.last_stats = StepStats()
+
+    # -- nominal and linearisation ---------------------------------------------------------------
+    def _stage(self, s: int, k: int, x: np.ndarray) -> np.ndarray:
+        """OSC and the linear model at x for reference index k into stage s; returns the next
+        nominal state (explicit Euler on the model)."""
+        n, dt, lin = self.n, self.dt, self.lin
+        k = min(k, self.reference_length - 1)
+        q, dq = x[:n], x[n:]
+        u = self.osc.compute_torque(k, q, dq)
+        lin.x[s] = x
+        lin.u[s] = u
+        lin.J[s] = np.vstack(self.osc.projected)
+        lin.residual[s] = np.concatenate(self.osc.stack.errors)
+        t0 = time.perf_counter()
+        ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model.model, self.model.data, q, dq, u)
+        ddq = self.model.data.ddq
+        A = lin.A[s]
+        A[:] = self._eye2n
+        A[:n, n:] += dt * np.eye(n)
+        A[n:, :n] = dt * ddq_dq
+        A[n:, n:] += dt * ddq_dv
+        lin.B[s, :n] = 0.0
+        lin.B[s, n:] = dt * M_inv
+        f = np.concatenate([dq, ddq])
+        x_next = x + dt * f
+        lin.r[s] = x_next - A @ x - lin.B[s] @ u
+        self._linearisation_s += time.perf_counter() - t0
+        return x_next
+
+    def rollout_fresh(self, i: int, x: np.ndarray) -> None:
+        for s in range(self.N + 1):
+            x = self._stage(s, i + s, x)
+        self._x_after = x
+        self.nominal_step = i
+
+    def advance_nominal(self, i: int) -> None:
+        while self.nominal_step < i:
+            self.lin.shift()
+            self.nominal_step += 1
+            self._x_after = self._stage(self.N, self.nominal_step + self.N, self._x_after)
+
+    # -- sparse QP: z = [x_1..x_N, u_0..u_{N-1}] ------------------------------------------------------
+    def _setup_sparse(self) -> None:
+        n, N = self.n, self.N
+        nx, nu = 2 * n * N, n * N
+        self.nz = nz = nx + nu
+        eyeN = sparse.identity(N, format="csc")
+        sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
+        dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
+        dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((n, n)), np.ones((n, n))]))
+        C_pattern = sparse.vstack([sparse.hstack([dyn_x, dyn_u]), sparse.identity(nz)], format="csc")
+        C_pattern.data[:] = 1.0
+        q_block = np.zeros((2 * n, 2 * n))
+        q_block[:n, :n] = 1.0
+        P_pattern = sparse.block_diag(
+            [sparse.kron(eyeN, q_block) + sparse.identity(nx), sparse.identity(nu)], format="csc"
+        )
+        self.qp = QpData(P_pattern, C_pattern)
+        qp = self.qp
+        # constant entries: identities of the dynamics rows and of the bound rows
+        qp.C_data[:] = 0.0
+        rows = np.arange(nx)
+        qp.C_data[qp.positions("C", rows, rows)] = 1.0
+        rows = np.arange(nz)
+        qp.C_data[qp.positions("C", 2 * n * N + rows, rows)] = 1.0
+        # maps for the stage blocks: −A_k at (row block k, x_k) for k ≥ 1, −B_k's lower half at (k, u_k)
+        r2, c2 = np.meshgrid(np.arange(2 * n), np.arange(2 * n), indexing="ij")
+        self.A_pos = np.array(
+            [qp.positions("C", (2 * n * k + r2).ravel(), (2 * n * (k - 1) + c2).ravel()) for k in range(1, N)]
+        ).reshape(max(N - 1, 0), 2 * n, 2 * n)
+        rb, cb = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        self.B_pos = np.array(
+            [qp.positions("C", (2 * n * k + n + rb).ravel(), (nx + n * k + cb).ravel()) for k in range(N)]
+        ).reshape(N, n, n)
+        # P: task blocks on the q part of each x_s, diagonals on q̇ and u
+        iu, ju = np.triu_indices(n)
+        offsets = np.arange(N) * 2 * n
+        self.Pq_rows, self.Pq_cols = iu, ju
+        self.Pq_pos = qp.positions("P", (offsets[:, None] + iu).ravel(), (offsets[:, None] + ju).ravel()).reshape(
+            N, iu.size
+        )
+        dq_idx = (offsets[:, None] + n + np.arange(n)).ravel()
+        self.Pdq_pos = qp.positions("P", dq_idx, dq_idx)
+        u_idx = nx + np.arange(nu)
+        self.Pu_pos = qp.positions("P", u_idx, u_idx)
+        diag_q = (offsets[:, None] + np.arange(n)).ravel()
+        self.Pq_diag_pos = qp.positions("P", diag_q, diag_q)
+
+    def _build_sparse(self, x0: np.ndarray) -> None:
+        n, N, lin, qp = self.n, self.N, self.lin, self.qp
+        nx = 2 * n * N
+        # dynamics: x_1 − B_0 u_0 = A_0 x_0 + r_0;  x_{k+1} − A_k x_k − B_k u_k = r_k
+        if N > 1:
+            qp.C_data[self.A_pos] = -lin.A[1:N]
+        qp.C_data[self.B_pos] = -lin.B[:N, n:]
+        rhs = lin.r[:N].copy()
+        rhs[0] += lin.A[0] @ x0
+        qp.l[:nx] = rhs.reshape(-1)
+        qp.u[:nx] = qp.l[:nx]
+        # cost
+        P_q, lin_q = self._task_terms()
+        qp.P_data[:] = 0.0
+        qp.P_data[self.Pq_pos] = P_q[:, self.Pq_rows, self.Pq_cols]
+        qp.P_data[self.Pdq_pos] = np.tile(2.0 * self.Q_d, N)
+        qp.P_data[self.Pu_pos] = np.tile(2.0 * self.Q_u, N)
+        qp.q[:] = 0.0
+        qx = qp.q[:nx].reshape(N, 2 * n)
+        qx[:, :n] = lin_q
+        # bounds on z
+        lo_x, hi_x = self._state_bounds()
+        qp.l[nx : 2 * nx] = lo_x.reshape(-1)
+        qp.u[nx : 2 * nx] = hi_x.reshape(-1)
+        qp.l[2 * nx :] = np.tile(-self.u_max, N)
+        qp.u[2 * nx :] = np.tile(self.u_max, N)
+
+    # -- condensed QP: decision u_0..u_{N-1}, x = G u + h --------------------------------------------
+    def _setup_condensed(self) -> None:
+        n, N = self.n, self.N
+        nx, nu = 2 * n * N, n * N
+        self.nz = nu
+        P_pattern = sparse.csc_matrix(np.ones((nu, nu)))
+        C_pattern = sparse.csc_matrix(np.vstack([np.ones((nx, nu)), np.eye(nu)]))
+        self.qp = QpData(P_pattern, C_pattern)
+        self.G = np.zeros((nx, nu))
+        self.h = np.zeros(nx)
+        self.P_full_pos = self.qp.positions("P", *np.triu_indices(nu))
+        C_rows, C_cols = np.nonzero(np.vstack([np.ones((nx, nu)), np.eye(nu)]))
+        self.C_pos = self.qp.positions("C", C_rows, C_cols)
+        self.C_rows, self.C_cols = C_rows, C_cols
+
+    def _condense(self, x0: np.ndarray) -> None:
+        """G, h of x_{1..N} = G u + h (eq. 20–22), by forward recursion over the stages."""
+        n, N, lin = self.n, self.N, self.lin
+        G, h = self.G, self.h
+        G[:] = 0.0
+        x = x0
+        for k in range(N):
+            rows = slice(2 * n * k, 2 * n * (k + 1))
+            x = lin.A[k] @ x + lin.r[k]
+            h[rows] = x
+            if k > 0:
+                prev = slice(2 * n * (k - 1), 2 * n * k)
+                G[rows, : n * k] = lin.A[k] @ G[prev, : n * k]
+            G[rows, n * k : n * (k + 1)] = lin.B[k]
+
+    def _build_condensed(self, x0: np.ndarray) -> None:
+        n, N, qp = self.n, self.N, self.qp
+        nx = 2 * n * N
+        self._condense(x0)
+        P_q, lin_q = self._task_terms()
+        Px = np.zeros((nx, nx))
+        qx = np.zeros(nx)
+        for s in range(N):
+            b = 2 * n * s
+            Px[b : b + n, b : b + n] = P_q[s]
+            Px[b + n : b + 2 * n, b + n : b + 2 * n] = np.diag(2.0 * self.Q_d)
+            qx[b : b + n] = lin_q[s]
+        Pu = self.G.T @ Px @ self.G + np.diag(np.tile(2.0 * self.Q_u, N))
+        qu = self.G.T @ (Px @ self.h + qx)
+        iu, ju = np.triu_indices(n * N)
+        qp.P_data[self.P_full_pos] = Pu[iu, ju]
+        qp.q[:] = qu
+        C = np.vstack([self.G, np.eye(n * N)])
+        qp.C_data[self.C_pos] = C[self.C_rows, self.C_cols]
+        lo_x, hi_x = self._state_bounds()
+        qp.l[:nx] = lo_x.reshape(-1) - self.h
+        qp.u[:nx] = hi_x.reshape(-1) - self.h
+        qp.l[nx:] = np.tile(-self.u_max, N)
+        qp.u[nx:] = np.tile(self.u_max, N)
+
+    # -- shared pieces ------------------------------------------------------------------------------
+    def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per stage s = 1..N: the q-block of P (2 ĴᵀWĴ) and the q part of the linear term."""
+        n, lin = self.n, self.lin
+        J = lin.J[1 : self.N + 1]
+        WJ = J * self.w[None, :, None]
+        P_q = 2.0 * np.einsum("smi,smj->sij", J, WJ)
+        target = np.einsum("smi,si->sm", J, lin.x[1 : self.N + 1, :n])
+        if self.config.keep_residual:
+            target = target + lin.residual[1 : self.N + 1]
+        return P_q, -2.0 * np.einsum("smi,sm->si", WJ, target)
+
+    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        N, n = self.N, self.n
+        lo = np.tile(self.x_lo, (N, 1))
+        hi = np.tile(self.x_hi, (N, 1))
+        if self.terminal_box_active(self.nominal_step):
+            x_hat = self.lin.x[N]
+            eps = np.concatenate(
+                [
+                    np.full(n, self.config.terminal_position_tolerance_rad),
+                    np.full(n, self.config.terminal_velocity_tolerance_rad_s),
+                ]
+            )
+            lo[-1] = np.maximum(lo[-1], x_hat - eps)
+            hi[-1] = np.minimum(hi[-1], x_hat + eps)
+        return lo, hi
+
+    def terminal_box_active(self, i: int) -> bool:
+        return i + self.N >= self.end_index
+
+    def build_qp(self, x0: np.ndarray) -> QpData:
+        """Write the QP for the present state x0 from the current nominal (no solve).
+
+        The QP's unknown is the deviation δ = z − z̄ from the nominal z̄ (its states and OSC torques),
+        and its objective is scaled by 1/dt²: neither changes the minimiser, but a torque acts on
+        the positions only through dt², so with Q_u = 0 the Hessian is nearly singular in u and the
+        solvers' own regularisation then pulls towards the nominal torque rather than towards zero,
+        and the costs stay above the solvers' tolerances."""
+        N, qp = self.N, self.qp
+        if self.config.formulation == "sparse":
+            self._build_sparse(x0)
+            self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
+        else:
+            self._build_condensed(x0)
+            self.z_bar = self.lin.u[:N].reshape(-1).copy()
+        scale = 1.0 / self.dt**2
+        qp.P_data *= scale
+        qp.q *= scale
+        P = qp.P
+        qp.q += P @ self.z_bar + P.T @ self.z_bar - P.diagonal() * self.z_bar
+        Cz = qp.C @ self.z_bar
+        qp.l -= Cz
+        qp.u -= Cz
+        qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
+        return qp
+
+    def unpack(self, delta: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ."""
+        n, N = self.n, self.N
+        z = self.z_bar + delta
+        if self.config.formulation == "sparse":
+            return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
+        self._condense(x0)
+        return (self.G @ z + self.h).reshape(N, 2 * n), z.reshape(N, n)
+
+    # -- the controller interface -------------------------------------------------------------------
+    def reset(self, state: RobotState) -> None:
+        self.anchor = np.concatenate([state.q, state.dq])
+        self.rollout_fresh(0, self.anchor)
+        self.plan_left = 0
+        self.last_stats = StepStats()
+
+    def compute(self, t: float, state: RobotState) -> Command:
+        n = self.n
+        i = self.osc.stack.index(t)
+        measured = np.concatenate([state.q, state.dq])
+        x0 = self.anchor if self.config.anchor == "command" else measured
+        if np.abs(x0[:n] - state.q).max() > self.config.anchor_tolerance_rad:
+            x0 = measured
+        t0 = time.perf_counter()
+        self._linearisation_s = 0.0
+        rolled = self.config.nominal == "fresh"
+        if not rolled:
+            self.advance_nominal(i)
+            rolled = np.abs(self.lin.x[0, :n] - x0[:n]).max() > self.config.reanchor_tolerance_rad
+        if rolled:
+            self.rollout_fresh(i, x0)
+        t1 = time.perf_counter()
+        self.build_qp(x0)
+        self.last_x0 = x0
+        t2 = time.perf_counter()
+        result = self.solver.solve()
+        t3 = time.perf_counter()
+        stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
+        stats.nominal_rollout = rolled
+        if result.solved:
+            self.plan_x[:], self.plan_u[:] = self.unpack(result.x, x0)
+            self.plan_left = self.N
+            u0, x1 = self.plan_u[0].copy(), self.plan_x[0].copy()
+        else:
+            stats.solver_failed = stats.fallback = True
+            if self.plan_left >= 2:
+                self.plan_x[:-1], self.plan_u[:-1] = self.plan_x[1:].copy(), self.plan_u[1:].copy()
+                self.plan_left -= 1
+                u0, x1 = self.plan_u[0].copy(), self.plan_x[0].copy()
+                stats.status = f"fallback_plan:{result.status}"
+            else:
+                u0 = np.clip(self.lin.u[0], -self.u_max, self.u_max)
+                x1 = self.lin.x[1].copy()
+                self.plan_left = 0
+                stats.status = f"fallback_nominal:{result.status}"
+        tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
+        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        self.anchor = x1
+        stats.timings_s = {
+            "nominal": t1 - t0 - self._linearisation_s,
+            "linearization": self._linearisation_s,
+            "build": t2 - t1,
+            "solve": t3 - t2,
+        }
+        self.last_stats = stats
+        return Command(tau=tau, q_nominal=self.lin.x[1, :n].copy())

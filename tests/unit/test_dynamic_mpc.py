@@ -1,0 +1,127 @@
+"""The dynamic MPC: linearisation, the two formulations, constraints, fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hmpc_cli.config import load_scenario
+from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import build_robot_setup
+from hmpc_cli.runner import build_reference
+from tests.conftest import CONFIGS
+
+SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
+
+
+def make_mpc(overrides=()):
+    config = load_scenario(SCENARIO, list(overrides))
+    setup = build_robot_setup(config)
+    reference, _, end_index = build_reference(config, setup)
+    model = RobotModel.controller_model(setup)
+    mpc = build_controller("dynamic_mpc", config, model, reference, setup.limits, end_index)
+    state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
+    mpc.reset(state)
+    return mpc, state, model
+
+
+def euler_step(model, dt, x, u):
+    n = model.n
+    ddq = pin.aba(model.model, model.data, x[:n], x[n:], u)
+    return x + dt * np.concatenate([x[n:], ddq])
+
+
+def moving_state(mpc, ticks=450):
+    """Drive the MPC open loop on its own plan into the first move (nonzero velocities)."""
+    state = RobotState(mpc.lin.x[0, :6].copy(), mpc.lin.x[0, 6:].copy())
+    for k in range(ticks):
+        mpc.compute(k * mpc.dt, state)
+        state = RobotState(mpc.anchor[:6].copy(), mpc.anchor[6:].copy())
+    return state
+
+
+def test_discrete_model_matches_finite_differences_of_the_nonlinear_step():
+    mpc, state, model = make_mpc()
+    moving_state(mpc, 300)
+    lin, dt, h = mpc.lin, mpc.dt, 1e-6
+    for s in (0, 3, mpc.N):
+        x, u = lin.x[s].copy(), lin.u[s].copy()
+        A_fd = np.column_stack(
+            [(euler_step(model, dt, x + h * e, u) - euler_step(model, dt, x - h * e, u)) / (2 * h) for e in np.eye(12)]
+        )
+        B_fd = np.column_stack(
+            [(euler_step(model, dt, x, u + h * e) - euler_step(model, dt, x, u - h * e)) / (2 * h) for e in np.eye(6)]
+        )
+        np.testing.assert_allclose(lin.A[s], A_fd, atol=1e-8)
+        np.testing.assert_allclose(lin.B[s], B_fd, atol=1e-10)
+        # exact on the nominal: A x̂ + B û + r = the nonlinear Euler step
+        np.testing.assert_allclose(lin.A[s] @ x + lin.B[s] @ u + lin.r[s], euler_step(model, dt, x, u), atol=1e-12)
+
+
+def test_a_small_perturbation_propagates_to_first_order():
+    mpc, _, model = make_mpc()
+    moving_state(mpc, 300)
+    lin = mpc.lin
+    rng = np.random.default_rng(3)
+    direction = rng.normal(size=12)
+    errors = []
+    for eps in (1e-3, 5e-4):
+        x_lin = lin.x[0] + eps * direction
+        x_non = x_lin.copy()
+        for k in range(mpc.N):
+            x_lin = lin.A[k] @ x_lin + lin.B[k] @ lin.u[k] + lin.r[k]
+            x_non = euler_step(model, mpc.dt, x_non, lin.u[k])
+        errors.append(np.abs(x_lin - x_non).max())
+    assert errors[0] < 1e-4
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.2)  # the error is second order in eps
+
+
+def test_sparse_and_condensed_give_the_same_first_torque():
+    sparse_mpc, state, _ = make_mpc()
+    condensed_mpc, _, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed"])
+    tick = 300
+    state = moving_state(sparse_mpc, tick)
+    x0 = np.concatenate([state.q, state.dq])
+    for mpc in (sparse_mpc, condensed_mpc):
+        mpc.rollout_fresh(tick, x0)
+        mpc.build_qp(x0)
+        result = mpc.solver.solve()
+        assert result.solved
+        mpc.plan_x[:], mpc.plan_u[:] = mpc.unpack(result.x, x0)
+    np.testing.assert_allclose(condensed_mpc.plan_u[0], sparse_mpc.plan_u[0], atol=1e-3)
+    np.testing.assert_allclose(condensed_mpc.plan_x, sparse_mpc.plan_x, atol=1e-6)
+
+
+def test_the_solution_satisfies_dynamics_and_bounds_with_zero_torque_weight():
+    mpc, _, _ = make_mpc(["controllers.dynamic_mpc.torque_weight=0"])
+    moving_state(mpc, 500)
+    assert mpc.last_stats.status == "Solved"
+    lin, N = mpc.lin, mpc.N
+    # dynamics along the plan, from the present state the plan started at
+    xs = np.vstack([mpc.last_x0, mpc.plan_x])
+    for k in range(N):
+        np.testing.assert_allclose(xs[k + 1], lin.A[k] @ xs[k] + lin.B[k] @ mpc.plan_u[k] + lin.r[k], atol=1e-7)
+    assert np.all(np.abs(mpc.plan_u) <= mpc.u_max + 1e-7)
+    assert np.all(mpc.plan_x >= mpc.x_lo - 1e-7) and np.all(mpc.plan_x <= mpc.x_hi + 1e-7)
+
+
+def test_demanded_torque_never_exceeds_the_limits():
+    mpc, state, _ = make_mpc()
+    for k in range(300):
+        command = mpc.compute(k * mpc.dt, state)
+        assert np.all(np.abs(command.tau) <= mpc.tau_max + 1e-12)
+        state = RobotState(mpc.anchor[:6] + 0.01, mpc.anchor[6:])  # a tracking error for the feedback
+
+
+def test_a_payload_no_torque_can_hold_falls_back_counts_and_completes():
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    config = load_scenario(SCENARIO, ["payload.mass_kg=150", "simulation.duration_s=0.6"])
+    m = compute_metrics(simulate(config, "dynamic_mpc"))
+    assert m["steps"] == 600 and np.isnan(m["diverged_at_s"])
+    assert m["solver_failures"] > 0 and m["fallback_steps"] == m["solver_failures"]
+    assert m["max_torque_ratio"] <= 1.0 + 1e-12
+    assert np.isfinite(m["accumulated_position_error_m"])
