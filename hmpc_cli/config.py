@@ -188,6 +188,9 @@ class DynamicMpcConfig(_Strict):
     )
     torque_weight: PerJoint = Field(0.0, description="Q_u on the torque (0: the paper's 'without Q_u')")
     solver: Literal["clarabel", "daqp", "quadprog"] = "clarabel"
+    solver_tolerance: float = Field(
+        1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
+    )
     formulation: Literal["sparse", "condensed"] = Field(
         "sparse",
         description="sparse: dynamics as stage-wise equalities (banded, linear in N); condensed: the "
@@ -196,12 +199,12 @@ class DynamicMpcConfig(_Strict):
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(0.01, ge=0, description="re-roll the shifted nominal past this drift")
     anchor: Literal["command", "measured"] = Field(
-        "command",
-        description="the plan's present state: the last plan's next state (the impedance loop tracks the "
-        "plan) or the measured state; a command anchor further than anchor_tolerance_rad from the "
-        "measured q falls back to the measured state",
+        "measured",
+        description="the plan's present state: the measured state (feedback MPC at every tick; the impedance "
+        "term is then zero) or the last plan's next state (the impedance loop tracks the plan; a command "
+        "anchor further than anchor_tolerance_rad from the measured q falls back to the measured state)",
     )
-    anchor_tolerance_rad: float = Field(0.05, gt=0)
+    anchor_tolerance_rad: float = Field(0.001, gt=0)
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
     torque_limit_margin: float = Field(

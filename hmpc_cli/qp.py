@@ -34,6 +34,11 @@ SOLVERS = ("clarabel", "daqp", "quadprog")
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
 
 
+def tolerance_settings(tolerance: float) -> dict[str, float]:
+    """Clarabel's gap and feasibility tolerances set to ``tolerance`` (its KKT ratio 100 × that)."""
+    return {"tol_gap_abs": tolerance, "tol_gap_rel": tolerance, "tol_feas": tolerance, "tol_ktratio": 100 * tolerance}
+
+
 class QpData:
     """QP values over fixed sparsity patterns. ``P_pattern`` is upper triangular."""
 
@@ -89,16 +94,22 @@ class QpResult:
 class QpSolver:
     """Solve a ``QpData``'s current values with the named solver."""
 
-    def __init__(self, data: QpData, solver: str = "clarabel", **settings) -> None:
+    def __init__(self, data: QpData, solver: str = "clarabel", tolerance: float | None = None, **settings) -> None:
         if solver not in SOLVERS:
             raise SolverError(f"solver '{solver}' is not one of {', '.join(SOLVERS)}")
         self.data = data
         self.name = solver
+        if tolerance is not None and solver == "clarabel":
+            settings = {**tolerance_settings(tolerance), **settings}
         self.settings = settings
         self._impl = {"clarabel": _Clarabel, "daqp": _Daqp, "quadprog": _Quadprog}[solver](data, settings)
 
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
+        d = self.data
+        finite = all(np.all(np.isfinite(a)) for a in (d.P_data, d.q, d.C_data, d.l, d.u))
+        if not finite:  # a blown-up nominal or state: a failed step, never a solver call on garbage
+            return QpResult(None, "NonFiniteData", False, 0, time.perf_counter() - t0)
         result = self._impl.solve()
         result.solve_time_s = time.perf_counter() - t0
         if result.solved and (result.x is None or not np.all(np.isfinite(result.x))):

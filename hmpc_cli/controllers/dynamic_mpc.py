@@ -104,7 +104,7 @@ class DynamicMpc:
             self._setup_sparse()
         else:
             self._setup_condensed()
-        self.solver = QpSolver(self.qp, config.solver)
+        self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance)
         self.plan_x = np.zeros((N, 2 * n))
         self.plan_u = np.zeros((N, n))
         self.plan_left = 0

@@ -108,11 +108,14 @@ def test_the_solution_satisfies_dynamics_and_bounds_with_zero_torque_weight():
 
 
 def test_demanded_torque_never_exceeds_the_limits():
-    mpc, state, _ = make_mpc()
+    mpc, state, _ = make_mpc(
+        ["controllers.dynamic_mpc.anchor=command", "controllers.dynamic_mpc.anchor_tolerance_rad=0.1"]
+    )
     for k in range(300):
         command = mpc.compute(k * mpc.dt, state)
         assert np.all(np.abs(command.tau) <= mpc.tau_max + 1e-12)
         state = RobotState(mpc.anchor[:6] + 0.01, mpc.anchor[6:])  # a tracking error for the feedback
+    assert np.abs(command.tau - mpc.plan_u[0]).max() > 0.1  # the impedance term did act
 
 
 def test_a_payload_no_torque_can_hold_falls_back_counts_and_completes():
