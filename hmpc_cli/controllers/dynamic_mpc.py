@@ -19,9 +19,10 @@ equalities over z = [x_1..x_N, u_0..u_{N−1}] (banded KKT, time linear in N, fi
 written in place); ``condensed`` eliminates the states as the paper's eq. (20)–(23) (dense in u).
 
 Output: τ = u_0 + K_p (q_plan − q) + K_d (q̇_plan − q̇) (the joint impedance loop on the plan's
-present state, gains ``joint_impedance``), clipped at the torque limits, so the demanded torque
-never exceeds them; a ``torque_limit_margin`` below 1 leaves the feedback room inside the limits. A tick whose QP is not solved uses the
-previous plan's next torque (else the nominal's, clipped) and is counted.
+present state, gains ``joint_impedance``; zero with ``anchor: measured``, where the plan starts at
+the measured state), clipped at the torque limits, so the demanded torque never exceeds them; a
+``torque_limit_margin`` below 1 leaves the feedback room inside the limits. A tick whose QP is not
+solved uses the previous plan's next torque (else the nominal's, clipped) and is counted.
 """
 
 from __future__ import annotations
