@@ -7,7 +7,6 @@ matplotlib) are imported inside the commands so that ``hmpc --help`` stays fast.
 
 from __future__ import annotations
 
-import datetime as dt
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -79,31 +78,20 @@ def run(
 
 
 def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: Path, quiet: bool) -> Path:
-    from hmpc_cli.config import load_scenario, to_plain
+    from hmpc_cli.config import load_scenario
 
     config = load_scenario(config_path, overrides)
     names = select_controllers(config, chosen, config_path)
 
-    from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from hmpc_cli import results
-    from hmpc_cli.metrics import compute_metrics
-    from hmpc_cli.robots.robot import build_robot_setup
-    from hmpc_cli.runner import simulate
+    from hmpc_cli.jobs import write_run
 
-    try:
-        setup = build_robot_setup(config)
-    except HmpcError as exc:
-        raise type(exc)(f"{config_path}: {exc}") from None
-    console = Console(stderr=True, quiet=quiet)
-    if not console.is_terminal:
-        console.width = 150
-    started = dt.datetime.now()
-    rollouts, rows = [], []
-    with results.RunDirectory(results_dir, config.name, started) as run_dir:
-        results.write_config(run_dir.tmp / "config.yaml", to_plain(config))
-        with Progress(
+    console = _console(quiet)
+    with (
+        results.RunDirectory(results_dir, config.name) as run_dir,
+        Progress(
             TextColumn("{task.description:<18}"),
             BarColumn(),
             TextColumn("{task.percentage:>5.1f}%"),
@@ -111,31 +99,121 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
             TimeRemainingColumn(),
             console=console,
             transient=False,
-        ) as progress:
-            for name in names:
-                task = progress.add_task(name, total=1.0)
+        ) as progress,
+    ):
 
-                def report(done: int, total: int, task=task) -> None:
-                    progress.update(task, completed=done / total)
+        def progress_for(name: str):
+            task = progress.add_task(name, total=1.0)
+            return lambda done, total: progress.update(task, completed=done / total)
 
-                rollout = simulate(config, name, report, setup=setup)
-                rollouts.append(rollout)
-                rows.append(compute_metrics(rollout))
-                results.write_timeseries(run_dir.tmp / f"timeseries_{name}.csv", rollout)
-        results.write_metrics(run_dir.tmp / "metrics.csv", rows)
-        results.write_plots(run_dir.tmp, rollouts)
-        results.write_meta(
-            run_dir.tmp / "meta.json",
-            scenario=config.name,
-            config_file=str(config_path),
-            overrides=overrides,
-            controllers=names,
-            started=started.isoformat(),
-            finished=dt.datetime.now().isoformat(),
-            status="completed",
-        )
+        rows = write_run(config, names, run_dir.tmp, config_path, overrides, progress_for)
     _print_summary(console, rows)
     return run_dir.final
+
+
+@app.command()
+def sweep(
+    config_path: Annotated[Path | None, typer.Argument(metavar="[CONFIG]", help="scenario file (YAML)")] = None,
+    args: Annotated[
+        list[str] | None,
+        typer.Argument(
+            metavar="[KEY=SPEC | KEY=VALUE]...",
+            help="axes: key=a..b (integers, both ends included), key=a..b:step (ends included when the step "
+            "lands on them), key=a,b,c; anything else is a plain override applied to every run",
+        ),
+    ] = None,
+    horizon: Annotated[
+        str | None, typer.Option("--horizon", help="MPC horizon axis, e.g. 1..20 (inclusive) or 5,10,20")
+    ] = None,
+    controller: Annotated[
+        list[str] | None, typer.Option("--controller", "-c", help="only these controllers (repeatable)")
+    ] = None,
+    zip_axes: Annotated[bool, typer.Option("--zip", help="pair the axes element by element instead of a grid")] = False,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", min=0, help="worker processes (0: one per core)")] = 0,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="run a large grid without asking")] = False,
+    resume: Annotated[Path | None, typer.Option("--resume", help="a sweep directory: run what is missing")] = None,
+    results_dir: Annotated[Path, typer.Option("--results-dir", help="results root")] = Path("results"),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Run CONFIG over a grid of overrides, in parallel worker processes, into
+    results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
+    try:
+        sweep_dir = _sweep(
+            config_path, args or [], horizon, controller, zip_axes, jobs, yes, resume, results_dir, quiet
+        )
+    except HmpcError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        typer.echo("interrupted: the completed runs are kept; resume with hmpc sweep --resume <sweep dir>", err=True)
+        raise typer.Exit(130) from None
+    typer.echo(str(sweep_dir))
+
+
+def _sweep(config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet) -> Path:
+    import os
+    import sys
+
+    from hmpc_cli import sweep as sw
+
+    if resume is not None:
+        definition = sw.SweepDefinition.load(resume / "sweep.yaml")
+        sweep_dir = resume
+    else:
+        if config_path is None:
+            raise ConfigError("hmpc sweep: give a scenario file (or --resume <sweep dir>)")
+        axes: dict = {}
+        overrides = []
+        if horizon is not None:
+            axes["horizon"] = sw.parse_values("--horizon", horizon)
+        for text in args:
+            if sw.is_axis(text):
+                key, spec = text.split("=", 1)
+                axes[key.strip()] = sw.parse_values(key.strip(), spec)
+            elif "=" in text:
+                overrides.append(text)
+            else:
+                raise ConfigError(f"hmpc sweep: '{text}' is neither an axis (key=a..b, key=a,b) nor an override")
+        if not axes:
+            raise ConfigError("hmpc sweep: no axis given (e.g. --horizon 1..20 or payload.mass_kg=4,8,12)")
+        definition = sw.SweepDefinition(str(config_path.resolve()), overrides, axes, zip_axes, list(chosen or []))
+        sweep_dir = None
+    base, names, all_jobs = sw.plan_jobs(definition)
+    console = _console(quiet)
+    console.print(f"{len(all_jobs)} runs of {', '.join(names)}:")
+    for job in all_jobs:
+        console.print(f"  {job.name}")
+    if len(all_jobs) > sw.MAX_POINTS_WITHOUT_CONFIRMATION and not yes:
+        if not sys.stdin.isatty():
+            raise ConfigError(f"hmpc sweep: {len(all_jobs)} runs; confirm with --yes")
+        if not typer.confirm(f"run {len(all_jobs)} simulations?"):
+            raise typer.Exit(1)
+    if sweep_dir is None:
+        sweep_dir = sw.new_sweep_dir(results_dir, base.name)
+        sweep_dir.mkdir(parents=True)
+        (sweep_dir / "sweep.yaml").write_text(definition.dump())
+    sw.clean_partials(sweep_dir)
+    todo = [j for j in all_jobs if j.name not in sw.completed(sweep_dir, all_jobs)]
+    workers = min(jobs or os.cpu_count() or 1, max(1, len(todo)))
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+    ) as progress:
+        task = progress.add_task("runs", total=len(all_jobs), completed=len(all_jobs) - len(todo))
+        if todo:
+            sw.run_jobs(definition.config, names, todo, sweep_dir, workers, lambda _: progress.advance(task))
+    summary = sw.summarise(sweep_dir, definition, all_jobs)
+    sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
+    return sweep_dir
+
+
+def _console(quiet: bool):
+    from rich.console import Console
+
+    console = Console(stderr=True, quiet=quiet)
+    if not console.is_terminal:
+        console.width = 150
+    return console
 
 
 def _print_summary(console, rows: list[dict]) -> None:

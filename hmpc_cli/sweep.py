@@ -1,0 +1,306 @@
+"""Sweeps: axes expanded into runs, runs executed in worker processes, results summarised.
+
+An axis is ``key=SPEC`` with SPEC one of ``a..b`` (integers, both ends included), ``a..b:step``
+(both ends included when the step lands on b), or ``a,b,c`` (a list, any YAML values). Several
+axes form a grid (their product) or, with ``zip``, are paired element by element. ``horizon`` is
+the shorthand axis for the ``horizon`` of every selected MPC controller.
+
+A sweep lives in ``results/<scenario>/sweeps/<sweep_id>/``: ``sweep.yaml`` (its definition, enough
+to resume it), one run directory per point (the layout of ``hmpc run``, each written to a temporary
+directory and renamed into place when complete), ``summary.csv`` (one row per run and controller:
+the axis values and the metrics.csv columns) and plots of the metrics against each axis.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import itertools
+import math
+import os
+import re
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hmpc_cli import yamlio
+from hmpc_cli.errors import ConfigError
+
+MAX_POINTS_WITHOUT_CONFIRMATION = 100
+MAX_AXIS_VALUES = 10_000
+_RANGE = re.compile(r"^\s*(?P<a>[-+0-9.eE]+)\s*\.\.\s*(?P<b>[-+0-9.eE]+)\s*(?::\s*(?P<step>[-+0-9.eE]+)\s*)?$")
+
+
+def parse_values(key: str, spec: str) -> list[Any]:
+    """The values of one axis (see the module docstring); ConfigError on an empty or absurd range."""
+    match = _RANGE.match(spec)
+    if match:
+        a, b, step = match.group("a"), match.group("b"), match.group("step")
+        try:
+            numbers = [yamlio.loads(x) for x in (a, b) + ((step,) if step else ())]
+        except ConfigError:
+            numbers = [None]
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in numbers):
+            raise ConfigError(f"axis {key}: '{spec}' is not a range of numbers (expected a..b or a..b:step)")
+        start, stop = numbers[0], numbers[1]
+        if step is None:
+            if not (isinstance(start, int) and isinstance(stop, int)):
+                raise ConfigError(f"axis {key}: '{spec}' needs a step for non-integer ends (a..b:step)")
+            increment: float = 1
+        else:
+            increment = numbers[2]
+        if increment <= 0 or not math.isfinite(increment):
+            raise ConfigError(f"axis {key}: the step of '{spec}' must be positive")
+        if stop < start:
+            raise ConfigError(f"axis {key}: '{spec}' is empty (the end {stop} is below the start {start})")
+        count = int(math.floor((stop - start) / increment + 1e-9)) + 1
+        if count > MAX_AXIS_VALUES:
+            raise ConfigError(f"axis {key}: '{spec}' has {count} values (at most {MAX_AXIS_VALUES})")
+        if all(isinstance(x, int) for x in numbers):
+            return [start + k * int(increment) for k in range(count)]
+        return [round(start + k * increment, 12) for k in range(count)]
+    if "," in spec:
+        values = [yamlio.loads(part) for part in spec.split(",") if part.strip()]
+        if not values:
+            raise ConfigError(f"axis {key}: '{spec}' has no values")
+        return values
+    if ".." in spec:
+        raise ConfigError(f"axis {key}: '{spec}' is not a range of numbers (expected a..b or a..b:step)")
+    raise ConfigError(f"axis {key}: '{spec}' is neither a range (a..b, a..b:step) nor a list (a,b,c)")
+
+
+def is_axis(text: str) -> bool:
+    """``key=a..b`` or ``key=a,b`` (an axis) rather than a plain ``key=value`` override."""
+    if "=" not in text:
+        return False
+    spec = text.split("=", 1)[1]
+    return ".." in spec or ("," in spec and not spec.strip().startswith(("[", "{")))
+
+
+@dataclass
+class SweepDefinition:
+    config: str  # absolute path of the scenario file
+    overrides: list[str]  # applied to every run
+    axes: dict[str, list[Any]]  # in order
+    zip: bool = False
+    controllers: list[str] = field(default_factory=list)
+
+    def points(self) -> list[dict[str, Any]]:
+        keys = list(self.axes)
+        if not keys:
+            return [{}]
+        if self.zip:
+            lengths = {len(v) for v in self.axes.values()}
+            if len(lengths) != 1:
+                raise ConfigError(f"--zip: the axes have different lengths {sorted(lengths)}")
+            return [dict(zip(keys, values)) for values in zip(*self.axes.values())]
+        return [dict(zip(keys, values)) for values in itertools.product(*self.axes.values())]
+
+    def dump(self) -> str:
+        return yamlio.dumps(
+            {
+                "config": self.config,
+                "overrides": self.overrides,
+                "axes": self.axes,
+                "zip": self.zip,
+                "controllers": self.controllers,
+            }
+        )
+
+    @classmethod
+    def load(cls, path: Path) -> SweepDefinition:
+        if not path.is_file():
+            raise ConfigError(f"{path}: no sweep definition here (expected a sweep directory from hmpc sweep)")
+        data = yamlio.loads(path.read_text())
+        try:
+            return cls(
+                str(data["config"]),
+                list(data["overrides"]),
+                dict(data["axes"]),
+                bool(data["zip"]),
+                list(data["controllers"]),
+            )
+        except (KeyError, TypeError) as exc:
+            raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
+
+
+def run_name(point: dict[str, Any]) -> str:
+    if not point:
+        return "base"
+    parts = [f"{key}-{value}" for key, value in point.items()]
+    return re.sub(r"[^A-Za-z0-9_.,-]+", "", "_".join(parts))
+
+
+def point_overrides(definition: SweepDefinition, point: dict[str, Any], horizon_controllers: list[str]) -> list[str]:
+    out = list(definition.overrides)
+    for key, value in point.items():
+        if key == "horizon":
+            out += [f"controllers.{name}.horizon={value}" for name in horizon_controllers]
+        else:
+            out.append(f"{key}={yamlio.dumps(value).strip().removesuffix('...').strip()}")
+    return out
+
+
+def horizon_controllers(config, names: list[str]) -> list[str]:
+    return [n for n in names if "horizon" in type(config.controllers[n]).model_fields]
+
+
+@dataclass
+class Job:
+    name: str
+    point: dict[str, Any]
+    overrides: list[str]
+
+
+def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
+    """Validate the sweep (every point's config loads) and list its jobs."""
+    from hmpc_cli.config import load_scenario
+
+    base = load_scenario(definition.config, definition.overrides)
+    names = definition.controllers or list(base.controllers)
+    unknown = [n for n in names if n not in base.controllers]
+    if unknown:
+        raise ConfigError(
+            f"{definition.config}: --controller: '{unknown[0]}' is not a controller of this scenario "
+            f"(available: {', '.join(base.controllers)})"
+        )
+    with_horizon = horizon_controllers(base, names)
+    if "horizon" in definition.axes and not with_horizon:
+        raise ConfigError(f"{definition.config}: --horizon: none of {', '.join(names)} has a horizon")
+    jobs = []
+    for point in definition.points():
+        overrides = point_overrides(definition, point, with_horizon)
+        load_scenario(definition.config, overrides)  # refuse a bad point before anything runs
+        jobs.append(Job(run_name(point), point, overrides))
+    if len({j.name for j in jobs}) != len(jobs):
+        raise ConfigError("the sweep has repeated points")
+    return base, names, jobs
+
+
+def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) -> tuple[str, list[dict]]:
+    """Run one point into ``sweep_dir/<job.name>`` (temporary directory renamed into place)."""
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.jobs import write_run
+
+    final = Path(sweep_dir) / job.name
+    tmp = Path(sweep_dir) / f".partial-{job.name}-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    try:
+        config = load_scenario(config_path, job.overrides)
+        rows = write_run(config, names, tmp, Path(config_path), job.overrides, sweep_point=job.point)
+        tmp.rename(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return job.name, rows
+
+
+def completed(sweep_dir: Path, jobs: list[Job]) -> set[str]:
+    return {j.name for j in jobs if (sweep_dir / j.name / "metrics.csv").is_file()}
+
+
+def clean_partials(sweep_dir: Path) -> None:
+    for leftover in sweep_dir.glob(".partial-*"):
+        shutil.rmtree(leftover, ignore_errors=True)
+
+
+def run_jobs(
+    config_path: str,
+    names: list[str],
+    jobs: list[Job],
+    sweep_dir: Path,
+    workers: int,
+    on_done: Callable[[str], None] | None = None,
+) -> None:
+    """Execute ``jobs`` in ``workers`` processes (spawned: one PyBullet client each, created there)."""
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    pending = {pool.submit(execute_job, config_path, names, job, str(sweep_dir)) for job in jobs}
+    try:
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                name, _ = future.result()
+                if on_done is not None:
+                    on_done(name)
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)
+        clean_partials(sweep_dir)
+        raise
+    pool.shutdown(wait=True)
+
+
+def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):
+    """summary.csv: one row per run and controller, the axis values first, then the metrics."""
+    import pandas as pd
+
+    from hmpc_cli.metrics import METRIC_COLUMNS
+
+    frames = []
+    for job in jobs:
+        metrics = pd.read_csv(sweep_dir / job.name / "metrics.csv")
+        for key in reversed(list(definition.axes)):
+            metrics.insert(0, key, [job.point[key]] * len(metrics))
+        metrics.insert(0, "run", job.name)
+        frames.append(metrics)
+    summary = pd.concat(frames, ignore_index=True)
+    summary = summary[["run", *definition.axes, *METRIC_COLUMNS]]
+    summary.to_csv(sweep_dir / "summary.csv", index=False, float_format="%.9g")
+    return summary
+
+
+def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) -> list[Path]:
+    """Per axis: compute time (median, p99, with the real-time line) and accumulated errors against it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for axis in axes:
+        numeric = summary[axis].map(lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)).all()
+        fig, (a_time, a_pos, a_ori) = plt.subplots(1, 3, figsize=(16, 4.5))
+        others = [a for a in axes if a != axis]  # one line per controller and value of the other axes
+        for group, rows in summary.groupby(["controller", *others], sort=False):
+            group = group if isinstance(group, tuple) else (group,)
+            label = ", ".join([str(group[0])] + [f"{k}={v}" for k, v in zip(others, group[1:])])
+            rows = rows.sort_values(axis) if numeric else rows
+            x = rows[axis] if numeric else rows[axis].astype(str)
+            a_time.plot(x, rows["compute_time_median_ms"], "o-", label=f"{label} median")
+            a_time.plot(x, rows["compute_time_p99_ms"], "s--", alpha=0.6, label=f"{label} p99")
+            a_pos.plot(x, rows["accumulated_position_error_m"], "o-", label=label)
+            a_ori.plot(x, rows["accumulated_orientation_error_rad"], "o-", label=label)
+        a_time.axhline(dt_s * 1e3, color="r", ls="--", lw=1, label="real time (dt)")
+        a_time.set_ylabel("compute time per step [ms]")
+        a_pos.set_ylabel("Σ‖e_pos‖ [m]")
+        a_ori.set_ylabel("Σ‖e_ori‖ [rad]")
+        for a in (a_time, a_pos, a_ori):
+            a.set_xlabel(axis)
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7)
+        fig.suptitle(f"sweep over {axis}")
+        fig.tight_layout()
+        path = sweep_dir / f"sweep_{re.sub(r'[^A-Za-z0-9_.-]+', '_', axis)}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def new_sweep_dir(results_root: Path, scenario: str) -> Path:
+    parent = Path(results_root) / scenario / "sweeps"
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    candidate, k = parent / stamp, 1
+    while candidate.exists():
+        k += 1
+        candidate = parent / f"{stamp}_{k}"
+    return candidate

@@ -1,0 +1,103 @@
+"""hmpc sweep end to end: real runs in worker processes, summary, interruption and resume."""
+
+import json
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hmpc_cli import sweep as sw
+from hmpc_cli.cli import app
+from tests.conftest import small_scenario
+
+runner = CliRunner()
+
+
+@pytest.fixture
+def scenario(write_scenario):
+    data = small_scenario()
+    data["controllers"] = {"osc": {}, "kinematic_mpc": {"horizon": 3}}
+    return write_scenario(data)
+
+
+def test_a_small_sweep_writes_runs_summary_and_plots(scenario, tmp_path):
+    result = runner.invoke(
+        app,
+        [
+            "sweep",
+            str(scenario),
+            "--horizon",
+            "2..3",
+            "payload.mass_kg=0,3",
+            "simulation.duration_s=0.05",
+            "--jobs",
+            "2",
+            "--results-dir",
+            str(tmp_path),
+            "-q",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    sweep_dir = next((tmp_path / "small" / "sweeps").iterdir())
+    runs = sorted(p.name for p in sweep_dir.iterdir() if p.is_dir())
+    assert runs == [
+        "horizon-2_payload.mass_kg-0",
+        "horizon-2_payload.mass_kg-3",
+        "horizon-3_payload.mass_kg-0",
+        "horizon-3_payload.mass_kg-3",
+    ]
+    summary = pd.read_csv(sweep_dir / "summary.csv")
+    assert len(summary) == 8 and set(summary.controller) == {"osc", "kinematic_mpc"}
+    for _, row in summary.iterrows():  # rows are the runs' own metrics
+        metrics = pd.read_csv(sweep_dir / row["run"] / "metrics.csv").set_index("controller")
+        assert row["accumulated_position_error_m"] == pytest.approx(
+            metrics.loc[row["controller"], "accumulated_position_error_m"], rel=1e-8
+        )
+    config = (sweep_dir / "horizon-3_payload.mass_kg-3" / "config.yaml").read_text()
+    assert "horizon: 3" in config and "mass_kg: 3" in config
+    assert (sweep_dir / "sweep_horizon.png").is_file() and (sweep_dir / "sweep_payload.mass_kg.png").is_file()
+
+
+def test_interrupted_sweep_resumes_each_run_exactly_once(scenario, tmp_path, monkeypatch):
+    definition = sw.SweepDefinition(
+        str(scenario), ["simulation.duration_s=0.04"], {"simulation.dt_s": [0.001, 0.002, 0.004]}, False, ["osc"]
+    )
+    _, names, jobs = sw.plan_jobs(definition)
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    (sweep_dir / "sweep.yaml").write_text(definition.dump())
+
+    def stop_after_first(_name):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sw.run_jobs(definition.config, names, jobs, sweep_dir, 1, stop_after_first)
+    done_before = sw.completed(sweep_dir, jobs)
+    assert 1 <= len(done_before) < 3
+    assert not list(sweep_dir.glob(".partial-*"))
+    started = {n: json.loads((sweep_dir / n / "meta.json").read_text())["started"] for n in done_before}
+    result = runner.invoke(app, ["sweep", "--resume", str(sweep_dir), "-q"])
+    assert result.exit_code == 0, result.output
+    assert sw.completed(sweep_dir, jobs) == {j.name for j in jobs}
+    for n, stamp in started.items():  # the runs done before were not run again
+        assert json.loads((sweep_dir / n / "meta.json").read_text())["started"] == stamp
+    assert len(pd.read_csv(sweep_dir / "summary.csv")) == 3
+    assert not list(sweep_dir.glob(".partial-*"))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--horizon", "20..1"], "is empty"),
+        (["payload.mass_kg=a..b"], "not a range of numbers"),
+        (["simulation.duration_s=1"], "no axis given"),
+        (["-c", "osc", "--horizon", "1..3"], "none of osc has a horizon"),
+        (["payload.mass_kg=-1,2"], "payload.mass_kg"),
+        (["--horizon", "1..101"], "confirm with --yes"),
+    ],
+)
+def test_bad_sweeps_are_refused_before_anything_runs(scenario, tmp_path, args, message):
+    result = runner.invoke(app, ["sweep", str(scenario), *args, "--results-dir", str(tmp_path / "res"), "-q"])
+    assert result.exit_code == 1
+    assert message in result.stderr and "Traceback" not in result.output
+    assert not (tmp_path / "res").exists()
