@@ -36,19 +36,23 @@ class RunDirectory:
         self.run_id = self.stamp
         self.final: Path = self.parent / self.stamp
         self.tmp: Path = self.parent / f".partial-{self.stamp}-{os.getpid()}"
-        self._created_parent = False
+        self._created: list[Path] = []  # folders this run made, innermost first
 
     def __enter__(self) -> RunDirectory:
-        self._created_parent = not self.parent.exists()
+        missing = [p for p in (self.parent, *self.parent.parents) if not p.exists()]
         self.parent.mkdir(parents=True, exist_ok=True)
+        self._created = missing
         self.tmp.mkdir()
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-            if self._created_parent:
-                shutil.rmtree(self.parent, ignore_errors=True) if not any(self.parent.iterdir()) else None
+            for folder in self._created:  # leave no empty results tree behind either
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
             return
         suffix = 1
         while self.final.exists():  # never replace an earlier run

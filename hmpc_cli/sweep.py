@@ -280,6 +280,9 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
             a_pos.plot(x, rows["accumulated_position_error_m"], "o-", label=label)
             a_ori.plot(x, rows["accumulated_orientation_error_rad"], "o-", label=label)
         a_time.axhline(dt_s * 1e3, color="r", ls="--", lw=1, label="real time (dt)")
+        for a, column in ((a_pos, "accumulated_position_error_m"), (a_ori, "accumulated_orientation_error_rad")):
+            if (summary[column] > 0).all():
+                a.set_yscale("log")
         a_time.set_ylabel("compute time per step [ms]")
         a_pos.set_ylabel("Σ‖e_pos‖ [m]")
         a_ori.set_ylabel("Σ‖e_ori‖ [rad]")

@@ -130,3 +130,15 @@ def test_shipped_configs_expose_their_controllers():
         "kinematic_mpc",
         "kinematic_mpc_residual",
     ]
+
+
+def test_a_failure_mid_run_leaves_nothing_behind(tmp_path, write_scenario, monkeypatch):
+    import hmpc_cli.jobs
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hmpc_cli.jobs, "simulate", boom)
+    result = _run(write_scenario(small_scenario()), "--results-dir", tmp_path / "res" / "deeper", "-q")
+    assert result.exit_code == 130
+    assert not (tmp_path / "res").exists()
