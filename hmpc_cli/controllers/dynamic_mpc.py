@@ -34,7 +34,7 @@ import pinocchio as pin
 from scipy import sparse
 
 from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
 from hmpc_cli.controllers.kinematic_mpc import per_joint
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
@@ -106,9 +106,7 @@ class DynamicMpc:
         else:
             self._setup_condensed()
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance)
-        self.plan_x = np.zeros((N, 2 * n))
-        self.plan_u = np.zeros((N, n))
-        self.plan_left = 0
+        self.plans = PlanBuffer((N, 2 * n), (N, n))
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0
         self.last_stats = StepStats()
@@ -313,6 +311,16 @@ class DynamicMpc:
     def terminal_box_active(self, i: int) -> bool:
         return i + self.N >= self.end_index
 
+    @property
+    def plan_x(self) -> np.ndarray:
+        """The last solved plan's states x_1..x_N (moved on by any fallback since)."""
+        return self.plans.arrays[0]
+
+    @property
+    def plan_u(self) -> np.ndarray:
+        """The last solved plan's torques u_0..u_{N-1}."""
+        return self.plans.arrays[1]
+
     def build_qp(self, x0: np.ndarray) -> QpData:
         """Write the QP for the present state x0 from the current nominal (no solve).
 
@@ -352,7 +360,7 @@ class DynamicMpc:
     def reset(self, state: RobotState) -> None:
         self.anchor = np.concatenate([state.q, state.dq])
         self.rollout_fresh(0, self.anchor)
-        self.plan_left = 0
+        self.plans.left = 0
         self.last_stats = StepStats()
 
     def compute(self, t: float, state: RobotState) -> Command:
@@ -379,21 +387,16 @@ class DynamicMpc:
         stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
         stats.nominal_rollout = rolled
         if result.solved:
-            self.plan_x[:], self.plan_u[:] = self.unpack(result.x, x0)
-            self.plan_left = self.N
-            u0, x1 = self.plan_u[0].copy(), self.plan_x[0].copy()
+            self.plans.store(*self.unpack(result.x, x0))
+            x1, u0 = self.plans.first()
         else:
-            stats.solver_failed = stats.fallback = True
-            if self.plan_left >= 2:
-                self.plan_x[:-1], self.plan_u[:-1] = self.plan_x[1:].copy(), self.plan_u[1:].copy()
-                self.plan_left -= 1
-                u0, x1 = self.plan_u[0].copy(), self.plan_x[0].copy()
-                stats.status = f"fallback_plan:{result.status}"
+            used_plan = self.plans.advance()
+            if used_plan:
+                x1, u0 = self.plans.first()
             else:
                 u0 = np.clip(self.lin.u[0], -self.u_max, self.u_max)
                 x1 = self.lin.x[1].copy()
-                self.plan_left = 0
-                stats.status = f"fallback_nominal:{result.status}"
+            mark_fallback(stats, used_plan)
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.anchor = x1

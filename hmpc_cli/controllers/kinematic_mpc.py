@@ -27,7 +27,7 @@ import numpy as np
 from scipy import sparse
 
 from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
@@ -78,8 +78,7 @@ class KinematicMpc:
         self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
         self._setup_qp()
         self.solver = QpSolver(self.qp, config.solver)
-        self.plan = np.zeros((N, n))
-        self.plan_left = 0  # stages of the previous plan not yet used
+        self.plans = PlanBuffer((N, n))
         self.dq_ref_prev = np.zeros(n)
         self.q_cmd = np.zeros(n)
         self.last_stats = StepStats()
@@ -189,10 +188,15 @@ class KinematicMpc:
     def terminal_box_active(self, i: int) -> bool:
         return i + self.N >= self.end_index
 
+    @property
+    def plan(self) -> np.ndarray:
+        """The last solved plan (N × n joint positions), moved on by any fallback since."""
+        return self.plans.arrays[0]
+
     # -- the controller interface -----------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
         self.rollout_fresh(0, state.q)
-        self.plan_left = 0
+        self.plans.left = 0
         self.dq_ref_prev = state.dq.copy()
         self.q_cmd = state.q.copy()
         self.last_stats = StepStats()
@@ -218,21 +222,12 @@ class KinematicMpc:
         stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
         stats.nominal_rollout = reanchored
         if result.solved:
-            self.plan[:] = result.x.reshape(self.N, self.n)
-            self.plan_left = self.N
-            x1 = self.plan[0].copy()
+            self.plans.store(result.x.reshape(self.N, self.n))
+            (x1,) = self.plans.first()
         else:
-            stats.solver_failed = True
-            stats.fallback = True
-            if self.plan_left >= 2:  # the previous plan, moved on by one step
-                self.plan[:-1] = self.plan[1:]
-                self.plan_left -= 1
-                x1 = self.plan[0].copy()
-                stats.status = f"fallback_plan:{result.status}"
-            else:
-                x1 = self.q_nom[1].copy()
-                self.plan_left = 0
-                stats.status = f"fallback_nominal:{result.status}"
+            used_plan = self.plans.advance()
+            (x1,) = self.plans.first() if used_plan else (self.q_nom[1].copy(),)
+            mark_fallback(stats, used_plan)
         dq_ref = (x1 - q) / self.dt
         ddq_ref = (dq_ref - self.dq_ref_prev) / self.dt
         self.dq_ref_prev = dq_ref
