@@ -132,6 +132,12 @@ def sweep(
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=0, help="worker processes (0: one per core)")] = 0,
     yes: Annotated[bool, typer.Option("--yes", "-y", help="run a large grid without asking")] = False,
     resume: Annotated[Path | None, typer.Option("--resume", help="a sweep directory: run what is missing")] = None,
+    backend: Annotated[
+        str, typer.Option("--backend", help="local (process pool) or dask (Dask distributed; optional extra)")
+    ] = "local",
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)")
+    ] = None,
     results_dir: Annotated[Path, typer.Option("--results-dir", help="results root")] = Path("results"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
@@ -139,7 +145,8 @@ def sweep(
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
     try:
         sweep_dir = _sweep(
-            config_path, args or [], horizon, controller, zip_axes, jobs, yes, resume, results_dir, quiet
+            config_path, args or [], horizon, controller, zip_axes, jobs, yes, resume, results_dir, quiet,
+            backend, scheduler,
         )
     except HmpcError as exc:
         _fail(str(exc))
@@ -149,12 +156,16 @@ def sweep(
     typer.echo(str(sweep_dir))
 
 
-def _sweep(config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet) -> Path:
+def _sweep(
+    config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler
+) -> Path:
     import os
     import sys
 
     from hmpc_cli import sweep as sw
 
+    if backend not in ("local", "dask"):
+        raise ConfigError(f"hmpc sweep: --backend: '{backend}' is not one of local, dask")
     if resume is not None:
         definition = sw.SweepDefinition.load(resume / "sweep.yaml")
         sweep_dir = resume
@@ -200,7 +211,11 @@ def _sweep(config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, resu
         TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
     ) as progress:
         task = progress.add_task("runs", total=len(all_jobs), completed=len(all_jobs) - len(todo))
-        if todo:
+        if todo and backend == "dask":
+            sw.run_jobs_dask(
+                definition.config, names, todo, sweep_dir, scheduler, workers, lambda _: progress.advance(task)
+            )
+        elif todo:
             sw.run_jobs(definition.config, names, todo, sweep_dir, workers, lambda _: progress.advance(task))
     summary = sw.summarise(sweep_dir, definition, all_jobs)
     sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)

@@ -239,6 +239,48 @@ def run_jobs(
     pool.shutdown(wait=True)
 
 
+def run_jobs_dask(
+    config_path: str,
+    names: list[str],
+    jobs: list[Job],
+    sweep_dir: Path,
+    scheduler: str | None,
+    workers: int,
+    on_done: Callable[[str], None] | None = None,
+) -> None:
+    """Execute ``jobs`` on a Dask distributed cluster: the scheduler at ``scheduler`` (host:port), or a
+    local cluster of ``workers`` single-threaded worker processes on the loopback interface. Each run
+    still writes its own directory (the workers must see ``sweep_dir``: a shared file system)."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ConfigError(
+            "--backend dask needs Dask distributed: pip install -c constraints.txt -e '.[distributed]'"
+        ) from None
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=40,
+        )
+    client = Client(cluster if cluster is not None else scheduler)
+    futures = [client.submit(execute_job, config_path, names, job, str(sweep_dir), key=f"hmpc-{job.name}",
+                             pure=False) for job in jobs]
+    try:
+        for future in as_completed(futures):
+            name, _ = future.result()
+            if on_done is not None:
+                on_done(name)
+    except BaseException:
+        client.cancel(futures)
+        clean_partials(sweep_dir)
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):
     """summary.csv: one row per run and controller, the axis values first, then the metrics."""
     import pandas as pd

@@ -101,3 +101,15 @@ def test_bad_sweeps_are_refused_before_anything_runs(scenario, tmp_path, args, m
     assert result.exit_code == 1
     assert message in result.stderr and "Traceback" not in result.output
     assert not (tmp_path / "res").exists()
+
+
+def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp_path):
+    pytest.importorskip("distributed")
+    common = ["sweep", str(scenario), "-c", "osc", "simulation.duration_s=0.05", "payload.mass_kg=0,2", "-q"]
+    local = runner.invoke(app, [*common, "--results-dir", str(tmp_path / "local")])
+    dask = runner.invoke(app, [*common, "--backend", "dask", "--jobs", "2", "--results-dir", str(tmp_path / "dask")])
+    assert local.exit_code == 0 and dask.exit_code == 0, dask.output
+    read = lambda root: pd.read_csv(next((root / "small" / "sweeps").iterdir()) / "summary.csv")  # noqa: E731
+    a, b = read(tmp_path / "local"), read(tmp_path / "dask")
+    timing = [c for c in a.columns if "time" in c or c == "deadline_misses"]
+    pd.testing.assert_frame_equal(a.drop(columns=timing), b.drop(columns=timing))
