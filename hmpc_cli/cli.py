@@ -136,7 +136,8 @@ def sweep(
         str, typer.Option("--backend", help="local (process pool) or dask (Dask distributed; optional extra)")
     ] = "local",
     scheduler: Annotated[
-        str | None, typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)")
+        str | None,
+        typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)"),
     ] = None,
     results_dir: Annotated[Path, typer.Option("--results-dir", help="results root")] = Path("results"),
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
@@ -145,8 +146,18 @@ def sweep(
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
     try:
         sweep_dir = _sweep(
-            config_path, args or [], horizon, controller, zip_axes, jobs, yes, resume, results_dir, quiet,
-            backend, scheduler,
+            config_path,
+            args or [],
+            horizon,
+            controller,
+            zip_axes,
+            jobs,
+            yes,
+            resume,
+            results_dir,
+            quiet,
+            backend,
+            scheduler,
         )
     except HmpcError as exc:
         _fail(str(exc))

@@ -260,12 +260,18 @@ def run_jobs_dask(
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-            dashboard_address=None, silence_logs=40,
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=40,
         )
     client = Client(cluster if cluster is not None else scheduler)
-    futures = [client.submit(execute_job, config_path, names, job, str(sweep_dir), key=f"hmpc-{job.name}",
-                             pure=False) for job in jobs]
+    futures = [
+        client.submit(execute_job, config_path, names, job, str(sweep_dir), key=f"hmpc-{job.name}", pure=False)
+        for job in jobs
+    ]
     try:
         for future in as_completed(futures):
             name, _ = future.result()
