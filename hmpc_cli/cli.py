@@ -32,21 +32,16 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code)
 
 
-def select_controllers(config, chosen: list[str] | None, path: Path) -> list[str]:
-    available = list(config.controllers)
-    if not chosen:
-        return available
-    unknown = [c for c in chosen if c not in config.controllers]
-    if unknown:
-        import difflib
-
-        close = difflib.get_close_matches(unknown[0], available, n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
-        raise ConfigError(
-            f"{path}: --controller: '{unknown[0]}' is not a controller of this scenario "
-            f"(available: {', '.join(available)}){hint}"
-        )
-    return list(dict.fromkeys(chosen))
+def _guarded(action, interrupted: str) -> None:
+    """Run a command's work: print the path it returns; one-line errors (exit 1); Ctrl-C exits 130."""
+    try:
+        path = action()
+    except HmpcError as exc:
+        _fail(str(exc))
+    except KeyboardInterrupt:
+        typer.echo(interrupted, err=True)
+        raise typer.Exit(130) from None
+    typer.echo(str(path))
 
 
 @app.command()
@@ -67,18 +62,14 @@ def run(
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.csv, metrics.csv, plots."""
-    try:
-        run_dir = _run(config_path, overrides or [], controller, results_dir, quiet)
-    except HmpcError as exc:
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo("interrupted: no result was written", err=True)
-        raise typer.Exit(130) from None
-    typer.echo(str(run_dir))
+    _guarded(
+        lambda: _run(config_path, overrides or [], controller, results_dir, quiet),
+        "interrupted: no result was written",
+    )
 
 
 def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: Path, quiet: bool) -> Path:
-    from hmpc_cli.config import load_scenario
+    from hmpc_cli.config import load_scenario, select_controllers
 
     config = load_scenario(config_path, overrides)
     names = select_controllers(config, chosen, config_path)
@@ -144,8 +135,8 @@ def sweep(
 ) -> None:
     """Run CONFIG over a grid of overrides, in parallel worker processes, into
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
-    try:
-        sweep_dir = _sweep(
+    _guarded(
+        lambda: _sweep(
             config_path,
             args or [],
             horizon,
@@ -158,13 +149,9 @@ def sweep(
             quiet,
             backend,
             scheduler,
-        )
-    except HmpcError as exc:
-        _fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo("interrupted: the completed runs are kept; resume with hmpc sweep --resume <sweep dir>", err=True)
-        raise typer.Exit(130) from None
-    typer.echo(str(sweep_dir))
+        ),
+        "interrupted: the completed runs are kept; resume with hmpc sweep --resume <sweep dir>",
+    )
 
 
 def _sweep(

@@ -464,3 +464,19 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
 def to_plain(config: ScenarioConfig) -> dict:
     """The resolved configuration as plain data (for writing next to the results)."""
     return config.model_dump(mode="json")
+
+
+def select_controllers(config: ScenarioConfig, chosen: list[str] | None, path: str | Path) -> list[str]:
+    """The controllers to run: those of ``--controller`` (in order, once each), else all of the file."""
+    available = list(config.controllers)
+    if not chosen:
+        return available
+    unknown = [c for c in chosen if c not in config.controllers]
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], available, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ConfigError(
+            f"{path}: --controller: '{unknown[0]}' is not a controller of this scenario "
+            f"(available: {', '.join(available)}){hint}"
+        )
+    return list(dict.fromkeys(chosen))

@@ -155,16 +155,10 @@ class Job:
 
 def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
     """Validate the sweep (every point's config loads) and list its jobs."""
-    from hmpc_cli.config import load_scenario
+    from hmpc_cli.config import load_scenario, select_controllers
 
     base = load_scenario(definition.config, definition.overrides)
-    names = definition.controllers or list(base.controllers)
-    unknown = [n for n in names if n not in base.controllers]
-    if unknown:
-        raise ConfigError(
-            f"{definition.config}: --controller: '{unknown[0]}' is not a controller of this scenario "
-            f"(available: {', '.join(base.controllers)})"
-        )
+    names = select_controllers(base, definition.controllers, definition.config)
     with_horizon = horizon_controllers(base, names)
     if "horizon" in definition.axes and not with_horizon:
         raise ConfigError(f"{definition.config}: --horizon: none of {', '.join(names)} has a horizon")
