@@ -184,19 +184,17 @@ def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 3: end-effector position and orientation, desired vs actual."""
     fig, axes = plt.subplots(2, 4, figsize=(16, 7), sharex=True)
     ref = rollouts[0]
-    for i, ax in enumerate("xyz"):
-        a = axes[0, i]
-        a.plot(ref.t, ref.position_desired[:, i], "k--", lw=1.2, label="desired")
-        for r in rollouts:
-            a.plot(r.t, r.position[:, i], lw=1, label=r.controller)
-        a.set_title(f"position {ax} [m]")
+    rows = ((0, "position", "xyz", " [m]"), (1, "quaternion", "xyzw", ""))
+    for row, quantity, components, unit in rows:
+        desired = getattr(ref, f"{quantity}_desired")
+        for i, ax in enumerate(components):
+            a = axes[row, i]
+            a.plot(ref.t, desired[:, i], "k--", lw=1.2, label="desired")
+            for r in rollouts:
+                a.plot(r.t, getattr(r, quantity)[:, i], lw=1, label=r.controller)
+            a.set_title(f"{quantity} {ax}{unit}")
     axes[0, 3].axis("off")
-    for i, ax in enumerate("xyzw"):
-        a = axes[1, i]
-        a.plot(ref.t, ref.quaternion_desired[:, i], "k--", lw=1.2, label="desired")
-        for r in rollouts:
-            a.plot(r.t, r.quaternion[:, i], lw=1, label=r.controller)
-        a.set_title(f"quaternion {ax}")
+    for a in axes[1]:
         a.set_xlabel("t [s]")
     axes[0, 0].legend(loc="best", fontsize=8)
     fig.suptitle("End-effector pose: desired vs actual")
