@@ -2,18 +2,28 @@
 
 Every MPC poses its problem as
 
-    minimise ½ xᵀ P x + qᵀ x   subject to   l ≤ C x ≤ u,
+    minimise ½ xᵀ P x + qᵀ x   subject to   l ≤ C x ≤ u,   lb ≤ x ≤ ub,
 
-rows with l = u being equalities. ``QpData`` fixes the sparsity patterns of P (upper triangle,
-CSC) and C (CSC) for the whole run; controllers write new *values* into ``P_data``, ``C_data``,
-``q``, ``l`` and ``u`` in place each step, through index maps built once, and never build a sparse
-matrix in the loop. A ``QpSolver`` solves the current data:
+rows of C with l = u being equalities, and the bounds on the variables kept apart from C (the
+active-set and proximal solvers treat them natively, far cheaper than general rows). ``QpData``
+fixes the sparsity patterns of P (upper triangle, CSC) and C (CSC) for the whole run; controllers
+write new *values* into ``P_data``, ``C_data``, ``q``, ``l``, ``u``, ``lb`` and ``ub`` in place each
+step, through index maps built once, and never build a sparse matrix in the loop. A pattern that is
+full (every entry structural) also has a dense view (``C_dense``) over the same memory, so a
+condensed formulation writes its dense matrix straight into the QP. A ``QpSolver`` solves the
+current data:
 
 - ``clarabel`` (default): interior point, sparse; the solver object is built on the first solve
   and then only updated (``presolve_enable = False``), so its KKT pattern is reused.
-- ``daqp``: dual active set (dense), optional extra.
+- ``daqp``: dual active set (dense), optional extra; bounds as daqp's simple bounds, warm-started
+  from the previous solve's active set (a warm start it refuses is retried cold).
 - ``quadprog``: Goldfarb–Idnani dual active set, the paper's QuadProg++ algorithm (dense),
   optional extra; it needs P positive definite, so a regularisation of 1e-9 is added to its diagonal.
+  No warm start (as the paper's pipeline).
+- ``osqp``: ADMM (first order, sparse), optional extra; set up once, then values updated, warm-started
+  from the previous solution, polished; tolerances 1e-7 by default.
+- ``proxsuite``: ProxQP (proximal augmented Lagrangian, dense, box constraints native), optional
+  extra; set up once, updated, warm-started from the previous result.
 
 Only a solved status counts: ``QpResult.solved`` is False for anything else, and then ``x`` must not
 be used (the controllers fall back). Infinite bounds are clipped at ±``INFINITY``.
@@ -30,7 +40,8 @@ from scipy import sparse
 from hmpc_cli.errors import SolverError
 
 INFINITY = 1e9
-SOLVERS = ("clarabel", "daqp", "quadprog")
+SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "proxsuite")
+SOLVER_MODULES = {"clarabel": "clarabel", "daqp": "daqp", "quadprog": "quadprog", "osqp": "osqp", "proxsuite": "proxsuite"}
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
 
 
@@ -40,7 +51,7 @@ def tolerance_settings(tolerance: float) -> dict[str, float]:
 
 
 class QpData:
-    """QP values over fixed sparsity patterns. ``P_pattern`` is upper triangular."""
+    """QP values over fixed sparsity patterns. ``P_pattern`` is upper triangular (or is made so)."""
 
     def __init__(self, P_pattern: sparse.spmatrix, C_pattern: sparse.spmatrix) -> None:
         P = sparse.triu(sparse.csc_matrix(P_pattern), format="csc")
@@ -58,6 +69,19 @@ class QpData:
         self.q = np.zeros(self.n)
         self.l = np.full(self.m, -INFINITY)
         self.u = np.full(self.m, INFINITY)
+        self.lb = np.full(self.n, -INFINITY)
+        self.ub = np.full(self.n, INFINITY)
+        # dense images (for the dense solvers), filled on demand through flat index maps
+        self._P_rows, self._P_cols = _entries(P)
+        self._C_rows, self._C_cols = _entries(C)
+        self.P_flat = self._P_rows * self.n + self._P_cols
+        self.P_flat_t = self._P_cols * self.n + self._P_rows
+        self._C_flat = self._C_rows * self.n + self._C_cols
+        self._P_dense = np.zeros((self.n, self.n))
+        self.C_full = C.nnz == self.m * self.n
+        # a full CSC pattern's data is the matrix in column-major order: a dense view, no copy
+        self.C_dense = self.C_data.reshape(self.n, self.m).T if self.C_full else None
+        self._C_dense = self.C_dense if self.C_full else np.zeros((self.m, self.n))
 
     def positions(self, which: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the data array of P or C of the structural entries (rows, cols), which
@@ -71,15 +95,64 @@ class QpData:
             raise ValueError(f"entries outside the sparsity pattern of {which}")
         return pos
 
+    # -- dense images ------------------------------------------------------------------------------
+    def P_dense(self) -> np.ndarray:
+        """P, full symmetric, in a buffer owned by the data (overwritten by the next call)."""
+        out = self._P_dense
+        out.flat[self.P_flat_t] = self.P_data
+        out.flat[self.P_flat] = self.P_data
+        return out
+
+    def C_dense_image(self) -> np.ndarray:
+        """C dense, in a buffer owned by the data (the view itself for a full pattern)."""
+        if not self.C_full:
+            self._C_dense.flat[self._C_flat] = self.C_data
+        return self._C_dense
+
+    def P_times(self, x: np.ndarray) -> np.ndarray:
+        """The full symmetric P times x (from the upper triangle)."""
+        return self.P @ x + self.P.T @ x - self.P.diagonal() * x
+
+    def C_times(self, x: np.ndarray) -> np.ndarray:
+        return self.C_dense @ x if self.C_full else self.C @ x
+
     def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(P full symmetric, q, C, l, u) as dense arrays (tests, dense solvers)."""
-        P = self.P.toarray()
-        P = P + np.triu(P, 1).T
-        return P, self.q.copy(), self.C.toarray(), self.l.copy(), self.u.copy()
+        """(P full symmetric, q, [C; I], [l; lb], [u; ub]) as dense copies (tests, checks)."""
+        C = np.vstack([self.C_dense_image(), np.eye(self.n)])
+        return (
+            self.P_dense().copy(),
+            self.q.copy(),
+            C,
+            np.concatenate([self.l, self.lb]),
+            np.concatenate([self.u, self.ub]),
+        )
+
+    def extended(self) -> tuple[sparse.csc_matrix, np.ndarray]:
+        """The pattern of [C; I] (CSC) and, per entry, its source: an index into ``C_data``, or −1
+        for the identity's ones. The sparse solvers see the bounds as these rows."""
+        marker = self.C.copy()
+        marker.data = np.arange(1, self.C.nnz + 1, dtype=float)
+        ident = sparse.identity(self.n, format="csc") * -1.0
+        E = sparse.vstack([marker, ident], format="csc")
+        E.sort_indices()
+        src = np.where(E.data > 0, E.data - 1, -1).astype(np.int64)
+        return E, src
 
     @property
     def equality_rows(self) -> np.ndarray:
         return self.l == self.u
+
+
+def _entries(M: sparse.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    cols = np.repeat(np.arange(M.shape[1]), np.diff(M.indptr)).astype(np.int64)
+    return M.indices.astype(np.int64), cols
+
+
+def _extended_data(data: QpData, src: np.ndarray) -> np.ndarray:
+    out = np.ones(src.size)
+    from_C = src >= 0
+    out[from_C] = data.C_data[src[from_C]]
+    return out
 
 
 @dataclass
@@ -102,17 +175,18 @@ class QpSolver:
         if tolerance is not None and solver == "clarabel":
             settings = {**tolerance_settings(tolerance), **settings}
         self.settings = settings
-        self._impl = {"clarabel": _Clarabel, "daqp": _Daqp, "quadprog": _Quadprog}[solver](data, settings)
+        impl = {"clarabel": _Clarabel, "daqp": _Daqp, "quadprog": _Quadprog, "osqp": _Osqp, "proxsuite": _ProxQp}
+        self._impl = impl[solver](data, settings)
 
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
         d = self.data
-        finite = all(np.all(np.isfinite(a)) for a in (d.P_data, d.q, d.C_data, d.l, d.u))
+        finite = all(np.isfinite(a).all() for a in (d.P_data, d.q, d.C_data, d.l, d.u, d.lb, d.ub))
         if not finite:  # a blown-up nominal or state: a failed step, never a solver call on garbage
             return QpResult(None, "NonFiniteData", False, 0, time.perf_counter() - t0)
         result = self._impl.solve()
         result.solve_time_s = time.perf_counter() - t0
-        if result.solved and (result.x is None or not np.all(np.isfinite(result.x))):
+        if result.solved and (result.x is None or not np.isfinite(result.x).all()):
             result.solved = False
             result.status = f"{result.status}:non_finite"
         return result
@@ -120,7 +194,7 @@ class QpSolver:
 
 def available_solvers() -> list[str]:
     found = []
-    for name, module in (("clarabel", "clarabel"), ("daqp", "daqp"), ("quadprog", "quadprog")):
+    for name, module in SOLVER_MODULES.items():
         try:
             __import__(module)
             found.append(name)
@@ -139,7 +213,7 @@ def _require(module: str):
 
 
 class _Clarabel:
-    """A = [C_eq; C_in; −C_in], b = [u_eq; u_in; −l_in], cones: zero (eq), nonnegative (in).
+    """A = [C_eq; C_in; I; −C_in; −I], b = [u_eq; u_in; ub; −l_in; −lb], cones: zero (eq), nonnegative.
 
     The equality/inequality split is fixed at the first solve (rows whose l = u then)."""
 
@@ -151,17 +225,19 @@ class _Clarabel:
 
     def _build(self) -> None:
         d = self.data
+        E, src = d.extended()
         eq = np.flatnonzero(d.equality_rows)
-        ineq = np.flatnonzero(~d.equality_rows)
+        ineq = np.concatenate([np.flatnonzero(~d.equality_rows), d.m + np.arange(d.n)])
         self.eq, self.ineq = eq, ineq
-        marker = d.C.copy()
-        marker.data = np.arange(1, d.C.nnz + 1, dtype=float)
+        marker = E.copy()
+        marker.data = np.arange(1, E.nnz + 1, dtype=float)
         stacked = sparse.vstack([marker[eq], marker[ineq], -marker[ineq]], format="csc")
         stacked.sort_indices()
+        self.ext_src = src
         self.src = np.abs(stacked.data).astype(np.int64) - 1
         self.sign = np.sign(stacked.data)
         A = stacked.copy()
-        A.data = self.sign * d.C_data[self.src]
+        A.data = self._A_data()
         settings = self.clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False
@@ -178,18 +254,24 @@ class _Clarabel:
             cones.append(self.clarabel.NonnegativeConeT(int(2 * ineq.size)))
         self.solver = self.clarabel.DefaultSolver(d.P.copy(), d.q.copy(), A, self._b(), cones, settings)
 
+    def _A_data(self) -> np.ndarray:
+        return self.sign * _extended_data(self.data, self.ext_src)[self.src]
+
     def _b(self) -> np.ndarray:
         d = self.data
-        return np.concatenate([d.u[self.eq], d.u[self.ineq], -d.l[self.ineq]])
+        lo = np.concatenate([d.l, d.lb])
+        hi = np.concatenate([d.u, d.ub])
+        return np.concatenate([hi[self.eq], hi[self.ineq], -lo[self.ineq]])
 
     def solve(self) -> QpResult:
         d = self.data
         if self.solver is None:
             self._build()
         else:
-            if not np.array_equal(d.equality_rows[self.eq], np.ones(self.eq.size, bool)):
+            eq = self.eq[self.eq < d.m]
+            if not d.equality_rows[eq].all():
                 raise SolverError("the equality rows of a Clarabel QP changed during the run")
-            self.solver.update(P=d.P_data.copy(), q=d.q.copy(), A=self.sign * d.C_data[self.src], b=self._b())
+            self.solver.update(P=d.P_data.copy(), q=d.q.copy(), A=self._A_data(), b=self._b())
         sol = self.solver.solve()
         status = str(sol.status).split(".")[-1]
         solved = sol.status == self.clarabel.SolverStatus.Solved
@@ -197,30 +279,59 @@ class _Clarabel:
         return QpResult(x, status, solved, int(sol.iterations), 0.0)
 
 
-class _Daqp:
-    def __init__(self, data: QpData, settings: dict) -> None:
-        self.daqp = _require("daqp")
-        self.data = data
-        self.settings = settings
+DAQP_STATUS = {
+    1: "Solved",
+    2: "Solved",
+    -1: "PrimalInfeasible",
+    -2: "CyclingDetected",
+    -3: "Unbounded",
+    -4: "IterationLimit",
+    -5: "NonConvex",
+    -6: "InitialOverdetermined",
+}
+DAQP_ACTIVE, DAQP_LOWER, DAQP_EQUALITY = 1, 2, 5
 
-    def solve(self) -> QpResult:
+
+class _Daqp:
+    """Bounds as daqp's simple bounds (the first n entries of its bound vectors), C's rows general.
+    Warm start: the previous solution's active set (sign of its multipliers) as the initial one."""
+
+    def __init__(self, data: QpData, settings: dict) -> None:
         from ctypes import c_int
 
-        P, q, C, lower, upper = self.data.dense()
-        sense = np.where(self.data.equality_rows, 5, 0).astype(c_int)
-        x, _, exitflag, info = self.daqp.solve(P, q, C, upper, lower, sense, **self.settings)
+        self.daqp = _require("daqp")
+        self.data = data
+        self.warm_start = bool(settings.get("warm_start", True))
+        self.settings = {k: v for k, v in settings.items() if k != "warm_start"}
+        self.c_int = c_int
+        self.lam: np.ndarray | None = None
+        self.upper = np.zeros(data.n + data.m)
+        self.lower = np.zeros(data.n + data.m)
+
+    def _sense(self, warm: bool) -> np.ndarray:
+        d = self.data
+        sense = np.zeros(d.n + d.m, dtype=self.c_int)
+        if warm and self.lam is not None:
+            sense[self.lam > 0] = DAQP_ACTIVE
+            sense[self.lam < 0] = DAQP_ACTIVE | DAQP_LOWER
+        sense[d.n :][d.equality_rows] = DAQP_EQUALITY
+        return sense
+
+    def solve(self) -> QpResult:
+        d = self.data
+        H, A = d.P_dense(), d.C_dense_image()
+        self.upper[: d.n], self.upper[d.n :] = d.ub, d.u
+        self.lower[: d.n], self.lower[d.n :] = d.lb, d.l
+        warm = self.warm_start and self.lam is not None
+        x, _, exitflag, info = self.daqp.solve(H, d.q, A, self.upper, self.lower, self._sense(warm), **self.settings)
+        iterations = int(info.get("iterations", 0))
+        if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
+            x, _, exitflag, info = self.daqp.solve(H, d.q, A, self.upper, self.lower, self._sense(False), **self.settings)
+            iterations += int(info.get("iterations", 0))
         solved = exitflag in (1, 2)  # 1 optimal, 2 optimal with soft constraints
-        status = {
-            1: "Solved",
-            2: "Solved",
-            -1: "PrimalInfeasible",
-            -2: "CyclingDetected",
-            -3: "Unbounded",
-            -4: "IterationLimit",
-            -5: "NonConvex",
-            -6: "InitialOverdetermined",
-        }.get(exitflag, f"exit{exitflag}")
-        return QpResult(np.array(x) if solved else None, status, solved, int(info.get("iterations", 0)), 0.0)
+        self.lam = np.array(info["lam"]) if solved and "lam" in info else None
+        status = DAQP_STATUS.get(exitflag, f"exit{exitflag}")
+        return QpResult(np.array(x) if solved else None, status, solved, iterations, 0.0)
 
 
 class _Quadprog:
@@ -231,7 +342,7 @@ class _Quadprog:
 
     def solve(self) -> QpResult:
         P, q, C, lower, upper = self.data.dense()
-        eq = self.data.equality_rows
+        eq = np.concatenate([self.data.equality_rows, np.zeros(self.data.n, bool)])
         finite_l = ~eq & (lower > -INFINITY)
         finite_u = ~eq & (upper < INFINITY)
         # quadprog: min ½xᵀGx − aᵀx  s.t.  Mᵀx ≥ b, the first meq rows equalities
@@ -244,3 +355,83 @@ class _Quadprog:
             status = "PrimalInfeasible" if "inconsistent" in str(exc) else "NumericalError"
             return QpResult(None, status, False, 0, 0.0)
         return QpResult(np.asarray(x), "Solved", True, int(np.sum(iterations)), 0.0)
+
+
+OSQP_DEFAULTS = {
+    "eps_abs": 1e-7,
+    "eps_rel": 1e-7,
+    "polishing": True,
+    "warm_starting": True,
+    "verbose": False,
+    "max_iter": 20000,
+    "adaptive_rho": True,
+}
+
+
+class _Osqp:
+    """l ≤ [C; I] x ≤ u as OSQP's one constraint block; values updated in place (Px, Ax)."""
+
+    def __init__(self, data: QpData, settings: dict) -> None:
+        self.osqp = _require("osqp")
+        self.data = data
+        self.settings = {**OSQP_DEFAULTS, **settings}
+        self.solver = None
+        E, self.src = data.extended()
+        self.E = E
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        return np.concatenate([d.l, d.lb]), np.concatenate([d.u, d.ub])
+
+    def solve(self) -> QpResult:
+        d = self.data
+        Ax = _extended_data(d, self.src)
+        lo, hi = self._bounds()
+        if self.solver is None:
+            A = self.E.copy()
+            A.data = Ax
+            self.solver = self.osqp.OSQP()
+            self.solver.setup(d.P.copy(), d.q.copy(), A, lo, hi, **self.settings)
+        else:
+            self.solver.update(q=d.q, l=lo, u=hi, Px=d.P_data, Ax=Ax)
+        res = self.solver.solve()
+        status = str(res.info.status)
+        solved = status == "solved"
+        x = np.array(res.x) if solved else None
+        return QpResult(x, "Solved" if solved else status.replace(" ", "_"), solved, int(res.info.iter), 0.0)
+
+
+class _ProxQp:
+    """ProxQP dense: C's equality rows as A x = b, the others as l ≤ C x ≤ u, the bounds as its box."""
+
+    def __init__(self, data: QpData, settings: dict) -> None:
+        self.proxsuite = _require("proxsuite")
+        self.data = data
+        self.settings = {"eps_abs": 1e-9, "eps_rel": 0.0, **settings}
+        self.solver = None
+
+    def solve(self) -> QpResult:
+        d = self.data
+        px = self.proxsuite.proxqp
+        H, C = d.P_dense(), d.C_dense_image()
+        if self.solver is None:
+            self.eq = np.flatnonzero(d.equality_rows)
+            self.ineq = np.flatnonzero(~d.equality_rows)
+            qp = px.dense.QP(d.n, self.eq.size, self.ineq.size, True)
+            for key, value in self.settings.items():
+                setattr(qp.settings, key, value)
+            qp.settings.initial_guess = px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.init(H, d.q, C[self.eq], d.u[self.eq], C[self.ineq], d.l[self.ineq], d.u[self.ineq], d.lb, d.ub)
+            self.solver = qp
+        else:
+            if not d.equality_rows[self.eq].all():
+                raise SolverError("the equality rows of a ProxQP problem changed during the run")
+            self.solver.update(
+                H, d.q, C[self.eq], d.u[self.eq], C[self.ineq], d.l[self.ineq], d.u[self.ineq], d.lb, d.ub
+            )
+        self.solver.solve()
+        res = self.solver.results
+        status = str(res.info.status).split(".")[-1]
+        solved = status == "PROXQP_SOLVED"
+        x = np.array(res.x) if solved else None
+        return QpResult(x, "Solved" if solved else status, solved, int(res.info.iter), 0.0)

@@ -10,13 +10,14 @@ projectors stay projectors at and near singularities.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 TASK_ROWS = {"position": slice(0, 3), "orientation": slice(3, 6)}
 
 
 def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
-    return Rotation.from_matrix(R_desired @ R.T).as_rotvec()
+    """log(R_d Rᵀ) as a rotation vector (Pinocchio's log3: ~1 µs, SciPy's Rotation ~90 µs)."""
+    return pin.log3(R_desired @ R.T)
 
 
 def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:

@@ -101,6 +101,14 @@ class DynamicMpc:
             [np.clip(limits.upper_rad, -INFINITY, INFINITY), config.velocity_limit_margin * limits.velocity_rad_s]
         )
         self._eye2n = np.eye(2 * n)
+        # per-tick constants, tiled once
+        self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
+        self.P_u_diag = np.tile(2.0 * self.Q_u, N)
+        self.u_max_all = np.tile(self.u_max, N)
+        self.x_lo_all = np.tile(self.x_lo, (N, 1))
+        self.x_hi_all = np.tile(self.x_hi, (N, 1))
+        self.sqrt_w2 = np.sqrt(2.0 * self.w)
+        self.sqrt_qd2 = np.sqrt(2.0 * self.Q_d)
         if config.formulation == "sparse":
             self._setup_sparse()
         else:
@@ -160,7 +168,7 @@ class DynamicMpc:
         sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
         dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
         dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((n, n)), np.ones((n, n))]))
-        C_pattern = sparse.vstack([sparse.hstack([dyn_x, dyn_u]), sparse.identity(nz)], format="csc")
+        C_pattern = sparse.hstack([dyn_x, dyn_u], format="csc")  # the bounds on z are the QP's lb/ub
         C_pattern.data[:] = 1.0
         q_block = np.zeros((2 * n, 2 * n))
         q_block[:n, :n] = 1.0
@@ -169,12 +177,10 @@ class DynamicMpc:
         )
         self.qp = QpData(P_pattern, C_pattern)
         qp = self.qp
-        # constant entries: identities of the dynamics rows and of the bound rows
+        # constant entries: the identity of x_{k+1} in the dynamics rows
         qp.C_data[:] = 0.0
         rows = np.arange(nx)
         qp.C_data[qp.positions("C", rows, rows)] = 1.0
-        rows = np.arange(nz)
-        qp.C_data[qp.positions("C", 2 * n * N + rows, rows)] = 1.0
         # maps for the stage blocks: −A_k at (row block k, x_k) for k ≥ 1, −B_k's lower half at (k, u_k)
         r2, c2 = np.meshgrid(np.arange(2 * n), np.arange(2 * n), indexing="ij")
         self.A_pos = np.array(
@@ -213,38 +219,35 @@ class DynamicMpc:
         P_q, lin_q = self._task_terms()
         qp.P_data[:] = 0.0
         qp.P_data[self.Pq_pos] = P_q[:, self.Pq_rows, self.Pq_cols]
-        qp.P_data[self.Pdq_pos] = np.tile(2.0 * self.Q_d, N)
-        qp.P_data[self.Pu_pos] = np.tile(2.0 * self.Q_u, N)
+        qp.P_data[self.Pdq_pos] = self.P_dq_diag
+        qp.P_data[self.Pu_pos] = self.P_u_diag
         qp.q[:] = 0.0
         qx = qp.q[:nx].reshape(N, 2 * n)
         qx[:, :n] = lin_q
         # bounds on z
         lo_x, hi_x = self._state_bounds()
-        qp.l[nx : 2 * nx] = lo_x.reshape(-1)
-        qp.u[nx : 2 * nx] = hi_x.reshape(-1)
-        qp.l[2 * nx :] = np.tile(-self.u_max, N)
-        qp.u[2 * nx :] = np.tile(self.u_max, N)
+        qp.lb[:nx] = lo_x.reshape(-1)
+        qp.ub[:nx] = hi_x.reshape(-1)
+        qp.lb[nx:] = -self.u_max_all
+        qp.ub[nx:] = self.u_max_all
 
     # -- condensed QP: decision u_0..u_{N-1}, x = G u + h --------------------------------------------
     def _setup_condensed(self) -> None:
         n, N = self.n, self.N
         nx, nu = 2 * n * N, n * N
         self.nz = nu
-        P_pattern = sparse.csc_matrix(np.ones((nu, nu)))
-        C_pattern = sparse.csc_matrix(np.vstack([np.ones((nx, nu)), np.eye(nu)]))
-        self.qp = QpData(P_pattern, C_pattern)
-        self.G = np.zeros((nx, nu))
+        # full patterns: G is written straight into the QP through the dense view of C
+        self.qp = QpData(sparse.csc_matrix(np.ones((nu, nu))), sparse.csc_matrix(np.ones((nx, nu))))
+        self.G = self.qp.C_dense
+        self.G[:] = 0.0
         self.h = np.zeros(nx)
-        self.P_full_pos = self.qp.positions("P", *np.triu_indices(nu))
-        C_rows, C_cols = np.nonzero(np.vstack([np.ones((nx, nu)), np.eye(nu)]))
-        self.C_pos = self.qp.positions("C", C_rows, C_cols)
-        self.C_rows, self.C_cols = C_rows, C_cols
+        self._condensed_at: np.ndarray | None = None
 
     def _condense(self, x0: np.ndarray) -> None:
-        """G, h of x_{1..N} = G u + h (eq. 20–22), by forward recursion over the stages."""
+        """G, h of x_{1..N} = G u + h (eq. 20–22), by forward recursion over the stages (only the
+        block lower triangle is written; the rest of G stays zero)."""
         n, N, lin = self.n, self.N, self.lin
         G, h = self.G, self.h
-        G[:] = 0.0
         x = x0
         for k in range(N):
             rows = slice(2 * n * k, 2 * n * (k + 1))
@@ -254,31 +257,32 @@ class DynamicMpc:
                 prev = slice(2 * n * (k - 1), 2 * n * k)
                 G[rows, : n * k] = lin.A[k] @ G[prev, : n * k]
             G[rows, n * k : n * (k + 1)] = lin.B[k]
+        self._condensed_at = x0.copy()
 
     def _build_condensed(self, x0: np.ndarray) -> None:
-        n, N, qp = self.n, self.N, self.qp
-        nx = 2 * n * N
+        n, N, qp, lin = self.n, self.N, self.qp, self.lin
+        nu = n * N
         self._condense(x0)
+        Gs = self.G.reshape(N, 2 * n, nu)
+        hs = self.h.reshape(N, 2 * n)
+        # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with q_s, q̇_s rows of G u + h: P = TᵀT + VᵀV
+        sJ = lin.J[1 : N + 1] * self.sqrt_w2[None, :, None]
+        T = np.matmul(sJ, Gs[:, :n, :]).reshape(-1, nu)
+        V = (Gs[:, n:, :] * self.sqrt_qd2[None, :, None]).reshape(-1, nu)
+        Pu = T.T @ T + V.T @ V
+        Pu.flat[:: nu + 1] += self.P_u_diag
+        self.Pu = Pu
         P_q, lin_q = self._task_terms()
-        Px = np.zeros((nx, nx))
-        qx = np.zeros(nx)
-        for s in range(N):
-            b = 2 * n * s
-            Px[b : b + n, b : b + n] = P_q[s]
-            Px[b + n : b + 2 * n, b + n : b + 2 * n] = np.diag(2.0 * self.Q_d)
-            qx[b : b + n] = lin_q[s]
-        Pu = self.G.T @ Px @ self.G + np.diag(np.tile(2.0 * self.Q_u, N))
-        qu = self.G.T @ (Px @ self.h + qx)
-        iu, ju = np.triu_indices(n * N)
-        qp.P_data[self.P_full_pos] = Pu[iu, ju]
-        qp.q[:] = qu
-        C = np.vstack([self.G, np.eye(n * N)])
-        qp.C_data[self.C_pos] = C[self.C_rows, self.C_cols]
+        g = np.empty((N, 2 * n))
+        g[:, :n] = np.einsum("sij,sj->si", P_q, hs[:, :n]) + lin_q
+        g[:, n:] = 2.0 * self.Q_d * hs[:, n:]
+        qp.P_data[:] = Pu.flat[qp.P_flat]
+        qp.q[:] = self.G.T @ g.reshape(-1)
         lo_x, hi_x = self._state_bounds()
-        qp.l[:nx] = lo_x.reshape(-1) - self.h
-        qp.u[:nx] = hi_x.reshape(-1) - self.h
-        qp.l[nx:] = np.tile(-self.u_max, N)
-        qp.u[nx:] = np.tile(self.u_max, N)
+        qp.l[:] = lo_x.reshape(-1) - self.h
+        qp.u[:] = hi_x.reshape(-1) - self.h
+        qp.lb[:] = -self.u_max_all
+        qp.ub[:] = self.u_max_all
 
     # -- shared pieces ------------------------------------------------------------------------------
     def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
@@ -294,8 +298,8 @@ class DynamicMpc:
 
     def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         N, n = self.N, self.n
-        lo = np.tile(self.x_lo, (N, 1))
-        hi = np.tile(self.x_hi, (N, 1))
+        lo = self.x_lo_all.copy()
+        hi = self.x_hi_all.copy()
         if self.terminal_box_active(self.nominal_step):
             x_hat = self.lin.x[N]
             eps = np.concatenate(
@@ -339,11 +343,15 @@ class DynamicMpc:
         scale = 1.0 / self.dt**2
         qp.P_data *= scale
         qp.q *= scale
-        P = qp.P
-        qp.q += P @ self.z_bar + P.T @ self.z_bar - P.diagonal() * self.z_bar
-        Cz = qp.C @ self.z_bar
+        if self.config.formulation == "sparse":
+            qp.q += qp.P_times(self.z_bar)
+        else:
+            qp.q += scale * (self.Pu @ self.z_bar)
+        Cz = qp.C_times(self.z_bar)
         qp.l -= Cz
         qp.u -= Cz
+        qp.lb -= self.z_bar
+        qp.ub -= self.z_bar
         qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
         return qp
 
@@ -353,7 +361,8 @@ class DynamicMpc:
         z = self.z_bar + delta
         if self.config.formulation == "sparse":
             return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
-        self._condense(x0)
+        if self._condensed_at is None or not np.array_equal(self._condensed_at, x0):
+            self._condense(x0)
         return (self.G @ z + self.h).reshape(N, 2 * n), z.reshape(N, n)
 
     # -- the controller interface -------------------------------------------------------------------

@@ -100,9 +100,10 @@ class KinematicMpc:
         band = sparse.kron(eye + sub + sub.T + sub2 + sub2.T, In, format="csc")
         P_pattern = sparse.csc_matrix(block_pattern + band)
         P_pattern.data[:] = 1.0
-        C_pattern = sparse.vstack([sparse.identity(nx), dt * self.D], format="csc")
+        C_pattern = sparse.csc_matrix(dt * self.D)
+        C_pattern.sort_indices()
         self.qp = QpData(P_pattern, C_pattern)
-        self.qp.C_data[:] = C_pattern.data  # C is constant: position rows, then x_s − x_{s−1}
+        self.qp.C_data[:] = C_pattern.data  # C is constant: x_s − x_{s−1} (positions are the bounds)
         self.qp.P_data[:] = 0.0
         np.add.at(self.qp.P_data, self.qp.positions("P", P_const.row, P_const.col), P_const.data)
         self.P_const_data = self.qp.P_data.copy()
@@ -112,6 +113,13 @@ class KinematicMpc:
         block_r = (offsets[:, None] + iu[None, :]).ravel()
         block_c = (offsets[:, None] + ju[None, :]).ravel()
         self.block_index = self.qp.positions("P", block_r, block_c).reshape(N, iu.size)
+        # per-tick constants: bounds, and the heads of D and S that meet the known past
+        self.head = h = min(2, N) * n
+        self.D_head = self.D[:n, :n].T.toarray()
+        self.S_head = self.S[:h, :h].T.toarray()
+        self.Q_a_head = np.tile(self.Q_a, min(2, N))
+        self.lo_x, self.hi_x = np.tile(self.lower, N), np.tile(self.upper, N)
+        self.lo_v, self.hi_v = np.tile(-self.v_max * dt, N), np.tile(self.v_max * dt, N)
 
     # -- nominal --------------------------------------------------------------------------------
     def _ik_stage(self, stage: int, k: int, q: np.ndarray) -> None:
@@ -156,18 +164,21 @@ class KinematicMpc:
         lin = -2.0 * np.einsum("smi,sm->si", WJ, target).reshape(-1)
         # known past: x_0 = q, x_{-1} = q − dt dq enter the first one or two stages
         q_prev = q - dt * dq
-        d0 = np.zeros(n * N)
-        d0[:n] = -q / dt
-        a0 = np.zeros(n * N)
+        h = self.head
+        a0 = np.zeros(h)
         a0[:n] = (-2.0 * q + q_prev) / dt**2
         if N > 1:
             a0[n : 2 * n] = q / dt**2
-        lin += 2.0 * (self.D.T @ (np.tile(self.Q_d, N) * d0)) + 2.0 * (self.S.T @ (np.tile(self.Q_a, N) * a0))
+        # D and S reach the known past only through their first one and two block rows
+        lin[:n] += 2.0 * (self.D_head @ (self.Q_d * (-q / dt)))
+        lin[:h] += 2.0 * (self.S_head @ (self.Q_a_head * a0))
         qp.q[:] = lin
-        lo_x = np.tile(self.lower, N)
-        hi_x = np.tile(self.upper, N)
-        lo_v = np.tile(-self.v_max * dt, N)
-        hi_v = np.tile(self.v_max * dt, N)
+        lo_x, hi_x = qp.lb, qp.ub
+        lo_x[:] = self.lo_x
+        hi_x[:] = self.hi_x
+        lo_v, hi_v = qp.l, qp.u
+        lo_v[:] = self.lo_v
+        hi_v[:] = self.hi_v
         lo_v[:n] += q
         hi_v[:n] += q
         if i + N >= self.end_index:  # terminal box on the last stage
@@ -179,10 +190,6 @@ class KinematicMpc:
             hi_x[last] = np.minimum(hi_x[last], q_hat + eq)
             lo_v[last] = np.maximum(lo_v[last], (v_hat - ev) * dt)
             hi_v[last] = np.minimum(hi_v[last], (v_hat + ev) * dt)
-        qp.l[: n * N] = lo_x
-        qp.u[: n * N] = hi_x
-        qp.l[n * N :] = lo_v
-        qp.u[n * N :] = hi_v
         return qp
 
     def terminal_box_active(self, i: int) -> bool:

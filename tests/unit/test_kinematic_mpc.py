@@ -145,8 +145,8 @@ def test_terminal_box_is_active_at_the_end():
     n, N = mpc.n, mpc.N
     eps = mpc.config.terminal_position_tolerance_rad
     last = slice(n * (N - 1), n * N)
-    assert np.all(mpc.qp.u[last] <= mpc.q_nom[N] + eps + 1e-12)
-    assert np.all(mpc.qp.l[last] >= mpc.q_nom[N] - eps - 1e-12)
+    assert np.all(mpc.qp.ub[last] <= mpc.q_nom[N] + eps + 1e-12)
+    assert np.all(mpc.qp.lb[last] >= mpc.q_nom[N] - eps - 1e-12)
     assert np.all(np.abs(mpc.plan[-1] - mpc.q_nom[N]) <= eps + 1e-7)
 
 
