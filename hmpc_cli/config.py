@@ -150,7 +150,7 @@ class KinematicMpcConfig(_Strict):
     horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
     damping_weight: PerJoint = Field(0.01, description="Q_d on the finite-difference joint velocity")
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
-    solver: Literal["clarabel", "daqp", "quadprog"] = "clarabel"
+    solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
         description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
@@ -187,7 +187,7 @@ class DynamicMpcConfig(_Strict):
         "dq/dtau = sigma dq/dt, sigma = N dt), i.e. Q_d sigma^2 on dq/dt; false: Q_d on dq/dt as given",
     )
     torque_weight: PerJoint = Field(0.0, description="Q_u on the torque (0: the paper's 'without Q_u')")
-    solver: Literal["clarabel", "daqp", "quadprog"] = "clarabel"
+    solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
     )

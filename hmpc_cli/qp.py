@@ -22,8 +22,8 @@ current data:
   No warm start (as the paper's pipeline).
 - ``osqp``: ADMM (first order, sparse), optional extra; set up once, then values updated, warm-started
   from the previous solution, polished; tolerances 1e-7 by default.
-- ``proxsuite``: ProxQP (proximal augmented Lagrangian, dense, box constraints native), optional
-  extra; set up once, updated, warm-started from the previous result.
+- ``piqp``: PIQP (proximal interior point, sparse, bounds native), optional extra; set up once,
+  then values updated.
 
 Only a solved status counts: ``QpResult.solved`` is False for anything else, and then ``x`` must not
 be used (the controllers fall back). Infinite bounds are clipped at ±``INFINITY``.
@@ -36,12 +36,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+from scipy.linalg import lapack
 
 from hmpc_cli.errors import SolverError
 
 INFINITY = 1e9
-SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "proxsuite")
-SOLVER_MODULES = {"clarabel": "clarabel", "daqp": "daqp", "quadprog": "quadprog", "osqp": "osqp", "proxsuite": "proxsuite"}
+SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "piqp")
+SOLVER_MODULES = {name: name for name in SOLVERS}
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
 
 
@@ -82,6 +83,29 @@ class QpData:
         # a full CSC pattern's data is the matrix in column-major order: a dense view, no copy
         self.C_dense = self.C_data.reshape(self.n, self.m).T if self.C_full else None
         self._C_dense = self.C_dense if self.C_full else np.zeros((self.m, self.n))
+        self._P_dense_set = False
+        # warm starts across ticks: for each constraint of this tick ([bounds; rows of C]), the
+        # constraint of the previous tick it continues (stage s+1 then is stage s now), or −1
+        self.shift: np.ndarray | None = None
+
+    def set_stage_shift(self, bound_blocks: list[tuple[int, int, int]], row_blocks: list[tuple[int, int, int]]) -> None:
+        """Declare stage-wise blocks (offset, stages, width) of the bounds and of C's rows: entry
+        offset + s·width + j continues offset + (s+1)·width + j of the previous tick; the last stage
+        continues itself. Entries outside every block continue themselves."""
+        shift = np.arange(self.n + self.m)
+        for base, blocks in ((0, bound_blocks), (self.n, row_blocks)):
+            for offset, stages, width in blocks:
+                s = np.minimum(np.arange(stages) + 1, stages - 1)
+                idx = base + offset + (s[:, None] * width + np.arange(width)).ravel()
+                shift[base + offset : base + offset + stages * width] = idx
+        self.shift = shift
+
+    def set_P_dense(self, P: np.ndarray) -> None:
+        """Write P from a dense symmetric matrix (a condensed formulation): ``P_data`` gets its upper
+        triangle, and the dense solvers take the matrix as it is until the next write."""
+        self._P_dense[:] = P
+        self.P_data[:] = P.flat[self.P_flat]
+        self._P_dense_set = True
 
     def positions(self, which: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the data array of P or C of the structural entries (rows, cols), which
@@ -99,6 +123,8 @@ class QpData:
     def P_dense(self) -> np.ndarray:
         """P, full symmetric, in a buffer owned by the data (overwritten by the next call)."""
         out = self._P_dense
+        if self._P_dense_set:
+            return out
         out.flat[self.P_flat_t] = self.P_data
         out.flat[self.P_flat] = self.P_data
         return out
@@ -175,7 +201,13 @@ class QpSolver:
         if tolerance is not None and solver == "clarabel":
             settings = {**tolerance_settings(tolerance), **settings}
         self.settings = settings
-        impl = {"clarabel": _Clarabel, "daqp": _Daqp, "quadprog": _Quadprog, "osqp": _Osqp, "proxsuite": _ProxQp}
+        impl = {
+            "clarabel": _Clarabel,
+            "daqp": _Daqp,
+            "quadprog": _Quadprog,
+            "osqp": _Osqp,
+            "piqp": _Piqp,
+        }
         self._impl = impl[solver](data, settings)
 
     def solve(self) -> QpResult:
@@ -293,45 +325,86 @@ DAQP_ACTIVE, DAQP_LOWER, DAQP_EQUALITY = 1, 2, 5
 
 
 class _Daqp:
-    """Bounds as daqp's simple bounds (the first n entries of its bound vectors), C's rows general.
-    Warm start: the previous solution's active set (sign of its multipliers) as the initial one."""
+    """Dual active set. Bounds as daqp's simple bounds (the first n entries of its bound vectors),
+    C's rows general. Warm start: the previous solution's active set (sign of its multipliers).
+
+    ``factorize``: daqp's own set-up factorises P with unblocked loops (~1 ms for the condensed
+    dynamic MPC's dense P at n = 120); with ``lapack`` P = L Lᵀ is factorised here with LAPACK and
+    daqp gets the equivalent least-distance problem min ½‖v‖², v = Lᵀx + L⁻¹q, whose identity
+    Hessian it does not factorise (every constraint row then is a row of [I; C] L⁻ᵀ). ``daqp`` hands
+    it P as it is. Default: ``lapack`` for a dense C (condensed), ``daqp`` otherwise (the kinematic
+    MPC's banded P: 0.20 ms median solve at N = 20 against 0.37 ms through LAPACK)."""
 
     def __init__(self, data: QpData, settings: dict) -> None:
         from ctypes import c_int
 
         self.daqp = _require("daqp")
         self.data = data
-        self.warm_start = bool(settings.get("warm_start", True))
-        self.settings = {k: v for k, v in settings.items() if k != "warm_start"}
+        settings = dict(settings)
+        self.warm_start = bool(settings.pop("warm_start", True))
+        self.factorize = settings.pop("factorize", "lapack" if data.C_full else "daqp")
+        if self.factorize not in ("lapack", "daqp"):
+            raise SolverError(f"daqp factorize must be 'lapack' or 'daqp' (got {self.factorize!r})")
+        self.regularisation = float(settings.pop("regularisation", 1e-12))
+        self.settings = settings
         self.c_int = c_int
         self.lam: np.ndarray | None = None
         self.upper = np.zeros(data.n + data.m)
         self.lower = np.zeros(data.n + data.m)
+        self.identity = np.eye(data.n)
+        self.rows = np.zeros((data.n + data.m, data.n))
 
     def _sense(self, warm: bool) -> np.ndarray:
         d = self.data
         sense = np.zeros(d.n + d.m, dtype=self.c_int)
         if warm and self.lam is not None:
-            sense[self.lam > 0] = DAQP_ACTIVE
-            sense[self.lam < 0] = DAQP_ACTIVE | DAQP_LOWER
+            lam = self.lam if d.shift is None else self.lam[d.shift]
+            sense[lam > 0] = DAQP_ACTIVE
+            sense[lam < 0] = DAQP_ACTIVE | DAQP_LOWER
         sense[d.n :][d.equality_rows] = DAQP_EQUALITY
         return sense
 
-    def solve(self) -> QpResult:
+    def _problem(self):
+        """(H, f, A, upper, lower, recover) of the problem daqp is given; recover(v) → x."""
         d = self.data
         H, A = d.P_dense(), d.C_dense_image()
         self.upper[: d.n], self.upper[d.n :] = d.ub, d.u
         self.lower[: d.n], self.lower[d.n :] = d.lb, d.l
+        if self.factorize == "daqp":
+            return H, d.q, A, self.upper, self.lower, lambda x: x
+        H = H + self.regularisation * np.trace(H) / d.n * self.identity
+        L, info = lapack.dpotrf(H, lower=1, clean=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("P is not positive definite")
+        L_inv, info = lapack.dtrtri(L, lower=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("singular Cholesky factor")
+        w = L_inv @ d.q  # v = Lᵀx + w, x = L⁻ᵀ(v − w)
+        x_shift = L_inv.T @ w  # = P⁻¹ q
+        rows = self.rows
+        rows[: d.n] = L_inv.T
+        rows[d.n :] = A @ L_inv.T
+        offset = np.concatenate([x_shift, A @ x_shift])
+        upper = np.minimum(self.upper + offset, INFINITY)
+        lower = np.maximum(self.lower + offset, -INFINITY)
+        return self.identity, np.zeros(d.n), rows, upper, lower, lambda v: L_inv.T @ v - x_shift
+
+    def solve(self) -> QpResult:
+        d = self.data
+        try:
+            H, f, A, upper, lower, recover = self._problem()
+        except np.linalg.LinAlgError:
+            return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
         warm = self.warm_start and self.lam is not None
-        x, _, exitflag, info = self.daqp.solve(H, d.q, A, self.upper, self.lower, self._sense(warm), **self.settings)
+        x, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(warm), **self.settings)
         iterations = int(info.get("iterations", 0))
         if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
-            x, _, exitflag, info = self.daqp.solve(H, d.q, A, self.upper, self.lower, self._sense(False), **self.settings)
+            x, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(False), **self.settings)
             iterations += int(info.get("iterations", 0))
         solved = exitflag in (1, 2)  # 1 optimal, 2 optimal with soft constraints
         self.lam = np.array(info["lam"]) if solved and "lam" in info else None
         status = DAQP_STATUS.get(exitflag, f"exit{exitflag}")
-        return QpResult(np.array(x) if solved else None, status, solved, iterations, 0.0)
+        return QpResult(recover(np.asarray(x)) if solved else None, status, solved, iterations, 0.0)
 
 
 class _Quadprog:
@@ -401,37 +474,56 @@ class _Osqp:
         return QpResult(x, "Solved" if solved else status.replace(" ", "_"), solved, int(res.info.iter), 0.0)
 
 
-class _ProxQp:
-    """ProxQP dense: C's equality rows as A x = b, the others as l ≤ C x ≤ u, the bounds as its box."""
+class _Piqp:
+    """PIQP (proximal interior point, sparse): C's equality rows as A x = b, the others as
+    h_l ≤ G x ≤ h_u, the bounds natively; set up once, then values updated. Its multistage KKT
+    solver (``kkt_solver: sparse_multistage``) exploits the stage-wise band of an MPC."""
 
     def __init__(self, data: QpData, settings: dict) -> None:
-        self.proxsuite = _require("proxsuite")
+        self.piqp = _require("piqp")
         self.data = data
-        self.settings = {"eps_abs": 1e-9, "eps_rel": 0.0, **settings}
+        self.settings = {"eps_abs": 1e-9, "eps_rel": 1e-10, **settings}
         self.solver = None
+
+    def _rows(self, rows: np.ndarray) -> tuple[sparse.csc_matrix, np.ndarray]:
+        d = self.data
+        marker = d.C.copy()
+        marker.data = np.arange(1, d.C.nnz + 1, dtype=float)
+        sub = sparse.csc_matrix(marker[rows])
+        sub.sort_indices()
+        return sub, sub.data.astype(np.int64) - 1
 
     def solve(self) -> QpResult:
         d = self.data
-        px = self.proxsuite.proxqp
-        H, C = d.P_dense(), d.C_dense_image()
         if self.solver is None:
             self.eq = np.flatnonzero(d.equality_rows)
             self.ineq = np.flatnonzero(~d.equality_rows)
-            qp = px.dense.QP(d.n, self.eq.size, self.ineq.size, True)
+            self.A, self.A_src = self._rows(self.eq)
+            self.G, self.G_src = self._rows(self.ineq)
+            self.A.data = d.C_data[self.A_src]
+            self.G.data = d.C_data[self.G_src]
+            self.P = d.P.copy()
+            solver = self.piqp.SparseSolver()
             for key, value in self.settings.items():
-                setattr(qp.settings, key, value)
-            qp.settings.initial_guess = px.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            qp.init(H, d.q, C[self.eq], d.u[self.eq], C[self.ineq], d.l[self.ineq], d.u[self.ineq], d.lb, d.ub)
-            self.solver = qp
+                if key == "kkt_solver":
+                    value = getattr(self.piqp.KKTSolver, value)
+                setattr(solver.settings, key, value)
+            solver.setup(
+                self.P, d.q, self.A, d.u[self.eq], self.G, d.l[self.ineq], d.u[self.ineq], d.lb, d.ub
+            )
+            self.solver = solver
         else:
             if not d.equality_rows[self.eq].all():
-                raise SolverError("the equality rows of a ProxQP problem changed during the run")
+                raise SolverError("the equality rows of a PIQP problem changed during the run")
+            self.P.data[:] = d.P_data
+            self.A.data[:] = d.C_data[self.A_src]
+            self.G.data[:] = d.C_data[self.G_src]
             self.solver.update(
-                H, d.q, C[self.eq], d.u[self.eq], C[self.ineq], d.l[self.ineq], d.u[self.ineq], d.lb, d.ub
+                P=self.P, c=d.q, A=self.A, b=d.u[self.eq], G=self.G, h_l=d.l[self.ineq], h_u=d.u[self.ineq],
+                x_l=d.lb, x_u=d.ub,
             )
-        self.solver.solve()
-        res = self.solver.results
-        status = str(res.info.status).split(".")[-1]
-        solved = status == "PROXQP_SOLVED"
+        status = self.solver.solve()
+        res = self.solver.result
+        solved = status == self.piqp.PIQP_SOLVED
         x = np.array(res.x) if solved else None
-        return QpResult(x, "Solved" if solved else status, solved, int(res.info.iter), 0.0)
+        return QpResult(x, "Solved" if solved else str(status).split(".")[-1], solved, int(res.info.iter), 0.0)

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg import lapack
+
+_gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without its ~4 µs of dispatch
 
 TASK_ROWS = {"position": slice(0, 3), "orientation": slice(3, 6)}
 
@@ -22,7 +25,11 @@ def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
     """Pseudo-inverse through the SVD with singular values below ``threshold`` removed (eq. 9–10)."""
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    U, s, Vt, info = _gesdd(A, full_matrices=0)
+    if info != 0:  # LAPACK did not converge (non-finite input): numpy raises its LinAlgError
+        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    if s.size and s[-1] > threshold:  # nothing truncated (the usual case)
+        return (Vt.T / s) @ U.T
     keep = s > threshold
     return (Vt[keep].T / s[keep]) @ U[:, keep].T
 
@@ -41,13 +48,13 @@ def hierarchical_velocity(
     velocities, highest priority first). Returns it and the projected Jacobians J^(j|pre)."""
     n = jacobians[0].shape[1]
     dq = np.zeros(n)
-    N = np.eye(n)
+    N = None  # the identity before the first task
     projected = []
     for J, v in zip(jacobians, targets):
-        J_pre = J @ N
+        J_pre = J if N is None else J @ N
         J_pre_pinv = truncated_pinv(J_pre, threshold)
-        dq = dq + J_pre_pinv @ (v - J @ dq)
-        N = N - J_pre_pinv @ J_pre
+        dq += J_pre_pinv @ (v - J @ dq)
+        N = np.eye(n) - J_pre_pinv @ J_pre if N is None else N - J_pre_pinv @ J_pre
         projected.append(J_pre)
     return dq, projected
 

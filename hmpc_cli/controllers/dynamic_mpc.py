@@ -177,6 +177,7 @@ class DynamicMpc:
         )
         self.qp = QpData(P_pattern, C_pattern)
         qp = self.qp
+        qp.set_stage_shift([(0, N, 2 * n), (nx, N, n)], [])
         # constant entries: the identity of x_{k+1} in the dynamics rows
         qp.C_data[:] = 0.0
         rows = np.arange(nx)
@@ -238,6 +239,7 @@ class DynamicMpc:
         self.nz = nu
         # full patterns: G is written straight into the QP through the dense view of C
         self.qp = QpData(sparse.csc_matrix(np.ones((nu, nu))), sparse.csc_matrix(np.ones((nx, nu))))
+        self.qp.set_stage_shift([(0, N, n)], [(0, N, 2 * n)])
         self.G = self.qp.C_dense
         self.G[:] = 0.0
         self.h = np.zeros(nx)
@@ -274,10 +276,9 @@ class DynamicMpc:
         self.Pu = Pu
         P_q, lin_q = self._task_terms()
         g = np.empty((N, 2 * n))
-        g[:, :n] = np.einsum("sij,sj->si", P_q, hs[:, :n]) + lin_q
+        g[:, :n] = np.matmul(P_q, hs[:, :n, None])[:, :, 0] + lin_q
         g[:, n:] = 2.0 * self.Q_d * hs[:, n:]
-        qp.P_data[:] = Pu.flat[qp.P_flat]
-        qp.q[:] = self.G.T @ g.reshape(-1)
+        qp.q[:] = self.G.T @ g.reshape(-1)  # P is written by build_qp (scaled)
         lo_x, hi_x = self._state_bounds()
         qp.l[:] = lo_x.reshape(-1) - self.h
         qp.u[:] = hi_x.reshape(-1) - self.h
@@ -334,19 +335,21 @@ class DynamicMpc:
         solvers' own regularisation then pulls towards the nominal torque rather than towards zero,
         and the costs stay above the solvers' tolerances."""
         N, qp = self.N, self.qp
+        scale = 1.0 / self.dt**2
         if self.config.formulation == "sparse":
             self._build_sparse(x0)
             self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
+            qp.P_data *= scale
+            qp.q *= scale
+            qp.q += qp.P_times(self.z_bar)
         else:
             self._build_condensed(x0)
             self.z_bar = self.lin.u[:N].reshape(-1).copy()
-        scale = 1.0 / self.dt**2
-        qp.P_data *= scale
-        qp.q *= scale
-        if self.config.formulation == "sparse":
-            qp.q += qp.P_times(self.z_bar)
-        else:
-            qp.q += scale * (self.Pu @ self.z_bar)
+            Pu = self.Pu
+            Pu *= scale
+            qp.set_P_dense(Pu)
+            qp.q *= scale
+            qp.q += Pu @ self.z_bar
         Cz = qp.C_times(self.z_bar)
         qp.l -= Cz
         qp.u -= Cz

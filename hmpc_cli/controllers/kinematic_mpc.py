@@ -103,6 +103,7 @@ class KinematicMpc:
         C_pattern = sparse.csc_matrix(dt * self.D)
         C_pattern.sort_indices()
         self.qp = QpData(P_pattern, C_pattern)
+        self.qp.set_stage_shift([(0, N, n)], [(0, N, n)])
         self.qp.C_data[:] = C_pattern.data  # C is constant: x_s − x_{s−1} (positions are the bounds)
         self.qp.P_data[:] = 0.0
         np.add.at(self.qp.P_data, self.qp.positions("P", P_const.row, P_const.col), P_const.data)
@@ -127,8 +128,10 @@ class KinematicMpc:
         k = min(k, self.reference_length - 1)
         dq, projected = self.ik.velocity_command(k, q)
         self.q_nom[stage] = q
-        self.J_nom[stage] = np.vstack(projected)
-        self.r_nom[stage] = np.concatenate(self.ik.stack.errors)
+        J, r, errors = self.J_nom[stage], self.r_nom[stage], self.ik.stack.errors
+        for j, J_pre in enumerate(projected):
+            J[3 * j : 3 * j + 3] = J_pre
+            r[3 * j : 3 * j + 3] = errors[j]
         self.dq_nom_next = dq
 
     def rollout_fresh(self, i: int, q: np.ndarray) -> None:
