@@ -220,6 +220,135 @@ def _sweep(
     return sweep_dir
 
 
+@app.command()
+def bench(
+    config_paths: Annotated[
+        list[Path] | None,
+        typer.Argument(metavar="[CONFIG]...", help="scenario files (default: configs/payload.yaml configs/singularity.yaml)"),
+    ] = None,
+    controller: Annotated[
+        list[str] | None,
+        typer.Option("--controller", "-c", help="MPC controllers by name, comma-separated or repeated"),
+    ] = None,
+    horizon: Annotated[
+        str | None, typer.Option("--horizon", help="horizons: 1,5,10,20,40 (default) or a..b or a..b:step")
+    ] = None,
+    solver: Annotated[
+        list[str] | None, typer.Option("--solver", help="QP solvers, comma-separated (default: every installed one)")
+    ] = None,
+    formulation: Annotated[
+        list[str] | None,
+        typer.Option("--formulation", help="sparse, condensed, paper (condensed + quadprog + fresh nominal); default all"),
+    ] = None,
+    duration_s: Annotated[
+        float | None, typer.Option("--duration", help="simulated seconds per combination (default 5; 0: the scenario's own)")
+    ] = 5.0,
+    budget_s: Annotated[
+        float, typer.Option("--budget", help="wall-clock seconds per combination; a slower one is timed on the steps done")
+    ] = 30.0,
+    out: Annotated[Path | None, typer.Option("--out", help="the table (CSV); default results/bench/<time>.csv")] = None,
+    overrides: Annotated[
+        list[str] | None, typer.Option("--set", help="dotted override applied to every scenario (repeatable)")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
+) -> None:
+    """Time the MPCs closed loop, one combination (scenario, controller, formulation, solver, horizon)
+    after the other in this process, with each scenario's OSC / hierarchical-IK step time measured in
+    the same run. Writes the table (median, p90, p99, max and the nominal / linearization / build /
+    solve split per step), <out>_scaling.csv (the exponent of time against the horizon) and <out>.png."""
+    _guarded(
+        lambda: _bench(
+            config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides or [], quiet
+        ),
+        "interrupted: no bench table was written",
+    )
+
+
+def _bench(config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides, quiet) -> Path:
+    import time as _time
+
+    from hmpc_cli import bench as b
+
+    if duration_s is not None and duration_s < 0:
+        raise ConfigError(f"--duration: must be ≥ 0 (got {duration_s})")
+    if budget_s <= 0:
+        raise ConfigError(f"--budget: must be positive (got {budget_s})")
+    paths = config_paths or [Path(p) for p in b.DEFAULT_CONFIGS]
+    out = out or Path("results") / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
+    b.check_outputs(out)
+    jobs = b.plan_bench(
+        paths,
+        controller,
+        b.parse_horizons(horizon),
+        solver,
+        formulation,
+        duration_s if duration_s else None,
+        overrides,
+    )
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    console = _console(quiet)
+    with Progress(
+        TextColumn("{task.description:<60}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+    ) as progress:
+        task = progress.add_task("bench", total=len(jobs))
+
+        def advance(job) -> None:
+            if progress.tasks[task].description != "bench":
+                progress.advance(task)
+            label = f"{job.scenario}/{job.controller} {job.formulation} {job.solver} N={job.horizon or '-'}"
+            progress.update(task, description=label)
+
+        rows = b.run_bench(jobs, budget_s, advance)
+        progress.update(task, completed=len(jobs), description="bench")
+    scale = b.scaling(rows)
+    b.write_outputs(out, rows, scale)
+    _print_bench(console, rows, scale)
+    return out
+
+
+def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
+    from rich.table import Table
+
+    table = Table(title="step time per tick [ms] (closed loop; split: medians)")
+    columns = [
+        ("scenario", "scenario", "{}"),
+        ("controller", "controller", "{}"),
+        ("form", "formulation", "{}"),
+        ("solver", "solver", "{}"),
+        ("N", "horizon", "{}"),
+        ("median", "median_ms", "{:.3f}"),
+        ("p90", "p90_ms", "{:.3f}"),
+        ("p99", "p99_ms", "{:.3f}"),
+        ("max", "max_ms", "{:.2f}"),
+        ("nominal", "nominal_median_ms", "{:.3f}"),
+        ("lin.", "linearization_median_ms", "{:.3f}"),
+        ("build", "build_median_ms", "{:.3f}"),
+        ("solve", "solve_median_ms", "{:.3f}"),
+        ("×OSC", "median_vs_osc", "{:.1f}"),
+        ("steps", "steps", "{}"),
+    ]
+    for header, _, _ in columns:
+        table.add_column(header, justify="right")
+    for row in rows:
+        cells = []
+        for _, key, fmt in columns:
+            value = row[key]
+            cells.append("" if isinstance(value, float) and value != value else fmt.format(value))
+        table.add_row(*cells)
+    console.print(table)
+    if scale:
+        st = Table(title=f"scaling: median ∝ N^b (fit over N ≥ {5})")
+        for header in ("scenario", "controller", "form", "solver", "N", "b", "median at max N [ms]"):
+            st.add_column(header, justify="right")
+        for s in scale:
+            st.add_row(
+                s["scenario"], s["controller"], s["formulation"], s["solver"], s["horizons"],
+                f"{s['exponent']:.2f}", f"{s['median_ms_at_max_horizon']:.3f}",
+            )
+        console.print(st)
+
+
 def _console(quiet: bool):
     from rich.console import Console
 

@@ -9,12 +9,13 @@ and marked diverged; its metrics say when.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.controllers import RobotState, build_controller
@@ -56,6 +57,7 @@ class Rollout:
     status: list[str]
     limits: dict[str, np.ndarray | None] = field(default_factory=dict)
     diverged_at_s: float | None = None
+    stopped_at_s: float | None = None  # a rollout cut short by a wall-clock deadline (benchmarks)
 
     @property
     def steps(self) -> int:
@@ -111,9 +113,13 @@ def simulate(
     name: str,
     progress: Callable[[int, int], None] | None = None,
     setup: RobotSetup | None = None,
+    deadline_s: float | None = None,
 ) -> Rollout:
-    """Run controller ``name`` of the scenario closed loop; returns the recorded rollout."""
-    from hmpc_cli.simulator import Simulator
+    """Run controller ``name`` of the scenario closed loop; returns the recorded rollout.
+
+    ``deadline_s`` (a ``time.perf_counter()`` instant): stop there, keeping the ticks done
+    (``stopped_at_s``). The garbage collector is frozen and disabled for the loop (a real-time loop
+    does not let a collection land in a control step); it runs again when the rollout ends."""
 
     setup = setup or build_robot_setup(config)
     reference, K, end_index = build_reference(config, setup)
@@ -166,6 +172,21 @@ def simulate(
         },
     )
     report_every = max(1, K // 200)
+    gc.collect()
+    gc.freeze()
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _loop(r, controller, loop, reference, measure, setup, dt, K, progress, report_every, deadline_s)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+        gc.unfreeze()
+
+
+def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, report_every, deadline_s) -> Rollout:
+    from hmpc_cli.simulator import Simulator
+
     with Simulator(setup, dt) as sim:
         q, dq = sim.state()
         state = RobotState(q, dq)
@@ -198,7 +219,7 @@ def simulate(
                 r.timings_s[phase][k] = seconds
             p, R = measure.pose(q)
             r.position[k] = p
-            quat = Rotation.from_matrix(R).as_quat()
+            quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, ~50x faster)
             r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
             r.position_error[k] = reference.position[k] - p
             r.orientation_error[k] = orientation_error(reference.rotation[k], R)
@@ -210,8 +231,13 @@ def simulate(
                 break
             r.tau_applied[k] = sim.step(tau)
             q, dq = sim.state()
-            if progress is not None and (k + 1) % report_every == 0:
-                progress(k + 1, K)
+            if (k + 1) % report_every == 0:
+                if progress is not None:
+                    progress(k + 1, K)
+                if deadline_s is not None and time.perf_counter() > deadline_s and k + 1 < K:
+                    r = r.truncated(k + 1)
+                    r.stopped_at_s = (k + 1) * dt
+                    break
     if progress is not None:
         progress(K, K)
     return r

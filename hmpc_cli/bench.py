@@ -1,0 +1,314 @@
+"""``hmpc bench``: per-step compute time of the MPCs, closed loop, across formulations, solvers and
+horizons, with the baseline controllers' step time measured in the same run.
+
+One *combination* is (scenario, controller, formulation, solver, horizon); each runs the scenario
+closed loop for ``duration_s`` simulated seconds (or until its wall-clock budget is spent: the row
+says how many steps it timed) in this process, one after the other, so that every figure of a table
+comes from the same machine state. Formulations:
+
+- ``sparse``: the MPC's banded form (the kinematic MPC's only form; the dynamic MPC's stage-wise
+  equalities);
+- ``condensed``: the dynamic MPC's dense form, states eliminated (eq. 20–23);
+- ``paper``: the paper-style pipeline — the condensed form (dynamic MPC), quadprog (Goldfarb–Idnani,
+  as QuadProg++), and the nominal and its linearisation recomputed from the measured state at every
+  step (``nominal: fresh``). Its solver is always quadprog.
+
+The scaling exponent b of each (scenario, controller, formulation, solver) is the least-squares fit
+of log(median step time) = a + b log(N) over the horizons N ≥ ``SCALING_MIN_HORIZON``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_cli.config import ScenarioConfig, load_scenario
+from hmpc_cli.errors import ConfigError, SolverError
+
+DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
+DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")
+DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
+FORMULATIONS = ("sparse", "condensed", "paper")
+MPC_KINDS = ("kinematic_mpc", "dynamic_mpc")
+BASELINE_KINDS = ("osc", "hierarchical_ik")
+SCALING_MIN_HORIZON = 5
+PHASES = ("nominal", "linearization", "build", "solve")
+
+COLUMNS = [
+    "scenario",
+    "controller",
+    "kind",
+    "formulation",
+    "solver",
+    "horizon",
+    "steps",
+    "median_ms",
+    "p90_ms",
+    "p99_ms",
+    "max_ms",
+    *[f"{phase}_median_ms" for phase in PHASES],
+    *[f"{phase}_p99_ms" for phase in PHASES],
+    "iterations_median",
+    "nominal_rollouts",
+    "solver_failures",
+    "median_vs_osc",
+    "accumulated_position_error_m",
+    "accumulated_orientation_error_rad",
+    "stopped_early",
+    "wall_s",
+]
+SCALING_COLUMNS = ["scenario", "controller", "formulation", "solver", "horizons", "exponent", "median_ms_at_max_horizon"]
+
+
+@dataclass
+class BenchJob:
+    scenario: str
+    config_path: Path
+    controller: str
+    kind: str
+    formulation: str  # "sparse", "condensed", "paper", or "-" for a baseline
+    solver: str  # or "-"
+    horizon: int | None
+    overrides: list[str] = field(default_factory=list)
+    config: ScenarioConfig | None = None
+
+
+def _split(values: list[str] | None, default: tuple) -> list[str]:
+    if not values:
+        return list(default)
+    out: list[str] = []
+    for value in values:
+        out += [part.strip() for part in value.split(",") if part.strip()]
+    return out
+
+
+def parse_horizons(spec: str | None) -> list[int]:
+    from hmpc_cli.sweep import parse_values
+
+    if spec is None:
+        return list(DEFAULT_HORIZONS)
+    values = parse_values("--horizon", spec) if (".." in spec or "," in spec) else [int(spec)]
+    if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in values):
+        raise ConfigError(f"--horizon: '{spec}' must be whole numbers ≥ 1")
+    return sorted(set(values))
+
+
+def plan_bench(
+    config_paths: list[Path],
+    controllers: list[str] | None,
+    horizons: list[int],
+    solvers: list[str] | None,
+    formulations: list[str] | None,
+    duration_s: float | None,
+    overrides: list[str],
+    baselines: bool = True,
+) -> list[BenchJob]:
+    """Every combination, each config validated (so nothing runs when any is wrong)."""
+    from hmpc_cli.qp import SOLVERS, available_solvers
+
+    installed = available_solvers()
+    formulations = _split(formulations, FORMULATIONS)
+    for f in formulations:
+        if f not in FORMULATIONS:
+            raise ConfigError(f"--formulation: '{f}' is not one of {', '.join(FORMULATIONS)}")
+    if solvers:
+        solvers = _split(solvers, ())
+        for s in solvers:
+            if s not in SOLVERS:
+                raise ConfigError(f"--solver: '{s}' is not one of {', '.join(SOLVERS)}")
+            if s not in installed:
+                raise SolverError(f"--solver: '{s}' is not installed; pip install -e '.[solvers]'")
+    else:
+        solvers = installed
+    if "paper" in formulations and "quadprog" not in installed:
+        raise SolverError("--formulation paper needs quadprog; pip install -e '.[solvers]'")
+    wanted = _split(controllers, DEFAULT_CONTROLLERS)
+    jobs: list[BenchJob] = []
+    found: set[str] = set()
+    for path in config_paths:
+        base = load_scenario(path, overrides)
+        names = [n for n, c in base.controllers.items() if n in wanted and c.kind in MPC_KINDS]
+        found.update(names)
+        if not names:
+            continue
+        extra = list(overrides) + ([f"simulation.duration_s={duration_s}"] if duration_s is not None else [])
+        if baselines:  # the scenario's own baselines, and an OSC (default settings) where it has none
+            baseline = [(n, c.kind) for n, c in base.controllers.items() if c.kind in BASELINE_KINDS]
+            add_osc = [] if any(kind == "osc" for _, kind in baseline) else ["controllers.osc={}"]
+            for name, kind in baseline + ([("osc", "osc")] if add_osc else []):
+                jobs.append(BenchJob(base.name, Path(path), name, kind, "-", "-", None, extra + add_osc))
+        for name in names:
+            kind = base.controllers[name].kind
+            for formulation in formulations:
+                if formulation == "condensed" and kind != "dynamic_mpc":
+                    continue
+                combos = ["quadprog"] if formulation == "paper" else solvers
+                for solver in combos:
+                    for N in horizons:
+                        o = [f"controllers.{name}.horizon={N}", f"controllers.{name}.solver={solver}"]
+                        if formulation == "paper":
+                            o.append(f"controllers.{name}.nominal=fresh")
+                        if kind == "dynamic_mpc":
+                            form = "condensed" if formulation == "paper" else formulation
+                            o.append(f"controllers.{name}.formulation={form}")
+                        jobs.append(BenchJob(base.name, Path(path), name, kind, formulation, solver, N, extra + o))
+    missing = [c for c in wanted if c not in found]
+    if missing:
+        raise ConfigError(
+            f"--controller: {', '.join(missing)} is in none of {', '.join(str(p) for p in config_paths)} "
+            "(MPC controllers only)"
+        )
+    for job in jobs:
+        job.config = load_scenario(job.config_path, job.overrides)
+    return jobs
+
+
+def run_job(job: BenchJob, budget_s: float) -> dict:
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    t0 = time.perf_counter()
+    rollout = simulate(job.config, job.controller, deadline_s=t0 + budget_s)
+    wall = time.perf_counter() - t0
+    metrics = compute_metrics(rollout)
+    ms = rollout.compute_time_s * 1e3
+    row = {
+        "scenario": job.scenario,
+        "controller": job.controller,
+        "kind": job.kind,
+        "formulation": job.formulation,
+        "solver": job.solver,
+        "horizon": job.horizon if job.horizon is not None else "",
+        "steps": rollout.steps,
+        "median_ms": float(np.median(ms)),
+        "p90_ms": float(np.percentile(ms, 90)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+        "iterations_median": float(np.median(rollout.iterations)),
+        "nominal_rollouts": int(rollout.nominal_rollout.sum()),
+        "solver_failures": int(rollout.solver_failed.sum()),
+        "accumulated_position_error_m": metrics["accumulated_position_error_m"],
+        "accumulated_orientation_error_rad": metrics["accumulated_orientation_error_rad"],
+        "stopped_early": rollout.stopped_at_s is not None or rollout.diverged_at_s is not None,
+        "wall_s": wall,
+    }
+    for phase in PHASES:
+        values = rollout.timings_s.get(phase)
+        ok = values is not None and np.isfinite(values).any()
+        row[f"{phase}_median_ms"] = float(np.nanmedian(values) * 1e3) if ok else math.nan
+        row[f"{phase}_p99_ms"] = float(np.nanpercentile(values, 99) * 1e3) if ok else math.nan
+    return row
+
+
+def run_bench(jobs: list[BenchJob], budget_s: float, advance: Callable[[BenchJob], None] | None = None) -> list[dict]:
+    rows = []
+    for job in jobs:
+        if advance is not None:
+            advance(job)
+        rows.append(run_job(job, budget_s))
+    osc = {r["scenario"]: r["median_ms"] for r in rows if r["kind"] == "osc"}
+    for r in rows:
+        r["median_vs_osc"] = r["median_ms"] / osc[r["scenario"]] if r["scenario"] in osc else math.nan
+    return rows
+
+
+def scaling(rows: list[dict]) -> list[dict]:
+    """The exponent b of median ∝ N^b per (scenario, controller, formulation, solver)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        if r["horizon"] != "" and r["horizon"] >= SCALING_MIN_HORIZON and not r["stopped_early"]:
+            groups.setdefault((r["scenario"], r["controller"], r["formulation"], r["solver"]), []).append(r)
+    out = []
+    for (scenario, controller, formulation, solver), group in groups.items():
+        if len(group) < 2:
+            continue
+        N = np.array([g["horizon"] for g in group], float)
+        t = np.array([g["median_ms"] for g in group], float)
+        exponent = float(np.polyfit(np.log(N), np.log(t), 1)[0])
+        out.append(
+            {
+                "scenario": scenario,
+                "controller": controller,
+                "formulation": formulation,
+                "solver": solver,
+                "horizons": " ".join(str(int(n)) for n in N),
+                "exponent": exponent,
+                "median_ms_at_max_horizon": float(t[np.argmax(N)]),
+            }
+        )
+    return out
+
+
+def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+    import pandas as pd
+
+    pd.DataFrame(rows, columns=columns).to_csv(path, index=False, float_format="%.6g")
+
+
+def write_outputs(out: Path, rows: list[dict], scale: list[dict]) -> list[Path]:
+    """``out`` (the table), ``<stem>_scaling.csv`` and ``<stem>.png``, each written to a temporary
+    name first and renamed, so a failure leaves nothing half-written; existing files are refused
+    before anything runs (``check_outputs``)."""
+    targets = output_paths(out)
+    tmp = [p.with_name(f".partial-{p.name}") for p in targets]
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_csv(tmp[0], rows, COLUMNS)
+        write_csv(tmp[1], scale, SCALING_COLUMNS)
+        plot(tmp[2], rows)
+        for t, p in zip(tmp, targets):
+            t.rename(p)
+    finally:
+        for t in tmp:
+            t.unlink(missing_ok=True)
+    return targets
+
+
+def output_paths(out: Path) -> list[Path]:
+    return [out, out.with_name(f"{out.stem}_scaling.csv"), out.with_name(f"{out.stem}.png")]
+
+
+def check_outputs(out: Path) -> None:
+    if out.suffix != ".csv":
+        raise ConfigError(f"--out: '{out}' must end in .csv")
+    existing = [str(p) for p in output_paths(out) if p.exists()]
+    if existing:
+        raise ConfigError(f"--out: {', '.join(existing)} already exists (an earlier bench is never overwritten)")
+
+
+def plot(path: Path, rows: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mpc = [r for r in rows if r["horizon"] != ""]
+    scenarios = sorted({(r["scenario"], r["controller"]) for r in mpc})
+    fig, axes = plt.subplots(1, max(1, len(scenarios)), figsize=(6 * max(1, len(scenarios)), 4.5), squeeze=False)
+    for ax, (scenario, controller) in zip(axes[0], scenarios):
+        group = [r for r in mpc if r["scenario"] == scenario and r["controller"] == controller]
+        for key in sorted({(r["formulation"], r["solver"]) for r in group}):
+            pts = sorted((r["horizon"], r["median_ms"], r["p99_ms"]) for r in group if (r["formulation"], r["solver"]) == key)
+            N, med, p99 = zip(*pts)
+            (line,) = ax.plot(N, med, "o-", label=f"{key[0]} / {key[1]}")
+            ax.plot(N, p99, ":", color=line.get_color(), alpha=0.6)
+        for r in rows:
+            if r["scenario"] == scenario and r["kind"] in BASELINE_KINDS:
+                ax.axhline(r["median_ms"], color="grey", lw=0.8, ls="--")
+                ax.text(ax.get_xlim()[0], r["median_ms"], f" {r['controller']}", fontsize=7, va="bottom", color="grey")
+        ax.axhline(1.0, color="red", lw=1.0, label="1 ms (1 kHz)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("horizon N")
+        ax.set_ylabel("step time [ms] (median; dotted: p99)")
+        ax.set_title(f"{scenario}: {controller}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, format="png")
+    plt.close(fig)
