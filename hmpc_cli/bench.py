@@ -62,7 +62,15 @@ COLUMNS = [
     "stopped_early",
     "wall_s",
 ]
-SCALING_COLUMNS = ["scenario", "controller", "formulation", "solver", "horizons", "exponent", "median_ms_at_max_horizon"]
+SCALING_COLUMNS = [
+    "scenario",
+    "controller",
+    "formulation",
+    "solver",
+    "horizons",
+    "exponent",
+    "median_ms_at_max_horizon",
+]
 
 
 @dataclass
@@ -293,7 +301,8 @@ def plot(path: Path, rows: list[dict]) -> None:
     for ax, (scenario, controller) in zip(axes[0], scenarios):
         group = [r for r in mpc if r["scenario"] == scenario and r["controller"] == controller]
         for key in sorted({(r["formulation"], r["solver"]) for r in group}):
-            pts = sorted((r["horizon"], r["median_ms"], r["p99_ms"]) for r in group if (r["formulation"], r["solver"]) == key)
+            same = [r for r in group if (r["formulation"], r["solver"]) == key]
+            pts = sorted((r["horizon"], r["median_ms"], r["p99_ms"]) for r in same)
             N, med, p99 = zip(*pts)
             (line,) = ax.plot(N, med, "o-", label=f"{key[0]} / {key[1]}")
             ax.plot(N, p99, ":", color=line.get_color(), alpha=0.6)

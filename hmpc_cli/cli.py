@@ -224,7 +224,10 @@ def _sweep(
 def bench(
     config_paths: Annotated[
         list[Path] | None,
-        typer.Argument(metavar="[CONFIG]...", help="scenario files (default: configs/payload.yaml configs/singularity.yaml)"),
+        typer.Argument(
+            metavar="[CONFIG]...",
+            help="scenario files (default: configs/payload.yaml, configs/singularity.yaml)",
+        ),
     ] = None,
     controller: Annotated[
         list[str] | None,
@@ -238,13 +241,13 @@ def bench(
     ] = None,
     formulation: Annotated[
         list[str] | None,
-        typer.Option("--formulation", help="sparse, condensed, paper (condensed + quadprog + fresh nominal); default all"),
+        typer.Option("--formulation", help="sparse, condensed, paper (condensed + quadprog + fresh nominal)"),
     ] = None,
     duration_s: Annotated[
-        float | None, typer.Option("--duration", help="simulated seconds per combination (default 5; 0: the scenario's own)")
+        float | None, typer.Option("--duration", help="simulated seconds per combination (0: the scenario's own)")
     ] = 5.0,
     budget_s: Annotated[
-        float, typer.Option("--budget", help="wall-clock seconds per combination; a slower one is timed on the steps done")
+        float, typer.Option("--budget", help="wall-clock seconds per combination (then timed on the steps done)")
     ] = 30.0,
     out: Annotated[Path | None, typer.Option("--out", help="the table (CSV); default results/bench/<time>.csv")] = None,
     overrides: Annotated[
@@ -343,8 +346,13 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
             st.add_column(header, justify="right")
         for s in scale:
             st.add_row(
-                s["scenario"], s["controller"], s["formulation"], s["solver"], s["horizons"],
-                f"{s['exponent']:.2f}", f"{s['median_ms_at_max_horizon']:.3f}",
+                s["scenario"],
+                s["controller"],
+                s["formulation"],
+                s["solver"],
+                s["horizons"],
+                f"{s['exponent']:.2f}",
+                f"{s['median_ms_at_max_horizon']:.3f}",
             )
         console.print(st)
 

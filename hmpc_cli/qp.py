@@ -100,7 +100,7 @@ class QpData:
                 shift[base + offset : base + offset + stages * width] = idx
         self.shift = shift
 
-    def set_P_dense(self, P: np.ndarray) -> None:
+    def set_hessian_dense(self, P: np.ndarray) -> None:
         """Write P from a dense symmetric matrix (a condensed formulation): ``P_data`` gets its upper
         triangle, and the dense solvers take the matrix as it is until the next write."""
         self._P_dense[:] = P
@@ -120,7 +120,7 @@ class QpData:
         return pos
 
     # -- dense images ------------------------------------------------------------------------------
-    def P_dense(self) -> np.ndarray:
+    def hessian_dense(self) -> np.ndarray:
         """P, full symmetric, in a buffer owned by the data (overwritten by the next call)."""
         out = self._P_dense
         if self._P_dense_set:
@@ -129,24 +129,24 @@ class QpData:
         out.flat[self.P_flat] = self.P_data
         return out
 
-    def C_dense_image(self) -> np.ndarray:
+    def constraints_dense(self) -> np.ndarray:
         """C dense, in a buffer owned by the data (the view itself for a full pattern)."""
         if not self.C_full:
             self._C_dense.flat[self._C_flat] = self.C_data
         return self._C_dense
 
-    def P_times(self, x: np.ndarray) -> np.ndarray:
+    def hessian_times(self, x: np.ndarray) -> np.ndarray:
         """The full symmetric P times x (from the upper triangle)."""
         return self.P @ x + self.P.T @ x - self.P.diagonal() * x
 
-    def C_times(self, x: np.ndarray) -> np.ndarray:
+    def constraints_times(self, x: np.ndarray) -> np.ndarray:
         return self.C_dense @ x if self.C_full else self.C @ x
 
     def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P full symmetric, q, [C; I], [l; lb], [u; ub]) as dense copies (tests, checks)."""
-        C = np.vstack([self.C_dense_image(), np.eye(self.n)])
+        C = np.vstack([self.constraints_dense(), np.eye(self.n)])
         return (
-            self.P_dense().copy(),
+            self.hessian_dense().copy(),
             self.q.copy(),
             C,
             np.concatenate([self.l, self.lb]),
@@ -269,7 +269,7 @@ class _Clarabel:
         self.src = np.abs(stacked.data).astype(np.int64) - 1
         self.sign = np.sign(stacked.data)
         A = stacked.copy()
-        A.data = self._A_data()
+        A.data = self._a_values()
         settings = self.clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False
@@ -286,7 +286,7 @@ class _Clarabel:
             cones.append(self.clarabel.NonnegativeConeT(int(2 * ineq.size)))
         self.solver = self.clarabel.DefaultSolver(d.P.copy(), d.q.copy(), A, self._b(), cones, settings)
 
-    def _A_data(self) -> np.ndarray:
+    def _a_values(self) -> np.ndarray:
         return self.sign * _extended_data(self.data, self.ext_src)[self.src]
 
     def _b(self) -> np.ndarray:
@@ -303,7 +303,7 @@ class _Clarabel:
             eq = self.eq[self.eq < d.m]
             if not d.equality_rows[eq].all():
                 raise SolverError("the equality rows of a Clarabel QP changed during the run")
-            self.solver.update(P=d.P_data.copy(), q=d.q.copy(), A=self._A_data(), b=self._b())
+            self.solver.update(P=d.P_data.copy(), q=d.q.copy(), A=self._a_values(), b=self._b())
         sol = self.solver.solve()
         status = str(sol.status).split(".")[-1]
         solved = sol.status == self.clarabel.SolverStatus.Solved
@@ -367,7 +367,7 @@ class _Daqp:
     def _problem(self):
         """(H, f, A, upper, lower, recover) of the problem daqp is given; recover(v) → x."""
         d = self.data
-        H, A = d.P_dense(), d.C_dense_image()
+        H, A = d.hessian_dense(), d.constraints_dense()
         self.upper[: d.n], self.upper[d.n :] = d.ub, d.u
         self.lower[: d.n], self.lower[d.n :] = d.lb, d.l
         if self.factorize == "daqp":
@@ -390,7 +390,6 @@ class _Daqp:
         return self.identity, np.zeros(d.n), rows, upper, lower, lambda v: L_inv.T @ v - x_shift
 
     def solve(self) -> QpResult:
-        d = self.data
         try:
             H, f, A, upper, lower, recover = self._problem()
         except np.linalg.LinAlgError:
@@ -508,9 +507,7 @@ class _Piqp:
                 if key == "kkt_solver":
                     value = getattr(self.piqp.KKTSolver, value)
                 setattr(solver.settings, key, value)
-            solver.setup(
-                self.P, d.q, self.A, d.u[self.eq], self.G, d.l[self.ineq], d.u[self.ineq], d.lb, d.ub
-            )
+            solver.setup(self.P, d.q, self.A, d.u[self.eq], self.G, d.l[self.ineq], d.u[self.ineq], d.lb, d.ub)
             self.solver = solver
         else:
             if not d.equality_rows[self.eq].all():
@@ -519,8 +516,15 @@ class _Piqp:
             self.A.data[:] = d.C_data[self.A_src]
             self.G.data[:] = d.C_data[self.G_src]
             self.solver.update(
-                P=self.P, c=d.q, A=self.A, b=d.u[self.eq], G=self.G, h_l=d.l[self.ineq], h_u=d.u[self.ineq],
-                x_l=d.lb, x_u=d.ub,
+                P=self.P,
+                c=d.q,
+                A=self.A,
+                b=d.u[self.eq],
+                G=self.G,
+                h_l=d.l[self.ineq],
+                h_u=d.u[self.ineq],
+                x_l=d.lb,
+                x_u=d.ub,
             )
         status = self.solver.solve()
         res = self.solver.result

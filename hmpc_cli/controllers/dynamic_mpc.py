@@ -163,7 +163,7 @@ class DynamicMpc:
     def _setup_sparse(self) -> None:
         n, N = self.n, self.N
         nx, nu = 2 * n * N, n * N
-        self.nz = nz = nx + nu
+        self.nz = nx + nu
         eyeN = sparse.identity(N, format="csc")
         sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
         dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
@@ -341,16 +341,16 @@ class DynamicMpc:
             self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
             qp.P_data *= scale
             qp.q *= scale
-            qp.q += qp.P_times(self.z_bar)
+            qp.q += qp.hessian_times(self.z_bar)
         else:
             self._build_condensed(x0)
             self.z_bar = self.lin.u[:N].reshape(-1).copy()
             Pu = self.Pu
             Pu *= scale
-            qp.set_P_dense(Pu)
+            qp.set_hessian_dense(Pu)
             qp.q *= scale
             qp.q += Pu @ self.z_bar
-        Cz = qp.C_times(self.z_bar)
+        Cz = qp.constraints_times(self.z_bar)
         qp.l -= Cz
         qp.u -= Cz
         qp.lb -= self.z_bar

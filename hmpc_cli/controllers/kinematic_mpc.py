@@ -86,7 +86,6 @@ class KinematicMpc:
     # -- set-up ---------------------------------------------------------------------------------
     def _setup_qp(self) -> None:
         n, N, dt = self.n, self.N, self.dt
-        nx = n * N
         eye = sparse.identity(N, format="csc")
         sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
         sub2 = sparse.diags([np.ones(N - 2)], [-2], shape=(N, N), format="csc") if N > 2 else sparse.csc_matrix((N, N))
