@@ -157,10 +157,11 @@ class KinematicMpcConfig(_Strict):
         "fresh: hierarchical IK rolled out from the measured state every tick (horizon + 1 IK steps)",
     )
     reanchor_tolerance_rad: float = Field(
-        0.01,
+        0.1,
         ge=0,
-        description="shifted nominal: roll it out afresh from the measured state when its current joint "
-        "position is further than this from the measured one (max over joints); 0: every tick",
+        description="shifted nominal: roll it out afresh from the plan's present state when its current "
+        "joint position is further than this from it (max over joints); 0: every tick. 0.1 (was 0.01): "
+        "configs/singularity.yaml N=10 sum|e_pos| 2.87 m with 26 rollouts, against 4.59 m with 236",
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     anchor: Literal["measured", "command"] = Field(
@@ -197,7 +198,12 @@ class DynamicMpcConfig(_Strict):
         "paper's eq. (20)-(23), states eliminated (dense)",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
-    reanchor_tolerance_rad: float = Field(0.01, ge=0, description="re-roll the shifted nominal past this drift")
+    reanchor_tolerance_rad: float = Field(
+        0.1,
+        ge=0,
+        description="re-roll the shifted nominal past this drift (max over joints). 0.1 (was 0.01): "
+        "configs/payload.yaml sum|e_pos| 5.31 m / sum|e_ori| 18.1 rad with no rollout, against 5.78 / 19.3 with 261",
+    )
     anchor: Literal["command", "measured"] = Field(
         "measured",
         description="the plan's present state: the measured state (feedback MPC at every tick; the impedance "

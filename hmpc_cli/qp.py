@@ -83,7 +83,8 @@ class QpData:
         # a full CSC pattern's data is the matrix in column-major order: a dense view, no copy
         self.C_dense = self.C_data.reshape(self.n, self.m).T if self.C_full else None
         self._C_dense = self.C_dense if self.C_full else np.zeros((self.m, self.n))
-        self._P_dense_set = False
+        self._P_dense_ref: np.ndarray | None = None
+        self._P_data_stale = False
         # warm starts across ticks: for each constraint of this tick ([bounds; rows of C]), the
         # constraint of the previous tick it continues (stage s+1 then is stage s now), or −1
         self.shift: np.ndarray | None = None
@@ -101,11 +102,17 @@ class QpData:
         self.shift = shift
 
     def set_hessian_dense(self, P: np.ndarray) -> None:
-        """Write P from a dense symmetric matrix (a condensed formulation): ``P_data`` gets its upper
-        triangle, and the dense solvers take the matrix as it is until the next write."""
-        self._P_dense[:] = P
-        self.P_data[:] = P.flat[self.P_flat]
-        self._P_dense_set = True
+        """Set P from a dense symmetric matrix (a condensed formulation), held by reference until the
+        next call: the dense solvers take it as it is; ``P_data`` is filled from it only when a
+        sparse solver asks (``sync_sparse``)."""
+        self._P_dense_ref = P
+        self._P_data_stale = True
+
+    def sync_sparse(self) -> None:
+        """Bring ``P_data`` up to date with a dense P set by ``set_hessian_dense``."""
+        if self._P_data_stale:
+            self.P_data[:] = self._P_dense_ref.flat[self.P_flat]
+            self._P_data_stale = False
 
     def positions(self, which: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the data array of P or C of the structural entries (rows, cols), which
@@ -119,12 +126,17 @@ class QpData:
             raise ValueError(f"entries outside the sparsity pattern of {which}")
         return pos
 
+    def finite(self) -> bool:
+        P = self._P_dense_ref if self._P_dense_ref is not None else self.P_data
+        return all(np.isfinite(a).all() for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
+
     # -- dense images ------------------------------------------------------------------------------
     def hessian_dense(self) -> np.ndarray:
-        """P, full symmetric, in a buffer owned by the data (overwritten by the next call)."""
+        """P, full symmetric (the matrix set by ``set_hessian_dense``, else a buffer owned by the data
+        and overwritten by the next call)."""
+        if self._P_dense_ref is not None:
+            return self._P_dense_ref
         out = self._P_dense
-        if self._P_dense_set:
-            return out
         out.flat[self.P_flat_t] = self.P_data
         out.flat[self.P_flat] = self.P_data
         return out
@@ -213,8 +225,7 @@ class QpSolver:
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
         d = self.data
-        finite = all(np.isfinite(a).all() for a in (d.P_data, d.q, d.C_data, d.l, d.u, d.lb, d.ub))
-        if not finite:  # a blown-up nominal or state: a failed step, never a solver call on garbage
+        if not d.finite():  # a blown-up nominal or state: a failed step, never a solver call on garbage  # a blown-up nominal or state: a failed step, never a solver call on garbage
             return QpResult(None, "NonFiniteData", False, 0, time.perf_counter() - t0)
         result = self._impl.solve()
         result.solve_time_s = time.perf_counter() - t0
@@ -297,6 +308,7 @@ class _Clarabel:
 
     def solve(self) -> QpResult:
         d = self.data
+        d.sync_sparse()
         if self.solver is None:
             self._build()
         else:
@@ -457,6 +469,7 @@ class _Osqp:
 
     def solve(self) -> QpResult:
         d = self.data
+        d.sync_sparse()
         Ax = _extended_data(d, self.src)
         lo, hi = self._bounds()
         if self.solver is None:
@@ -494,6 +507,7 @@ class _Piqp:
 
     def solve(self) -> QpResult:
         d = self.data
+        d.sync_sparse()
         if self.solver is None:
             self.eq = np.flatnonzero(d.equality_rows)
             self.ineq = np.flatnonzero(~d.equality_rows)

@@ -37,6 +37,8 @@ def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
 def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
     """Inverse of a symmetric positive semidefinite matrix with eigenvalues below ``threshold`` dropped."""
     w, V = np.linalg.eigh(A)
+    if w[0] > threshold:  # nothing dropped (the usual case)
+        return (V / w) @ V.T
     keep = w > threshold
     return (V[:, keep] / w[keep]) @ V[:, keep].T
 
@@ -74,13 +76,13 @@ def hierarchical_acceleration(
     Jacobians J^(j|pre) = J^(j) N^(j−1) are appended to ``projected`` when it is given."""
     n = M_inv.shape[0]
     ddq = np.zeros(n)
-    N = np.eye(n)
+    N = None  # the identity before the first task
     for J, a in zip(jacobians, targets):
-        J_pre = J @ N
+        J_pre = J if N is None else J @ N
         if projected is not None:
             projected.append(J_pre)
-        Lambda = truncated_inv_psd(J_pre @ M_inv @ J_pre.T, threshold)
-        J_bar = M_inv @ J_pre.T @ Lambda
-        ddq = ddq + J_bar @ (a - J @ ddq)
-        N = N - J_bar @ J_pre
+        X = M_inv @ J_pre.T
+        J_bar = X @ truncated_inv_psd(J_pre @ X, threshold)
+        ddq += J_bar @ (a - J @ ddq)
+        N = np.eye(n) - J_bar @ J_pre if N is None else N - J_bar @ J_pre
     return ddq, N

@@ -100,7 +100,8 @@ class DynamicMpc:
         self.x_hi = np.concatenate(
             [np.clip(limits.upper_rad, -INFINITY, INFINITY), config.velocity_limit_margin * limits.velocity_rad_s]
         )
-        self._eye2n = np.eye(2 * n)
+        self._A_const = np.eye(2 * n)
+        self._A_const[:n, n:] += dt_s * np.eye(n)
         # per-tick constants, tiled once
         self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
         self.P_u_diag = np.tile(2.0 * self.Q_u, N)
@@ -129,21 +130,24 @@ class DynamicMpc:
         u = self.osc.compute_torque(k, q, dq)
         lin.x[s] = x
         lin.u[s] = u
-        lin.J[s] = np.vstack(self.osc.projected)
-        lin.residual[s] = np.concatenate(self.osc.stack.errors)
+        J, residual, errors = lin.J[s], lin.residual[s], self.osc.stack.errors
+        for j, J_pre in enumerate(self.osc.projected):
+            J[3 * j : 3 * j + 3] = J_pre
+            residual[3 * j : 3 * j + 3] = errors[j]
         t0 = time.perf_counter()
         ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model.model, self.model.data, q, dq, u)
         ddq = self.model.data.ddq
         A = lin.A[s]
-        A[:] = self._eye2n
-        A[:n, n:] += dt * np.eye(n)
+        A[:] = self._A_const  # I + dt [[0, I], [0, 0]]
         A[n:, :n] = dt * ddq_dq
         A[n:, n:] += dt * ddq_dv
-        lin.B[s, :n] = 0.0
-        lin.B[s, n:] = dt * M_inv
-        f = np.concatenate([dq, ddq])
-        x_next = x + dt * f
-        lin.r[s] = x_next - A @ x - lin.B[s] @ u
+        B = lin.B[s]  # its upper half stays zero
+        B[n:] = dt * M_inv
+        x_next = x.copy()
+        x_next[:n] += dt * dq
+        x_next[n:] += dt * ddq
+        lin.r[s] = x_next - A @ x
+        lin.r[s, n:] -= B[n:] @ u
         self._linearisation_s += time.perf_counter() - t0
         return x_next
 
@@ -243,6 +247,9 @@ class DynamicMpc:
         self.G = self.qp.C_dense
         self.G[:] = 0.0
         self.h = np.zeros(nx)
+        self.task_rows = m = self.w.size
+        self._F = np.zeros((N, m + n, 2 * n))
+        self._F[:, m:, n:] = np.diag(self.sqrt_qd2)
         self._condensed_at: np.ndarray | None = None
 
     def _condense(self, x0: np.ndarray) -> None:
@@ -267,11 +274,11 @@ class DynamicMpc:
         self._condense(x0)
         Gs = self.G.reshape(N, 2 * n, nu)
         hs = self.h.reshape(N, 2 * n)
-        # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with q_s, q̇_s rows of G u + h: P = TᵀT + VᵀV
-        sJ = lin.J[1 : N + 1] * self.sqrt_w2[None, :, None]
-        T = np.matmul(sJ, Gs[:, :n, :]).reshape(-1, nu)
-        V = (Gs[:, n:, :] * self.sqrt_qd2[None, :, None]).reshape(-1, nu)
-        Pu = T.T @ T + V.T @ V
+        # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
+        F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)): the cost's square root on x_s
+        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * self.sqrt_w2[None, :, None]
+        TV = np.matmul(F, Gs).reshape(-1, nu)
+        Pu = TV.T @ TV
         Pu.flat[:: nu + 1] += self.P_u_diag
         self.Pu = Pu
         P_q, lin_q = self._task_terms()
