@@ -213,12 +213,45 @@ def run_job(job: BenchJob, budget_s: float) -> dict:
     return row
 
 
+def calibration(steps: int = 5000) -> dict:
+    """The machine's own jitter: one fixed piece of work (a 120×120 Cholesky factorisation and a
+    product, ~0.2 ms) timed ``steps`` times. Its p99 / median says how much of any p99 in the table
+    is the (shared) machine rather than the controller."""
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(120, 120))
+    H = A @ A.T + np.eye(120)
+    times = np.empty(steps)
+    for k in range(steps):
+        t0 = time.perf_counter()
+        np.linalg.cholesky(H) @ A
+        times[k] = time.perf_counter() - t0
+    ms = times * 1e3
+    row = {c: math.nan for c in COLUMNS}
+    row.update(
+        scenario="-",
+        controller="calibration",
+        kind="calibration",
+        formulation="-",
+        solver="-",
+        horizon="",
+        steps=steps,
+        median_ms=float(np.median(ms)),
+        p90_ms=float(np.percentile(ms, 90)),
+        p99_ms=float(np.percentile(ms, 99)),
+        max_ms=float(ms.max()),
+        stopped_early=False,
+        wall_s=float(times.sum()),
+    )
+    return row
+
+
 def run_bench(jobs: list[BenchJob], budget_s: float, advance: Callable[[BenchJob], None] | None = None) -> list[dict]:
-    rows = []
+    rows = [calibration()]
     for job in jobs:
         if advance is not None:
             advance(job)
         rows.append(run_job(job, budget_s))
+    rows.append(calibration())  # again at the end: the machine may have changed during the run
     osc = {r["scenario"]: r["median_ms"] for r in rows if r["kind"] == "osc"}
     for r in rows:
         r["median_vs_osc"] = r["median_ms"] / osc[r["scenario"]] if r["scenario"] in osc else math.nan

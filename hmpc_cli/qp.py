@@ -225,7 +225,7 @@ class QpSolver:
     def solve(self) -> QpResult:
         t0 = time.perf_counter()
         d = self.data
-        if not d.finite():  # a blown-up nominal or state: a failed step, never a solver call on garbage  # a blown-up nominal or state: a failed step, never a solver call on garbage
+        if not d.finite():  # a blown-up nominal or state: a failed step, never a solver call on garbage
             return QpResult(None, "NonFiniteData", False, 0, time.perf_counter() - t0)
         result = self._impl.solve()
         result.solve_time_s = time.perf_counter() - t0
@@ -338,14 +338,24 @@ DAQP_ACTIVE, DAQP_LOWER, DAQP_EQUALITY = 1, 2, 5
 
 class _Daqp:
     """Dual active set. Bounds as daqp's simple bounds (the first n entries of its bound vectors),
-    C's rows general. Warm start: the previous solution's active set (sign of its multipliers).
+    C's rows general. Warm start: the previous solution's active set (sign of its multipliers,
+    moved on by one stage where the QP declares its stages).
 
     ``factorize``: daqp's own set-up factorises P with unblocked loops (~1 ms for the condensed
     dynamic MPC's dense P at n = 120); with ``lapack`` P = L Lᵀ is factorised here with LAPACK and
     daqp gets the equivalent least-distance problem min ½‖v‖², v = Lᵀx + L⁻¹q, whose identity
     Hessian it does not factorise (every constraint row then is a row of [I; C] L⁻ᵀ). ``daqp`` hands
     it P as it is. Default: ``lapack`` for a dense C (condensed), ``daqp`` otherwise (the kinematic
-    MPC's banded P: 0.20 ms median solve at N = 20 against 0.37 ms through LAPACK)."""
+    MPC's banded P: 0.20 ms median solve at N = 20 against 0.37 ms through LAPACK).
+
+    ``lazy_rows`` (default: with ``lapack``): C's inequality rows enter only when needed — the QP is
+    solved with the bounds, the equalities and the rows active at the previous tick; any other row the
+    solution violates (beyond ``primal_tol``) is added and the QP solved again, until none is. The
+    result is the optimum of the full QP (it is optimal for a relaxation and feasible for the full
+    problem); the state-limit rows of the condensed MPC, rarely active, then cost one matrix-vector
+    product instead of a 240×120 triangular solve per tick."""
+
+    MAX_ROUNDS = 20
 
     def __init__(self, data: QpData, settings: dict) -> None:
         from ctypes import c_int
@@ -357,65 +367,106 @@ class _Daqp:
         self.factorize = settings.pop("factorize", "lapack" if data.C_full else "daqp")
         if self.factorize not in ("lapack", "daqp"):
             raise SolverError(f"daqp factorize must be 'lapack' or 'daqp' (got {self.factorize!r})")
+        self.lazy = bool(settings.pop("lazy_rows", self.factorize == "lapack"))
         self.regularisation = float(settings.pop("regularisation", 1e-12))
         self.settings = settings
+        self.primal_tol = float(settings.get("primal_tol", 1e-6))
         self.c_int = c_int
-        self.lam: np.ndarray | None = None
-        self.upper = np.zeros(data.n + data.m)
-        self.lower = np.zeros(data.n + data.m)
+        self.lam: np.ndarray | None = None  # over [bounds; all rows of C]
         self.identity = np.eye(data.n)
-        self.rows = np.zeros((data.n + data.m, data.n))
 
-    def _sense(self, warm: bool) -> np.ndarray:
+    def _sense(self, rows: np.ndarray, warm: bool) -> np.ndarray:
         d = self.data
-        sense = np.zeros(d.n + d.m, dtype=self.c_int)
+        sense = np.zeros(d.n + rows.size, dtype=self.c_int)
         if warm and self.lam is not None:
             lam = self.lam if d.shift is None else self.lam[d.shift]
+            lam = np.concatenate([lam[: d.n], lam[d.n + rows]])
             sense[lam > 0] = DAQP_ACTIVE
             sense[lam < 0] = DAQP_ACTIVE | DAQP_LOWER
-        sense[d.n :][d.equality_rows] = DAQP_EQUALITY
+        sense[d.n :][d.equality_rows[rows]] = DAQP_EQUALITY
         return sense
 
-    def _problem(self):
-        """(H, f, A, upper, lower, recover) of the problem daqp is given; recover(v) → x."""
-        d = self.data
-        H, A = d.hessian_dense(), d.constraints_dense()
-        self.upper[: d.n], self.upper[d.n :] = d.ub, d.u
-        self.lower[: d.n], self.lower[d.n :] = d.lb, d.l
-        if self.factorize == "daqp":
-            return H, d.q, A, self.upper, self.lower, lambda x: x
-        H = H + self.regularisation * np.trace(H) / d.n * self.identity
+    def _factor(self):
+        """L⁻¹ of P = L Lᵀ (LAPACK), P regularised only if it is not numerically positive definite."""
+        H = self.data.hessian_dense()
         L, info = lapack.dpotrf(H, lower=1, clean=1)
         if info != 0:
-            raise np.linalg.LinAlgError("P is not positive definite")
+            H = H + max(self.regularisation * np.trace(H) / self.data.n, 1e-12) * self.identity
+            L, info = lapack.dpotrf(H, lower=1, clean=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("P is not positive definite")
         L_inv, info = lapack.dtrtri(L, lower=1)
         if info != 0:
             raise np.linalg.LinAlgError("singular Cholesky factor")
-        w = L_inv @ d.q  # v = Lᵀx + w, x = L⁻ᵀ(v − w)
-        x_shift = L_inv.T @ w  # = P⁻¹ q
-        rows = self.rows
-        rows[: d.n] = L_inv.T
-        rows[d.n :] = A @ L_inv.T
+        return L_inv
+
+    def _problem(self, rows: np.ndarray, L_inv: np.ndarray | None):
+        """(H, f, A, upper, lower, recover) of the problem daqp is given for C's ``rows``."""
+        d = self.data
+        A = d.constraints_dense()[rows]
+        upper = np.concatenate([d.ub, d.u[rows]])
+        lower = np.concatenate([d.lb, d.l[rows]])
+        if L_inv is None:
+            return d.hessian_dense(), d.q, A, upper, lower, lambda x: x
+        x_shift = L_inv.T @ (L_inv @ d.q)  # = P⁻¹ q;  x = L⁻ᵀ v − P⁻¹ q
+        M = np.empty((d.n + rows.size, d.n))
+        M[: d.n] = L_inv.T
+        M[d.n :] = A @ L_inv.T
         offset = np.concatenate([x_shift, A @ x_shift])
-        upper = np.minimum(self.upper + offset, INFINITY)
-        lower = np.maximum(self.lower + offset, -INFINITY)
-        return self.identity, np.zeros(d.n), rows, upper, lower, lambda v: L_inv.T @ v - x_shift
+        upper = np.minimum(upper + offset, INFINITY)
+        lower = np.maximum(lower + offset, -INFINITY)
+        return self.identity, np.zeros(d.n), M, upper, lower, lambda v: L_inv.T @ v - x_shift
+
+    def _initial_rows(self) -> np.ndarray:
+        d = self.data
+        if not self.lazy:
+            return np.arange(d.m)
+        keep = d.equality_rows.copy()
+        if self.lam is not None:
+            lam = self.lam if d.shift is None else self.lam[d.shift]
+            keep |= lam[d.n :] != 0
+        return np.flatnonzero(keep)
 
     def solve(self) -> QpResult:
+        d = self.data
         try:
-            H, f, A, upper, lower, recover = self._problem()
+            L_inv = self._factor() if self.factorize == "lapack" else None
         except np.linalg.LinAlgError:
             return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
+        rows = self._initial_rows()
         warm = self.warm_start and self.lam is not None
-        x, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(warm), **self.settings)
-        iterations = int(info.get("iterations", 0))
-        if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
-            x, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(False), **self.settings)
+        iterations = 0
+        for _ in range(self.MAX_ROUNDS):
+            H, f, A, upper, lower, recover = self._problem(rows, L_inv)
+            v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, warm), **self.settings)
             iterations += int(info.get("iterations", 0))
-        solved = exitflag in (1, 2)  # 1 optimal, 2 optimal with soft constraints
-        self.lam = np.array(info["lam"]) if solved and "lam" in info else None
+            if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
+                v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, False), **self.settings)
+                iterations += int(info.get("iterations", 0))
+            if exitflag not in (1, 2):  # 1 optimal, 2 optimal with soft constraints
+                break
+            x = recover(np.asarray(v))
+            lam = np.zeros(d.n + d.m)
+            lam[: d.n] = info["lam"][: d.n]
+            lam[d.n + rows] = info["lam"][d.n :]
+            self.lam = lam
+            if rows.size == d.m:
+                break
+            Cx = d.constraints_dense() @ x
+            tol = self.primal_tol
+            violated = np.flatnonzero((Cx > d.u + tol) | (Cx < d.l - tol))
+            violated = np.setdiff1d(violated, rows, assume_unique=True)
+            if violated.size == 0:
+                break
+            rows = np.union1d(rows, violated)
+            warm = self.warm_start
+        else:
+            exitflag = -4  # rows still violated after MAX_ROUNDS: count it as an iteration limit
+        solved = exitflag in (1, 2)
+        if not solved:
+            self.lam = None
         status = DAQP_STATUS.get(exitflag, f"exit{exitflag}")
-        return QpResult(recover(np.asarray(x)) if solved else None, status, solved, iterations, 0.0)
+        return QpResult(x if solved else None, status, solved, iterations, 0.0)
 
 
 class _Quadprog:
