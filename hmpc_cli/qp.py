@@ -530,7 +530,7 @@ class _Osqp:
             self.solver.setup(d.P.copy(), d.q.copy(), A, lo, hi, **self.settings)
         else:
             self.solver.update(q=d.q, l=lo, u=hi, Px=d.P_data, Ax=Ax)
-        res = self.solver.solve()
+        res = self.solver.solve(raise_error=False)
         status = str(res.info.status)
         solved = status == "solved"
         x = np.array(res.x) if solved else None

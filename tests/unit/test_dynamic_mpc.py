@@ -128,3 +128,44 @@ def test_a_payload_no_torque_can_hold_falls_back_counts_and_completes():
     assert m["solver_failures"] > 0 and m["fallback_steps"] == m["solver_failures"]
     assert m["max_torque_ratio"] <= 1.0 + 1e-12
     assert np.isfinite(m["accumulated_position_error_m"])
+
+
+@pytest.mark.parametrize(
+    "formulation, solver",
+    [("sparse", "piqp"), ("condensed", "daqp"), ("condensed", "quadprog"), ("condensed", "piqp")],
+)
+def test_every_solver_gives_the_same_plan_on_the_same_qp(formulation, solver):
+    from hmpc_cli.qp import QpSolver, available_solvers
+
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed")
+    mpc, state, _ = make_mpc([f"controllers.dynamic_mpc.formulation={formulation}"])
+    tick = 300
+    state = moving_state(mpc, tick)
+    x0 = np.concatenate([state.q, state.dq])
+    mpc.rollout_fresh(tick, x0)
+    mpc.build_qp(x0)
+    reference = QpSolver(mpc.qp, "clarabel", tolerance=1e-10).solve()
+    other = QpSolver(mpc.qp, solver).solve()
+    assert reference.solved and other.solved, other.status
+    x_ref, u_ref = mpc.unpack(reference.x, x0)
+    x_other, u_other = mpc.unpack(other.x, x0)
+    np.testing.assert_allclose(u_other[0], u_ref[0], atol=1e-2)  # N·m, against limits of 25-239 N·m
+    np.testing.assert_allclose(x_other, x_ref, atol=1e-5)
+
+
+def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
+    """With the paper's Q_u = 0 the torques of the last stages barely change the cost; ADMM does not
+    reach 1e-7 there in 20 000 iterations (at 1e-5 it stops 20 N·m away from the optimum's first
+    torque). It must then say so (a counted fallback), never hand over an inaccurate "solution"."""
+    from hmpc_cli.qp import QpSolver, available_solvers
+
+    if "osqp" not in available_solvers():
+        pytest.skip("osqp not installed")
+    mpc, state, _ = make_mpc()
+    state = moving_state(mpc, 300)
+    x0 = np.concatenate([state.q, state.dq])
+    mpc.rollout_fresh(300, x0)
+    mpc.build_qp(x0)
+    result = QpSolver(mpc.qp, "osqp", max_iter=2000).solve()
+    assert not result.solved and result.x is None and result.status == "maximum_iterations_reached"

@@ -82,8 +82,8 @@ def test_solution_is_the_optimum_and_satisfies_every_constraint(tick):
         np.testing.assert_allclose(C[active].T @ lam, -grad, atol=1e-5 * max(1.0, np.abs(grad).max()))
 
 
-@pytest.mark.parametrize("solver", ["daqp", "quadprog"])
-def test_clarabel_matches_an_active_set_solver(solver):
+@pytest.mark.parametrize("solver", ["daqp", "quadprog", "osqp", "piqp"])
+def test_clarabel_matches_the_other_solvers(solver):
     if solver not in available_solvers():
         pytest.skip(f"{solver} not installed (optional extra)")
     mpc, state, _, _ = make_mpc()

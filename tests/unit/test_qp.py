@@ -56,3 +56,85 @@ def test_infeasible_and_non_finite_problems_are_failures_not_iterates():
     data.q[2] = np.nan
     result = QpSolver(data, "clarabel").solve()
     assert not result.solved and result.status == "NonFiniteData"
+
+
+OTHER_SOLVERS = ["daqp", "quadprog", "osqp", "piqp"]
+
+
+def bounded_qp(seed=0, n=10, m=8, full=False):
+    """A strictly convex QP with an equality row, two-sided rows and variable bounds, some active."""
+    rng = np.random.default_rng(seed)
+    L = rng.normal(size=(n, n))
+    C = rng.normal(size=(m, n))
+    data = QpData(sparse.csc_matrix(np.triu(L @ L.T + np.eye(n))), sparse.csc_matrix(np.ones((m, n)) if full else C))
+    if full:
+        data.C_dense[:] = C
+    else:
+        data.C_data[:] = sparse.csc_matrix(C).data
+    data.q[:] = 5 * rng.normal(size=n)
+    data.l[:], data.u[:] = -1.0, 1.0
+    data.l[0] = data.u[0] = 0.3
+    data.lb[:], data.ub[:] = -0.4, 0.5
+    return data
+
+
+def assert_feasible(data, x, tol=1e-6):
+    P, q, C, lo, hi = data.dense()
+    Cx = C @ x
+    assert np.all(Cx >= lo - tol) and np.all(Cx <= hi + tol)
+
+
+@pytest.mark.parametrize("solver", OTHER_SOLVERS)
+@pytest.mark.parametrize("full", [False, True])
+def test_every_solver_finds_the_same_optimum_with_bounds(solver, full):
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed")
+    data = bounded_qp(full=full)
+    reference = QpSolver(data, "clarabel").solve()
+    other = QpSolver(data, solver).solve()
+    assert reference.solved and other.solved, other.status
+    assert_feasible(data, reference.x)
+    np.testing.assert_allclose(other.x, reference.x, atol=1e-5 if solver == "osqp" else 1e-7)
+    assert np.sum(np.isclose(reference.x, 0.5) | np.isclose(reference.x, -0.4)) >= 1  # a bound is active
+
+
+@pytest.mark.parametrize("settings", [{"factorize": "daqp"}, {"factorize": "lapack", "lazy_rows": False}, {}])
+def test_daqp_forms_agree_and_lazy_rows_end_feasible(settings):
+    if "daqp" not in available_solvers():
+        pytest.skip("daqp not installed")
+    data = bounded_qp(seed=4, n=30, m=60, full=True)
+    data.l[:], data.u[:] = -0.6, 0.6  # tight rows: the bound-only relaxation violates some
+    reference = QpSolver(data, "clarabel").solve()
+    other = QpSolver(data, "daqp", **settings).solve()
+    assert reference.solved and other.solved
+    np.testing.assert_allclose(other.x, reference.x, atol=1e-7)
+    assert_feasible(data, other.x)
+
+
+def test_warm_starts_across_shifted_stages_change_nothing_but_the_work():
+    if "daqp" not in available_solvers():
+        pytest.skip("daqp not installed")
+    data = bounded_qp(seed=5, n=12, m=12, full=True)
+    data.set_stage_shift([(0, 4, 3)], [(0, 4, 3)])
+    warm = QpSolver(data, "daqp")
+    warm.solve()
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        data.q[:] += 0.5 * rng.normal(size=data.n)
+        x_warm = warm.solve().x
+        x_cold = QpSolver(data, "daqp", warm_start=False).solve().x
+        np.testing.assert_allclose(x_warm, x_cold, atol=1e-9)
+
+
+def test_a_dense_hessian_reaches_sparse_and_dense_solvers_alike():
+    data = bounded_qp(seed=6, full=True)
+    data2 = QpData(sparse.csc_matrix(np.ones((data.n, data.n))), sparse.csc_matrix(np.ones((data.m, data.n))))
+    for name in ("q", "l", "u", "lb", "ub"):
+        getattr(data2, name)[:] = getattr(data, name)
+    data2.C_dense[:] = data.C_dense
+    data2.set_hessian_dense(data.hessian_dense().copy())
+    reference = QpSolver(data, "clarabel").solve()
+    via_dense = QpSolver(data2, "clarabel").solve()
+    np.testing.assert_allclose(via_dense.x, reference.x, atol=1e-8)
+    data2.q[0] = np.nan
+    assert QpSolver(data2, "clarabel").solve().status == "NonFiniteData"
