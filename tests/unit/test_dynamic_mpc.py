@@ -148,10 +148,23 @@ def test_every_solver_gives_the_same_plan_on_the_same_qp(formulation, solver):
     reference = QpSolver(mpc.qp, "clarabel", tolerance=1e-10).solve()
     other = QpSolver(mpc.qp, solver).solve()
     assert reference.solved and other.solved, other.status
+    P, q, C, lo, hi = mpc.qp.dense()
+
+    def cost(z):
+        return 0.5 * z @ P @ z + q @ z
+
+    Cz = C @ other.x
+    assert np.all(Cz >= lo - 1e-6) and np.all(Cz <= hi + 1e-6)
+    # quadprog needs P positive definite: its 1e-9 I regularisation costs ~1e-6 of the optimum here
+    rel = 1e-5 if solver == "quadprog" else 1e-7
+    assert cost(other.x) == pytest.approx(cost(reference.x), rel=rel, abs=1e-7)
     x_ref, u_ref = mpc.unpack(reference.x, x0)
     x_other, u_other = mpc.unpack(other.x, x0)
-    np.testing.assert_allclose(u_other[0], u_ref[0], atol=1e-2)  # N·m, against limits of 25-239 N·m
-    np.testing.assert_allclose(x_other, x_ref, atol=1e-5)
+    # N·m, against limits of 25-239 N·m. quadprog (Goldfarb-Idnani on the explicit inverse factor of a
+    # P conditioned ~1e10, Q_u = 0) lands ~1 N·m away at the same cost: the torques of a nearly flat valley
+    atol_u = 2.0 if solver == "quadprog" else 1e-2
+    np.testing.assert_allclose(u_other[0], u_ref[0], atol=atol_u)
+    np.testing.assert_allclose(x_other, x_ref, atol=1e-4 if solver == "quadprog" else 1e-5)
 
 
 def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
