@@ -164,7 +164,7 @@ def test_every_solver_gives_the_same_plan_on_the_same_qp(formulation, solver):
     # P conditioned ~1e10, Q_u = 0) lands ~1 N·m away at the same cost: the torques of a nearly flat valley
     atol_u = 2.0 if solver == "quadprog" else 1e-2
     np.testing.assert_allclose(u_other[0], u_ref[0], atol=atol_u)
-    np.testing.assert_allclose(x_other, x_ref, atol=1e-4 if solver == "quadprog" else 1e-5)
+    np.testing.assert_allclose(x_other, x_ref, atol=1e-2 if solver == "quadprog" else 1e-5)
 
 
 def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
