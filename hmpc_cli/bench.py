@@ -100,7 +100,12 @@ def parse_horizons(spec: str | None) -> list[int]:
 
     if spec is None:
         return list(DEFAULT_HORIZONS)
-    values = parse_values("--horizon", spec) if (".." in spec or "," in spec) else [int(spec)]
+    if ".." in spec or "," in spec:
+        values = parse_values("--horizon", spec)
+    else:
+        from hmpc_cli import yamlio
+
+        values = [yamlio.loads(spec)]
     if not all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in values):
         raise ConfigError(f"--horizon: '{spec}' must be whole numbers ≥ 1")
     return sorted(set(values))
@@ -165,7 +170,8 @@ def plan_bench(
                             form = "condensed" if formulation == "paper" else formulation
                             o.append(f"controllers.{name}.formulation={form}")
                         jobs.append(BenchJob(base.name, Path(path), name, kind, formulation, solver, N, extra + o))
-    missing = [c for c in wanted if c not in found]
+    # an explicit --controller must exist somewhere; the default pair runs wherever it is defined
+    missing = [c for c in wanted if c not in found] if controllers or not found else []
     if missing:
         raise ConfigError(
             f"--controller: {', '.join(missing)} is in none of {', '.join(str(p) for p in config_paths)} "
