@@ -152,6 +152,8 @@ class DynamicMpc:
         return x_next
 
     def rollout_fresh(self, i: int, x: np.ndarray) -> None:
+        self._G_valid = False
+        self._pending_shifts = 0
         for s in range(self.N + 1):
             x = self._stage(s, i + s, x)
         self._x_after = x
@@ -162,6 +164,7 @@ class DynamicMpc:
             self.lin.shift()
             self.nominal_step += 1
             self._x_after = self._stage(self.N, self.nominal_step + self.N, self._x_after)
+            self._pending_shifts += 1  # the condensed matrices follow when the QP is built
 
     # -- sparse QP: z = [x_1..x_N, u_0..u_{N-1}] ------------------------------------------------------
     def _setup_sparse(self) -> None:
@@ -251,36 +254,79 @@ class DynamicMpc:
         self._F = np.zeros((N, m + n, 2 * n))
         self._F[:, m:, n:] = np.diag(self.sqrt_qd2)
         self._condensed_at: np.ndarray | None = None
+        self._G_valid = False
+        self._pending_shifts = 0
 
     def _condense(self, x0: np.ndarray) -> None:
-        """G, h of x_{1..N} = G u + h (eq. 20–22), by forward recursion over the stages (only the
-        block lower triangle is written; the rest of G stays zero)."""
+        """G and h of x_{1..N} = G u + h (eq. 20–22) at the present state x0."""
+        p = self._pending_shifts
+        if self._G_valid and p < self.N:
+            for j in range(1, p + 1):  # the j-th shift's new last stage is now p − j stages back
+                self._shift_condensed(p - j)
+        else:
+            self._condense_G()
+        self._pending_shifts = 0
+        self._condense_h(x0)
+
+    def _condense_G(self) -> None:
+        """G by forward recursion over the stages (only the block lower triangle is written; the
+        rest of G stays zero), and the Hessian ΣₛGₛᵀFₛᵀFₛGₛ + 2Q_u it makes (``_Pu_raw``, unscaled)."""
         n, N, lin = self.n, self.N, self.lin
-        G, h = self.G, self.h
-        x = x0
+        nu = n * N
+        G = self.G
         for k in range(N):
             rows = slice(2 * n * k, 2 * n * (k + 1))
-            x = lin.A[k] @ x + lin.r[k]
-            h[rows] = x
             if k > 0:
                 prev = slice(2 * n * (k - 1), 2 * n * k)
                 G[rows, : n * k] = lin.A[k] @ G[prev, : n * k]
             G[rows, n * k : n * (k + 1)] = lin.B[k]
-        self._condensed_at = x0.copy()
-
-    def _build_condensed(self, x0: np.ndarray) -> None:
-        n, N, qp, lin = self.n, self.N, self.qp, self.lin
-        nu = n * N
-        self._condense(x0)
-        Gs = self.G.reshape(N, 2 * n, nu)
-        hs = self.h.reshape(N, 2 * n)
         # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
         F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)): the cost's square root on x_s
         F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * self.sqrt_w2[None, :, None]
-        TV = np.matmul(F, Gs).reshape(-1, nu)
+        TV = np.matmul(F, G.reshape(N, 2 * n, nu)).reshape(-1, nu)
         Pu = TV.T @ TV
         Pu.flat[:: nu + 1] += self.P_u_diag
-        self.Pu = Pu
+        self._Pu_raw = Pu
+        self._G_valid = True
+
+    def _shift_condensed(self, back: int = 0) -> None:
+        """G and its Hessian moved on by one stage after the nominal was (O(N²) copies, one new
+        stage of products, instead of the O(N³) recursion): along a shifted nominal the condensed
+        matrices are the old ones without their first stage and input, plus one new last stage,
+        whose linearisation now sits ``back`` stages before the end when several shifts are pending."""
+        n, N, lin = self.n, self.N, self.lin
+        nu = n * N
+        G, r = self.G, 2 * n  # G is a strided view into the QP's data: 2-D slices only
+        nx = r * N
+        G[: nx - r, : nu - n] = G[r:, n:].copy()
+        G[: nx - r, nu - n :] = 0.0
+        if N > 1:
+            G[nx - r :, : nu - n] = lin.A[N - 1 - back] @ G[nx - 2 * r : nx - r, : nu - n]
+        G[nx - r :, nu - n :] = lin.B[N - 1 - back]
+        Pu = self._Pu_raw
+        Pu[: nu - n, : nu - n] = Pu[n:, n:].copy()
+        Pu[nu - n :, :] = 0.0
+        Pu[:, nu - n :] = 0.0
+        F_last = self._F[-1]
+        F_last[: self.task_rows, :n] = lin.J[N - back] * self.sqrt_w2[:, None]
+        TV_last = F_last @ G[nx - r :]
+        Pu += TV_last.T @ TV_last
+        last = np.arange(nu - n, nu)
+        Pu[last, last] += self.P_u_diag[last]
+
+    def _condense_h(self, x0: np.ndarray) -> None:
+        n, N, lin = self.n, self.N, self.lin
+        h = self.h.reshape(N, 2 * n)
+        x = x0
+        for k in range(N):
+            x = lin.A[k] @ x + lin.r[k]
+            h[k] = x
+        self._condensed_at = x0.copy()
+
+    def _build_condensed(self, x0: np.ndarray) -> None:
+        n, N, qp = self.n, self.N, self.qp
+        self._condense(x0)
+        hs = self.h.reshape(N, 2 * n)
         P_q, lin_q = self._task_terms()
         g = np.empty((N, 2 * n))
         g[:, :n] = np.matmul(P_q, hs[:, :n, None])[:, :, 0] + lin_q
@@ -352,8 +398,7 @@ class DynamicMpc:
         else:
             self._build_condensed(x0)
             self.z_bar = self.lin.u[:N].reshape(-1).copy()
-            Pu = self.Pu
-            Pu *= scale
+            self.Pu = Pu = self._Pu_raw * scale
             qp.set_hessian_dense(Pu)
             qp.q *= scale
             qp.q += Pu @ self.z_bar

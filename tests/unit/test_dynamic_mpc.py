@@ -182,3 +182,23 @@ def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
     mpc.build_qp(x0)
     result = QpSolver(mpc.qp, "osqp", max_iter=2000).solve()
     assert not result.solved and result.x is None and result.status == "maximum_iterations_reached"
+
+
+def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
+    mpc, state, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed", "controllers.dynamic_mpc.horizon=8"])
+    state = moving_state(mpc, 300)
+    x0 = np.concatenate([state.q, state.dq])
+    mpc.rollout_fresh(300, x0)
+    mpc.build_qp(x0)
+    for tick in range(301, 306):  # five shifts: G and P updated stage by stage
+        mpc.advance_nominal(tick)
+        mpc.build_qp(x0)
+    mpc.advance_nominal(308)  # three at once
+    mpc.build_qp(x0)
+    assert mpc._G_valid and mpc._pending_shifts == 0
+    G_shifted, P_shifted = mpc.G.copy(), mpc._Pu_raw.copy()
+    mpc._G_valid = False
+    mpc._condense_G()  # the O(N³) recursion on the same (shifted) nominal
+    scale = np.abs(mpc._Pu_raw).max()
+    np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
+    np.testing.assert_allclose(P_shifted, mpc._Pu_raw, rtol=0, atol=1e-10 * scale)
