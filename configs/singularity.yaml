@@ -42,6 +42,8 @@ controllers:
                                # reach the joints as acceleration spikes (hmpc's choice, see README)
     solver: clarabel
     nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
+    reanchor_tolerance_rad: 0.05  # here better than the default 0.01 on every count (N = 10: sum|e_pos|
+                               # 3.32 m against 4.60, max accel/limit 6.46 against 7.07, 56 rollouts, not 236)
     svd_threshold: 0.02
   kinematic_mpc_residual:      # the same, keeping the nominal's task residual in the linearisation
     kind: kinematic_mpc

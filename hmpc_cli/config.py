@@ -157,11 +157,12 @@ class KinematicMpcConfig(_Strict):
         "fresh: hierarchical IK rolled out from the measured state every tick (horizon + 1 IK steps)",
     )
     reanchor_tolerance_rad: float = Field(
-        0.1,
+        0.01,
         ge=0,
         description="shifted nominal: roll it out afresh from the plan's present state when its current "
-        "joint position is further than this from it (max over joints); 0: every tick. 0.1 (was 0.01): "
-        "configs/singularity.yaml N=10 sum|e_pos| 2.87 m with 26 rollouts, against 4.59 m with 236",
+        "joint position is further than this from it (max over joints); 0: every tick. Under torque "
+        "saturation (payload_short) 0.01 holds orientation best (sum|e_ori| 54 rad; 0.05: 159, 0.1: 112 "
+        "with 42x torque spikes); through the singularity 0.05 tracks better (3.32 m against 4.60)",
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     anchor: Literal["measured", "command"] = Field(
