@@ -264,11 +264,11 @@ class DynamicMpc:
             for j in range(1, p + 1):  # the j-th shift's new last stage is now p − j stages back
                 self._shift_condensed(p - j)
         else:
-            self._condense_G()
+            self._condense_matrices()
         self._pending_shifts = 0
         self._condense_h(x0)
 
-    def _condense_G(self) -> None:
+    def _condense_matrices(self) -> None:
         """G by forward recursion over the stages (only the block lower triangle is written; the
         rest of G stays zero), and the Hessian ΣₛGₛᵀFₛᵀFₛGₛ + 2Q_u it makes (``_Pu_raw``, unscaled)."""
         n, N, lin = self.n, self.N, self.lin

@@ -198,7 +198,7 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
     assert mpc._G_valid and mpc._pending_shifts == 0
     G_shifted, P_shifted = mpc.G.copy(), mpc._Pu_raw.copy()
     mpc._G_valid = False
-    mpc._condense_G()  # the O(N³) recursion on the same (shifted) nominal
+    mpc._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
     scale = np.abs(mpc._Pu_raw).max()
     np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
     np.testing.assert_allclose(P_shifted, mpc._Pu_raw, rtol=0, atol=1e-10 * scale)
