@@ -14,7 +14,8 @@ comes from the same machine state. Formulations:
   step (``nominal: fresh``). Its solver is always quadprog.
 
 The scaling exponent b of each (scenario, controller, formulation, solver) is the least-squares fit
-of log(median step time) = a + b log(N) over the horizons N ≥ ``SCALING_MIN_HORIZON``.
+of log(median step time) = a + b log(N) over the horizons N ≥ ``SCALING_MIN_HORIZON`` (a point timed
+on fewer steps than asked, its budget spent, is kept and the fit marked ``partial``).
 """
 
 from __future__ import annotations
@@ -70,6 +71,7 @@ SCALING_COLUMNS = [
     "horizons",
     "exponent",
     "median_ms_at_max_horizon",
+    "partial",
 ]
 
 
@@ -268,7 +270,7 @@ def scaling(rows: list[dict]) -> list[dict]:
     """The exponent b of median ∝ N^b per (scenario, controller, formulation, solver)."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        if r["horizon"] != "" and r["horizon"] >= SCALING_MIN_HORIZON and not r["stopped_early"]:
+        if r["horizon"] != "" and r["horizon"] >= SCALING_MIN_HORIZON and r["solver_failures"] < r["steps"]:
             groups.setdefault((r["scenario"], r["controller"], r["formulation"], r["solver"]), []).append(r)
     out = []
     for (scenario, controller, formulation, solver), group in groups.items():
@@ -286,6 +288,8 @@ def scaling(rows: list[dict]) -> list[dict]:
                 "horizons": " ".join(str(int(n)) for n in N),
                 "exponent": exponent,
                 "median_ms_at_max_horizon": float(t[np.argmax(N)]),
+                # some point timed on fewer steps than asked (its wall-clock budget ran out)
+                "partial": any(bool(g["stopped_early"]) for g in group),
             }
         )
     return out

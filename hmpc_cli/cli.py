@@ -342,7 +342,7 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
     console.print(table)
     if scale:
         st = Table(title=f"scaling: median ∝ N^b (fit over N ≥ {5})")
-        for header in ("scenario", "controller", "form", "solver", "N", "b", "median at max N [ms]"):
+        for header in ("scenario", "controller", "form", "solver", "N", "b", "median at max N [ms]", "partial"):
             st.add_column(header, justify="right")
         for s in scale:
             st.add_row(

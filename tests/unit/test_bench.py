@@ -30,6 +30,7 @@ def test_the_scaling_exponent_of_an_exact_power_law():
     assert fits["linear"]["exponent"] == pytest.approx(1.0)
     assert fits["cubic"]["exponent"] == pytest.approx(3.0)
     assert fits["linear"]["horizons"] == "5 10 20 40"  # N = 1 is left out of the fit
+    assert fits["linear"]["partial"]  # N = 40 ran out of budget
 
 
 def test_the_plan_covers_every_combination_and_the_baselines():
