@@ -23,7 +23,9 @@ def test_the_scaling_exponent_of_an_exact_power_law():
                     "solver": "x",
                     "horizon": N,
                     "median_ms": 0.01 * N**b,
-                    "stopped_early": False,
+                    "stopped_early": N == 40,
+                    "steps": 100,
+                    "solver_failures": 0,
                 }
             )
     fits = {f["formulation"]: f for f in bench.scaling(rows)}
