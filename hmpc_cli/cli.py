@@ -331,6 +331,23 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
         ("×OSC", "median_vs_osc", "{:.1f}"),
         ("steps", "steps", "{}"),
     ]
+    _print_table(console, table, columns, rows)
+    if scale:
+        scaling_columns = [
+            ("scenario", "scenario", "{}"),
+            ("controller", "controller", "{}"),
+            ("form", "formulation", "{}"),
+            ("solver", "solver", "{}"),
+            ("N", "horizons", "{}"),
+            ("b", "exponent", "{:.2f}"),
+            ("median at max N [ms]", "median_ms_at_max_horizon", "{:.3f}"),
+            ("partial", "partial", "{}"),
+        ]
+        _print_table(console, Table(title="scaling: median ∝ N^b (fit over N ≥ 5)"), scaling_columns, scale)
+
+
+def _print_table(console, table, columns: list[tuple[str, str, str]], rows: list[dict]) -> None:
+    """Columns (header, key, format) of ``rows`` into a rich table; NaN cells stay empty."""
     for header, _, _ in columns:
         table.add_column(header, justify="right")
     for row in rows:
@@ -340,21 +357,6 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
             cells.append("" if isinstance(value, float) and value != value else fmt.format(value))
         table.add_row(*cells)
     console.print(table)
-    if scale:
-        st = Table(title=f"scaling: median ∝ N^b (fit over N ≥ {5})")
-        for header in ("scenario", "controller", "form", "solver", "N", "b", "median at max N [ms]", "partial"):
-            st.add_column(header, justify="right")
-        for s in scale:
-            st.add_row(
-                s["scenario"],
-                s["controller"],
-                s["formulation"],
-                s["solver"],
-                s["horizons"],
-                f"{s['exponent']:.2f}",
-                f"{s['median_ms_at_max_horizon']:.3f}",
-            )
-        console.print(st)
 
 
 def _console(quiet: bool):
@@ -382,11 +384,7 @@ def _print_summary(console, rows: list[dict]) -> None:
         ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),
         ("fallbacks", "fallback_steps", "{}"),
     ]
-    for header, _, _ in columns:
-        table.add_column(header, justify="right")
-    for row in rows:
-        table.add_row(*[fmt.format(row[key]) for _, key, fmt in columns])
-    console.print(table)
+    _print_table(console, table, columns, rows)
 
 
 def main() -> None:
