@@ -90,12 +90,13 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
             TimeRemainingColumn(),
             console=console,
             transient=False,
+            auto_refresh=False,  # a refresh thread would take the GIL mid-tick and inflate the step times
         ) as progress,
     ):
 
         def progress_for(name: str):
             task = progress.add_task(name, total=1.0)
-            return lambda done, total: progress.update(task, completed=done / total)
+            return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
         rows = write_run(config, names, run_dir.tmp, config_path, overrides, progress_for)
     _print_summary(console, rows)
@@ -292,7 +293,12 @@ def _bench(config_paths, controller, horizon, solver, formulation, duration_s, b
 
     console = _console(quiet)
     with Progress(
-        TextColumn("{task.description:<60}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+        TextColumn("{task.description:<60}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        auto_refresh=False,  # no refresh thread taking the GIL mid-tick: redrawn between combinations
     ) as progress:
         task = progress.add_task("bench", total=len(jobs))
 
@@ -300,7 +306,7 @@ def _bench(config_paths, controller, horizon, solver, formulation, duration_s, b
             if progress.tasks[task].description != "bench":
                 progress.advance(task)
             label = f"{job.scenario}/{job.controller} {job.formulation} {job.solver} N={job.horizon or '-'}"
-            progress.update(task, description=label)
+            progress.update(task, description=label, refresh=True)
 
         rows = b.run_bench(jobs, budget_s, advance)
         progress.update(task, completed=len(jobs), description="bench")

@@ -128,7 +128,8 @@ class QpData:
 
     def finite(self) -> bool:
         P = self._P_dense_ref if self._P_dense_ref is not None else self.P_data
-        return all(np.isfinite(a).all() for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
+        # a sum is finite only if every term is (the bounds' INFINITY stays far from overflow)
+        return all(np.isfinite(a.sum()) for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
 
     # -- dense images ------------------------------------------------------------------------------
     def hessian_dense(self) -> np.ndarray:
@@ -454,11 +455,11 @@ class _Daqp:
                 break
             Cx = d.constraints_dense() @ x
             tol = self.primal_tol
-            violated = np.flatnonzero((Cx > d.u + tol) | (Cx < d.l - tol))
-            violated = np.setdiff1d(violated, rows, assume_unique=True)
-            if violated.size == 0:
+            violated = (Cx > d.u + tol) | (Cx < d.l - tol)
+            violated[rows] = False
+            if not violated.any():
                 break
-            rows = np.union1d(rows, violated)
+            rows = np.union1d(rows, np.flatnonzero(violated))
             warm = self.warm_start
         else:
             exitflag = -4  # rows still violated after MAX_ROUNDS: count it as an iteration limit

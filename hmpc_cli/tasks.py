@@ -14,6 +14,7 @@ import pinocchio as pin
 from scipy.linalg import lapack
 
 _gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without its ~4 µs of dispatch
+_syevd = lapack.dsyevd  # the one np.linalg.eigh calls (1.6 µs against 5 µs at 3×3)
 
 TASK_ROWS = {"position": slice(0, 3), "orientation": slice(3, 6)}
 
@@ -36,7 +37,9 @@ def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
 
 def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
     """Inverse of a symmetric positive semidefinite matrix with eigenvalues below ``threshold`` dropped."""
-    w, V = np.linalg.eigh(A)
+    w, V, info = _syevd(A, compute_v=1, lower=1)
+    if info != 0:  # not converged (non-finite input): numpy raises its LinAlgError
+        w, V = np.linalg.eigh(A)
     if w[0] > threshold:  # nothing dropped (the usual case)
         return (V / w) @ V.T
     keep = w > threshold

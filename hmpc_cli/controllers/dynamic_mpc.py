@@ -54,9 +54,11 @@ class Linearisation:
         self.r = np.zeros((N + 1, 2 * n))
         self.J = np.zeros((N + 1, task_rows, n))
         self.residual = np.zeros((N + 1, task_rows))
+        self.P_q = np.zeros((N + 1, n, n))  # the stage's task cost: q-block of P and linear term
+        self.lin_q = np.zeros((N + 1, n))
 
     def shift(self) -> None:
-        for a in (self.x, self.u, self.A, self.B, self.r, self.J, self.residual):
+        for a in (self.x, self.u, self.A, self.B, self.r, self.J, self.residual, self.P_q, self.lin_q):
             a[:-1] = a[1:]
 
 
@@ -134,6 +136,7 @@ class DynamicMpc:
         for j, J_pre in enumerate(self.osc.projected):
             J[3 * j : 3 * j + 3] = J_pre
             residual[3 * j : 3 * j + 3] = errors[j]
+        self._stage_task_terms(s)
         t0 = time.perf_counter()
         ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model.model, self.model.data, q, dq, u)
         ddq = self.model.data.ddq
@@ -339,16 +342,21 @@ class DynamicMpc:
         qp.ub[:] = self.u_max_all
 
     # -- shared pieces ------------------------------------------------------------------------------
-    def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per stage s = 1..N: the q-block of P (2 ĴᵀWĴ) and the q part of the linear term."""
-        n, lin = self.n, self.lin
-        J = lin.J[1 : self.N + 1]
-        WJ = J * self.w[None, :, None]
-        P_q = 2.0 * np.einsum("smi,smj->sij", J, WJ)
-        target = np.einsum("smi,si->sm", J, lin.x[1 : self.N + 1, :n])
+    def _stage_task_terms(self, s: int) -> None:
+        """Stage s's q-block of P (2 ĴᵀWĴ) and the q part of the linear term, kept with the nominal
+        (they depend on it alone, so a shifted nominal computes them for its new stage only)."""
+        lin = self.lin
+        J = lin.J[s]
+        WJ = J * self.w[:, None]
+        lin.P_q[s] = 2.0 * (J.T @ WJ)
+        target = J @ lin.x[s, : self.n]
         if self.config.keep_residual:
-            target = target + lin.residual[1 : self.N + 1]
-        return P_q, -2.0 * np.einsum("smi,sm->si", WJ, target)
+            target = target + lin.residual[s]
+        lin.lin_q[s] = -2.0 * (WJ.T @ target)
+
+    def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per stage s = 1..N: the q-block of P and the q part of the linear term."""
+        return self.lin.P_q[1 : self.N + 1], self.lin.lin_q[1 : self.N + 1]
 
     def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         N, n = self.N, self.n

@@ -51,6 +51,7 @@ class RobotModel:
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.M = np.zeros((self.n, self.n))
+        self._lower = np.tril_indices(self.n, -1)  # crba fills the upper triangle only
         self.b = np.zeros(self.n)
 
     @classmethod
@@ -85,8 +86,8 @@ class RobotModel:
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
         """Kinematics plus M(q) and b(q, dq)."""
         self.update_kinematics(q, dq)
-        M = pin.crba(self.model, self.data, q)
-        self.M[:] = np.triu(M) + np.triu(M, 1).T
+        self.M[:] = pin.crba(self.model, self.data, q)  # upper triangle
+        self.M[self._lower] = self.M.T[self._lower]
         self.b[:] = pin.nonLinearEffects(self.model, self.data, q, dq)
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -97,8 +98,9 @@ class RobotModel:
 
     # -- dynamics ---------------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(self.model, self.data, q).copy()
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
