@@ -359,8 +359,6 @@ class _Daqp:
     MAX_ROUNDS = 20
 
     def __init__(self, data: QpData, settings: dict) -> None:
-        from ctypes import c_int
-
         self.daqp = _require("daqp")
         self.data = data
         settings = dict(settings)
@@ -372,13 +370,12 @@ class _Daqp:
         self.regularisation = float(settings.pop("regularisation", 1e-12))
         self.settings = settings
         self.primal_tol = float(settings.get("primal_tol", 1e-6))
-        self.c_int = c_int
         self.lam: np.ndarray | None = None  # over [bounds; all rows of C]
         self.identity = np.eye(data.n)
 
     def _sense(self, rows: np.ndarray, warm: bool) -> np.ndarray:
         d = self.data
-        sense = np.zeros(d.n + rows.size, dtype=self.c_int)
+        sense = np.zeros(d.n + rows.size, dtype=np.intc)  # C int, as daqp's sense
         if warm and self.lam is not None:
             lam = self.lam if d.shift is None else self.lam[d.shift]
             lam = np.concatenate([lam[: d.n], lam[d.n + rows]])
@@ -388,35 +385,37 @@ class _Daqp:
         return sense
 
     def _factor(self):
-        """L⁻¹ of P = L Lᵀ (LAPACK), P regularised only if it is not numerically positive definite."""
+        """R⁻¹ of P = RᵀR (LAPACK; R upper, so R⁻¹ = L⁻ᵀ for P = L Lᵀ), P regularised only if it is
+        not numerically positive definite. P is symmetric: its transpose is the Fortran-ordered view
+        LAPACK wants, with no copy."""
         H = self.data.hessian_dense()
-        L, info = lapack.dpotrf(H, lower=1, clean=1)
+        R, info = lapack.dpotrf(H.T, lower=0, clean=1)
         if info != 0:
             H = H + max(self.regularisation * np.trace(H) / self.data.n, 1e-12) * self.identity
-            L, info = lapack.dpotrf(H, lower=1, clean=1)
+            R, info = lapack.dpotrf(H.T, lower=0, clean=1)
             if info != 0:
                 raise np.linalg.LinAlgError("P is not positive definite")
-        L_inv, info = lapack.dtrtri(L, lower=1)
+        R_inv, info = lapack.dtrtri(R, lower=0, overwrite_c=1)
         if info != 0:
             raise np.linalg.LinAlgError("singular Cholesky factor")
-        return L_inv
+        return R_inv
 
-    def _problem(self, rows: np.ndarray, L_inv: np.ndarray | None):
+    def _problem(self, rows: np.ndarray, R_inv: np.ndarray | None):
         """(H, f, A, upper, lower, recover) of the problem daqp is given for C's ``rows``."""
         d = self.data
         A = d.constraints_dense()[rows]
         upper = np.concatenate([d.ub, d.u[rows]])
         lower = np.concatenate([d.lb, d.l[rows]])
-        if L_inv is None:
+        if R_inv is None:
             return d.hessian_dense(), d.q, A, upper, lower, lambda x: x
-        x_shift = L_inv.T @ (L_inv @ d.q)  # = P⁻¹ q;  x = L⁻ᵀ v − P⁻¹ q
+        x_shift = R_inv @ (R_inv.T @ d.q)  # = P⁻¹ q;  x = R⁻¹ v − P⁻¹ q
         M = np.empty((d.n + rows.size, d.n))
-        M[: d.n] = L_inv.T
-        M[d.n :] = A @ L_inv.T
+        M[: d.n] = R_inv
+        M[d.n :] = A @ R_inv
         offset = np.concatenate([x_shift, A @ x_shift])
         upper = np.minimum(upper + offset, INFINITY)
         lower = np.maximum(lower + offset, -INFINITY)
-        return self.identity, np.zeros(d.n), M, upper, lower, lambda v: L_inv.T @ v - x_shift
+        return self.identity, np.zeros(d.n), M, upper, lower, lambda v: R_inv @ v - x_shift
 
     def _initial_rows(self) -> np.ndarray:
         d = self.data
@@ -431,14 +430,14 @@ class _Daqp:
     def solve(self) -> QpResult:
         d = self.data
         try:
-            L_inv = self._factor() if self.factorize == "lapack" else None
+            R_inv = self._factor() if self.factorize == "lapack" else None
         except np.linalg.LinAlgError:
             return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
         rows = self._initial_rows()
         warm = self.warm_start and self.lam is not None
         iterations = 0
         for _ in range(self.MAX_ROUNDS):
-            H, f, A, upper, lower, recover = self._problem(rows, L_inv)
+            H, f, A, upper, lower, recover = self._problem(rows, R_inv)
             v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, warm), **self.settings)
             iterations += int(info.get("iterations", 0))
             if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
