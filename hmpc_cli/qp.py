@@ -44,6 +44,12 @@ INFINITY = 1e9
 SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "piqp")
 SOLVER_MODULES = {name: name for name in SOLVERS}
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
+# Clarabel's iterative refinement of each KKT solve costs as much as the solve itself on the MPCs'
+# QPs (time per iteration 0.20 -> 0.11 ms for the sparse dynamic MPC at N = 10, 0.058 -> 0.038 ms for
+# the kinematic one, same iteration counts) and, checked against a 1e-10 reference and daqp, buys
+# no accuracy there (tests/unit/test_dynamic_mpc.py, test_kinematic_mpc.py). A solver setting
+# passed by the caller takes precedence.
+CLARABEL_BASE = {"iterative_refinement_enable": False}
 
 
 def tolerance_settings(tolerance: float) -> dict[str, float]:
@@ -287,7 +293,7 @@ class _Clarabel:
         settings.presolve_enable = False
         settings.input_sparse_dropzeros = False
         # tighter than Clarabel's 1e-8 defaults: one more iteration buys ~100x in x (checked against daqp)
-        for key, value in TIGHT_CLARABEL.items():
+        for key, value in {**CLARABEL_BASE, **TIGHT_CLARABEL}.items():
             setattr(settings, key, value)
         for key, value in self.user_settings.items():
             setattr(settings, key, value)
