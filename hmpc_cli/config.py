@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from hmpc_cli import yamlio
-from hmpc_cli.errors import ConfigError
+from hmpc_cli.errors import ConfigError, SolverError
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Gains3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
@@ -142,7 +142,21 @@ class HierarchicalIkConfig(_Strict):
 PerJoint = Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]]
 
 
-class KinematicMpcConfig(_Strict):
+class _MpcConfig(_Strict):
+    """What both MPCs share: a QP solver and its settings, which must be ones the solver takes."""
+
+    @model_validator(mode="after")
+    def _solver_takes_the_settings(self) -> _MpcConfig:
+        from hmpc_cli.qp import check_solver_settings
+
+        try:
+            check_solver_settings(self.solver, dict(self.solver_settings))
+        except SolverError as exc:
+            raise ValueError(f"solver_settings: {exc}") from None
+        return self
+
+
+class KinematicMpcConfig(_MpcConfig):
     """Kinematic MPC (paper Sec. II) for position-controlled robots; task weights Q_e come from
     each task's ``mpc_weight``."""
 
@@ -151,6 +165,13 @@ class KinematicMpcConfig(_Strict):
     damping_weight: PerJoint = Field(0.01, description="Q_d on the finite-difference joint velocity")
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
+    solver_settings: dict[str, bool | int | float | str] = Field(
+        default_factory=dict,
+        description="the solver's own settings by name, over the project's defaults (Clarabel: DefaultSettings "
+        "attributes, e.g. iterative_refinement_enable: true; daqp: daqp.solve keywords and factorize / "
+        "lazy_rows / warm_start; osqp: setup keywords; piqp: settings attributes, kkt_solver by name; "
+        "quadprog: regularisation); each is tried on a small QP when the file is read",
+    )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
         description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
@@ -176,7 +197,7 @@ class KinematicMpcConfig(_Strict):
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
 
 
-class DynamicMpcConfig(_Strict):
+class DynamicMpcConfig(_MpcConfig):
     """Dynamic MPC (paper Sec. III) for torque-controlled robots; task weights Q_e come from each
     task's ``mpc_weight``, the impedance gains from the scenario's ``joint_impedance``."""
 
@@ -192,6 +213,13 @@ class DynamicMpcConfig(_Strict):
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
+    )
+    solver_settings: dict[str, bool | int | float | str] = Field(
+        default_factory=dict,
+        description="the solver's own settings by name, over the project's defaults (Clarabel: DefaultSettings "
+        "attributes, e.g. iterative_refinement_enable: true; daqp: daqp.solve keywords and factorize / "
+        "lazy_rows / warm_start; osqp: setup keywords; piqp: settings attributes, kkt_solver by name; "
+        "quadprog: regularisation); each is tried on a small QP when the file is read",
     )
     formulation: Literal["sparse", "condensed"] = Field(
         "sparse",

@@ -242,6 +242,33 @@ class QpSolver:
         return result
 
 
+def _trial_qp() -> QpData:
+    """A two-variable QP with a row and bounds: what a solver's settings are tried on."""
+    d = QpData(sparse.identity(2, format="csc"), sparse.csc_matrix(np.ones((1, 2))))
+    d.P_data[:] = 1.0
+    d.C_data[:] = 1.0
+    d.q[:] = [1.0, -1.0]
+    d.l[:], d.u[:] = -1.0, 1.0
+    d.lb[:], d.ub[:] = -2.0, 2.0
+    return d
+
+
+def check_solver_settings(solver: str, settings: dict) -> None:
+    """Raise ``SolverError`` saying what is wrong when ``solver`` does not take ``settings`` (names
+    and values, tried on a two-variable QP). Not checked for a solver that is not installed: that
+    is reported where the solver is needed."""
+    if not settings or solver not in available_solvers():
+        return
+    if solver == "quadprog" and set(settings) - {"regularisation"}:
+        unknown = ", ".join(sorted(set(settings) - {"regularisation"}))
+        raise SolverError(f"quadprog has no setting {unknown} (it takes: regularisation)")
+    try:  # whether it then solves is the experiment's business (max_iter: 2 is a fair question)
+        QpSolver(_trial_qp(), solver, **settings).solve()
+    except (SolverError, AttributeError, TypeError, ValueError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SolverError(f"{solver} rejects these settings: {first}") from None
+
+
 def available_solvers() -> list[str]:
     found = []
     for name, module in SOLVER_MODULES.items():

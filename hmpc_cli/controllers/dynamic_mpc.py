@@ -116,7 +116,7 @@ class DynamicMpc:
             self._setup_sparse()
         else:
             self._setup_condensed()
-        self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance)
+        self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
         self.plans = PlanBuffer((N, 2 * n), (N, n))
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0

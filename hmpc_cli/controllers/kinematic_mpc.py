@@ -77,7 +77,7 @@ class KinematicMpc:
         self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
         self._setup_qp()
-        self.solver = QpSolver(self.qp, config.solver)
+        self.solver = QpSolver(self.qp, config.solver, **config.solver_settings)
         self.plans = PlanBuffer((N, n))
         self.dq_ref_prev = np.zeros(n)
         self.q_cmd = np.zeros(n)

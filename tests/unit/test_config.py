@@ -120,3 +120,22 @@ def test_urdf_path_is_relative_to_the_scenario(write_scenario, tmp_path):
     config = load_scenario(write_scenario(data))
     assert config.robot.urdf == str((tmp_path / "arm.urdf").resolve())
     assert not math.isnan(config.tasks[0].kp[0])
+
+
+def test_wrong_solver_settings_name_the_file_key_and_setting():
+    from hmpc_cli.qp import available_solvers
+
+    path = CONFIGS / "payload.yaml"
+    config = load_scenario(path, ["controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
+    assert config.controllers["dynamic_mpc"].solver_settings == {"iterative_refinement_enable": True}
+    with pytest.raises(ConfigError) as err:
+        load_scenario(path, ["controllers.dynamic_mpc.solver_settings.refinement=true"])
+    msg = str(err.value)
+    assert "payload.yaml" in msg and "controllers.dynamic_mpc: solver_settings" in msg and "refinement" in msg
+    with pytest.raises(ConfigError, match="max_iter"):
+        load_scenario(path, ["controllers.kinematic_mpc.solver_settings.max_iter=many"])
+    if "quadprog" in available_solvers():
+        with pytest.raises(ConfigError, match="quadprog has no setting eps"):
+            load_scenario(
+                path, ["controllers.kinematic_mpc.solver=quadprog", "controllers.kinematic_mpc.solver_settings.eps=1"]
+            )

@@ -202,3 +202,13 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
     scale = np.abs(mpc._Pu_raw).max()
     np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
     np.testing.assert_allclose(P_shifted, mpc._Pu_raw, rtol=0, atol=1e-10 * scale)
+
+
+def test_solver_settings_from_the_config_reach_the_solver():
+    """``solver_settings`` goes to the solver as given: two Clarabel iterations cannot solve the
+    QP that the defaults solve, and the tick says so (and falls back) instead of using the iterate."""
+    for settings, solved in (([], True), (["controllers.dynamic_mpc.solver_settings.max_iter=2"], False)):
+        mpc, state, _ = make_mpc(settings)
+        mpc.compute(0.0, state)
+        assert (mpc.last_stats.status == "Solved") is solved, mpc.last_stats.status
+        assert mpc.last_stats.iterations <= (2 if not solved else 1000)
