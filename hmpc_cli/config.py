@@ -145,6 +145,14 @@ PerJoint = Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]]
 class _MpcConfig(_Strict):
     """What both MPCs share: a QP solver and its settings, which must be ones the solver takes."""
 
+    solver_settings: dict[str, bool | int | float | str] = Field(
+        default_factory=dict,
+        description="the solver's own settings by name, over the project's defaults (Clarabel: DefaultSettings "
+        "attributes, e.g. iterative_refinement_enable: true; daqp: daqp.solve keywords and factorize / "
+        "lazy_rows / warm_start; osqp: setup keywords; piqp: settings attributes, kkt_solver by name; "
+        "quadprog: regularisation); each is tried on a small QP when the file is read",
+    )
+
     @model_validator(mode="after")
     def _solver_takes_the_settings(self) -> _MpcConfig:
         from hmpc_cli.qp import check_solver_settings
@@ -165,13 +173,6 @@ class KinematicMpcConfig(_MpcConfig):
     damping_weight: PerJoint = Field(0.01, description="Q_d on the finite-difference joint velocity")
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
-    solver_settings: dict[str, bool | int | float | str] = Field(
-        default_factory=dict,
-        description="the solver's own settings by name, over the project's defaults (Clarabel: DefaultSettings "
-        "attributes, e.g. iterative_refinement_enable: true; daqp: daqp.solve keywords and factorize / "
-        "lazy_rows / warm_start; osqp: setup keywords; piqp: settings attributes, kkt_solver by name; "
-        "quadprog: regularisation); each is tried on a small QP when the file is read",
-    )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
         description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
@@ -213,13 +214,6 @@ class DynamicMpcConfig(_MpcConfig):
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
-    )
-    solver_settings: dict[str, bool | int | float | str] = Field(
-        default_factory=dict,
-        description="the solver's own settings by name, over the project's defaults (Clarabel: DefaultSettings "
-        "attributes, e.g. iterative_refinement_enable: true; daqp: daqp.solve keywords and factorize / "
-        "lazy_rows / warm_start; osqp: setup keywords; piqp: settings attributes, kkt_solver by name; "
-        "quadprog: regularisation); each is tried on a small QP when the file is read",
     )
     formulation: Literal["sparse", "condensed"] = Field(
         "sparse",
