@@ -134,8 +134,10 @@ class QpData:
 
     def finite(self) -> bool:
         P = self._P_dense_ref if self._P_dense_ref is not None else self.P_data
-        # a sum is finite only if every term is (the bounds' INFINITY stays far from overflow)
-        return all(np.isfinite(a.sum()) for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
+        # a sum is finite only if every term is (the bounds' INFINITY stays far from overflow; a sum
+        # that overflows has terms near 1e308, garbage as well)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return all(np.isfinite(a.sum()) for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
 
     # -- dense images ------------------------------------------------------------------------------
     def hessian_dense(self) -> np.ndarray:

@@ -199,7 +199,12 @@ def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, repor
                 break
             state.q, state.dq = q, dq
             t0 = time.perf_counter()
-            command = controller.compute(t, state)
+            try:
+                command = controller.compute(t, state)
+            except (np.linalg.LinAlgError, FloatingPointError):  # numerics given up on a blown-up state
+                r = r.truncated(k)
+                r.diverged_at_s = t
+                break
             r.compute_time_s[k] = time.perf_counter() - t0
             tau = to_torque(command, state, loop)
             stats = controller.last_stats

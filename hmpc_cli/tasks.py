@@ -27,8 +27,8 @@ def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
 def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
     """Pseudo-inverse through the SVD with singular values below ``threshold`` removed (eq. 9–10)."""
     U, s, Vt, info = _gesdd(A, full_matrices=0)
-    if info != 0:  # LAPACK did not converge (non-finite input): numpy raises its LinAlgError
-        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    if info != 0:  # not converged: a non-finite input; NaN out, for the callers' finiteness checks
+        return np.full((A.shape[1], A.shape[0]), np.nan)
     if s.size and s[-1] > threshold:  # nothing truncated (the usual case)
         return (Vt.T / s) @ U.T
     keep = s > threshold
@@ -38,8 +38,8 @@ def truncated_pinv(A: np.ndarray, threshold: float) -> np.ndarray:
 def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
     """Inverse of a symmetric positive semidefinite matrix with eigenvalues below ``threshold`` dropped."""
     w, V, info = _syevd(A, compute_v=1, lower=1)
-    if info != 0:  # not converged (non-finite input): numpy raises its LinAlgError
-        w, V = np.linalg.eigh(A)
+    if info != 0:  # not converged: a non-finite input; NaN out, for the callers' finiteness checks
+        return np.full_like(A, np.nan)
     if w[0] > threshold:  # nothing dropped (the usual case)
         return (V / w) @ V.T
     keep = w > threshold

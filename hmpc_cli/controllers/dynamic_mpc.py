@@ -447,7 +447,9 @@ class DynamicMpc:
         rolled = self.config.nominal == "fresh"
         if not rolled:
             self.advance_nominal(i)
-            rolled = np.abs(self.lin.x[0, :n] - x0[:n]).max() > self.config.reanchor_tolerance_rad
+            drift = np.abs(self.lin.x[0, :n] - x0[:n]).max()
+            # a nominal gone non-finite (NaN drift, or its newest state) is rolled out afresh as well
+            rolled = not (drift <= self.config.reanchor_tolerance_rad and np.isfinite(self._x_after).all())
         if rolled:
             self.rollout_fresh(i, x0)
         t1 = time.perf_counter()

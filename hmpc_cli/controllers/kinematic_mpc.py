@@ -220,7 +220,9 @@ class KinematicMpc:
         reanchored = self.config.nominal == "fresh"
         if not reanchored:
             self.advance_nominal(i)
-            reanchored = np.abs(self.q_nom[0] - q).max() > self.config.reanchor_tolerance_rad
+            drift = np.abs(self.q_nom[0] - q).max()
+            # a nominal gone non-finite (NaN drift, or its newest stage) is rolled out afresh as well
+            reanchored = not (drift <= self.config.reanchor_tolerance_rad and np.isfinite(self.dq_nom_next).all())
         if reanchored:
             self.rollout_fresh(i, q)
         t1 = time.perf_counter()

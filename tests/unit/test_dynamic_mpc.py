@@ -212,3 +212,16 @@ def test_solver_settings_from_the_config_reach_the_solver():
         mpc.compute(0.0, state)
         assert (mpc.last_stats.status == "Solved") is solved, mpc.last_stats.status
         assert mpc.last_stats.iterations <= (2 if not solved else 1000)
+
+
+def test_a_blown_up_nominal_is_a_counted_failure_then_rolled_out_afresh():
+    """From a state no model rollout survives the nominal goes non-finite: the tick is a failed,
+    counted step (never a solver call on garbage, never an exception), and the next sane state
+    rolls the nominal out afresh and solves."""
+    mpc, state, _ = make_mpc()
+    mpc.compute(0.0, state)
+    wild = RobotState(state.q + 0.5, np.full(6, 1e155))  # past the re-anchor tolerance: rolled out from here
+    mpc.compute(0.001, wild)
+    assert mpc.last_stats.solver_failed and mpc.last_stats.fallback  # counted; the last plan used
+    mpc.compute(0.002, state)
+    assert mpc.last_stats.status == "Solved" and mpc.last_stats.nominal_rollout

@@ -81,3 +81,11 @@ def test_commands_stay_finite_at_an_exact_singularity(threshold):
     ddq, N = hierarchical_acceleration([J1, J2], [v1, v2], np.linalg.inv(model.M), threshold)
     assert np.all(np.isfinite(ddq)) and np.abs(ddq).max() < 1e4
     np.testing.assert_allclose(N @ N, N, atol=1e-8)  # still a projector
+
+
+def test_non_finite_input_gives_nan_for_the_callers_checks_not_an_exception():
+    from hmpc_cli.tasks import truncated_inv_psd
+
+    bad = np.full((3, 6), np.nan)
+    assert np.isnan(truncated_pinv(bad, 1e-3)).all() and truncated_pinv(bad, 1e-3).shape == (6, 3)
+    assert np.isnan(truncated_inv_psd(np.full((3, 3), np.inf), 1e-3)).all()
