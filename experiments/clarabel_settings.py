@@ -16,16 +16,16 @@ from pathlib import Path
 from hmpc_cli.bench import plan_bench, run_bench
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "payload.yaml"
-TIGHT = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "tol_ktratio": 1e-5}
+LOOSE = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "tol_ktratio": 1e-5}
 
 # name -> solver_settings (the project's defaults: iterative refinement off, tolerances as configured)
 VARIANTS = {
     "project defaults": {},
     "iterative refinement on (Clarabel's default)": {"iterative_refinement_enable": True},
-    "tolerances 1e-6": TIGHT,
+    "tolerances 1e-6": LOOSE,
     "no equilibration": {"equilibrate_enable": False},
     "faer direct solver": {"direct_solve_method": "faer"},
-    "refinement on, tolerances 1e-6": {"iterative_refinement_enable": True, **TIGHT},
+    "refinement on, tolerances 1e-6": {"iterative_refinement_enable": True, **LOOSE},
 }
 
 
