@@ -31,6 +31,7 @@ be used (the controllers fall back). Infinite bounds are clipped at ±``INFINITY
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -91,6 +92,9 @@ class QpData:
         self._C_dense = self.C_dense if self.C_full else np.zeros((self.m, self.n))
         self._P_dense_ref: np.ndarray | None = None
         self._P_data_stale = False
+        self._C_data_stale = False
+        self._ones_n = np.ones(self.n)
+        self._ones_m = np.ones(self.m)
         # warm starts across ticks: for each constraint of this tick ([bounds; rows of C]), the
         # constraint of the previous tick it continues (stage s+1 then is stage s now), or −1
         self.shift: np.ndarray | None = None
@@ -114,11 +118,24 @@ class QpData:
         self._P_dense_ref = P
         self._P_data_stale = True
 
+    def set_constraints_dense(self, C: np.ndarray) -> None:
+        """Set a full pattern's C from a dense matrix (any strides: a window into a larger buffer,
+        say), held by reference like ``set_hessian_dense``: the dense solvers read it as it is;
+        ``C_data`` (and ``C_dense``, its view) are filled from it only when a sparse solver asks."""
+        if not self.C_full:
+            raise ValueError("a dense C needs a full pattern")
+        self._C_dense = C
+        self._C_data_stale = C is not self.C_dense
+
     def sync_sparse(self) -> None:
-        """Bring ``P_data`` up to date with a dense P set by ``set_hessian_dense``."""
+        """Bring ``P_data`` and ``C_data`` up to date with the dense matrices set by
+        ``set_hessian_dense`` and ``set_constraints_dense``."""
         if self._P_data_stale:
-            self.P_data[:] = self._P_dense_ref.flat[self.P_flat]
+            self.P_data[:] = self._P_dense_ref[self._P_rows, self._P_cols]
             self._P_data_stale = False
+        if self._C_data_stale:
+            self.C_dense[:] = self._C_dense
+            self._C_data_stale = False
 
     def positions(self, which: str, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """Positions in the data array of P or C of the structural entries (rows, cols), which
@@ -133,11 +150,23 @@ class QpData:
         return pos
 
     def finite(self) -> bool:
-        P = self._P_dense_ref if self._P_dense_ref is not None else self.P_data
         # a sum is finite only if every term is (the bounds' INFINITY stays far from overflow; a sum
-        # that overflows has terms near 1e308, garbage as well)
+        # that overflows has terms near 1e308, garbage as well). A dense matrix set by reference may
+        # be a strided window: summed as a product with ones (BLAS: any strides; a one is never
+        # skipped as a zero may be)
+        ones_n, ones_m = self._ones_n, self._ones_m
+        arrays = [self.q, self.l, self.u, self.lb, self.ub]
+        sums = []
+        if self._P_dense_ref is not None:
+            sums.append(ones_n @ (self._P_dense_ref @ ones_n))
+        else:
+            arrays.append(self.P_data)
+        if self._C_data_stale:
+            sums.append(ones_m @ (self._C_dense @ ones_n))
+        else:
+            arrays.append(self.C_data)
         with np.errstate(over="ignore", invalid="ignore"):
-            return all(np.isfinite(a.sum()) for a in (P, self.q, self.C_data, self.l, self.u, self.lb, self.ub))
+            return all(math.isfinite(a.sum()) for a in arrays) and all(math.isfinite(x) for x in sums)
 
     # -- dense images ------------------------------------------------------------------------------
     def hessian_dense(self) -> np.ndarray:
@@ -151,7 +180,8 @@ class QpData:
         return out
 
     def constraints_dense(self) -> np.ndarray:
-        """C dense, in a buffer owned by the data (the view itself for a full pattern)."""
+        """C dense, in a buffer owned by the data (the view itself for a full pattern, or the matrix
+        set by ``set_constraints_dense``)."""
         if not self.C_full:
             self._C_dense.flat[self._C_flat] = self.C_data
         return self._C_dense
@@ -161,7 +191,7 @@ class QpData:
         return self.P @ x + self.P.T @ x - self.P.diagonal() * x
 
     def constraints_times(self, x: np.ndarray) -> np.ndarray:
-        return self.C_dense @ x if self.C_full else self.C @ x
+        return self._C_dense @ x if self.C_full else self.C @ x
 
     def dense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(P full symmetric, q, [C; I], [l; lb], [u; ub]) as dense copies (tests, checks)."""
@@ -407,6 +437,8 @@ class _Daqp:
         self.primal_tol = float(settings.get("primal_tol", 1e-6))
         self.lam: np.ndarray | None = None  # over [bounds; all rows of C]
         self.identity = np.eye(data.n)
+        self.zeros = np.zeros(data.n)
+        self._M: np.ndarray | None = None  # R⁻¹ and the rows of C times it (``_factor``, ``_problem``)
 
     def _sense(self, rows: np.ndarray, warm: bool) -> np.ndarray:
         d = self.data
@@ -419,18 +451,27 @@ class _Daqp:
         sense[d.n :][d.equality_rows[rows]] = DAQP_EQUALITY
         return sense
 
-    def _factor(self):
-        """R⁻¹ of P = RᵀR (LAPACK; R upper, so R⁻¹ = L⁻ᵀ for P = L Lᵀ), P regularised only if it is
-        not numerically positive definite. P is symmetric: its transpose is the Fortran-ordered view
-        LAPACK wants, with no copy."""
-        H = self.data.hessian_dense()
-        R, info = lapack.dpotrf(H.T, lower=0, clean=1)
-        if info != 0:
-            H = H + max(self.regularisation * np.trace(H) / self.data.n, 1e-12) * self.identity
-            R, info = lapack.dpotrf(H.T, lower=0, clean=1)
-            if info != 0:
-                raise np.linalg.LinAlgError("P is not positive definite")
-        R_inv, info = lapack.dtrtri(R, lower=0, overwrite_c=1)
+    def _factor(self) -> np.ndarray:
+        """R⁻¹ of P = RᵀR (LAPACK), P regularised only if it is not numerically positive definite.
+        Computed in place in the first n rows of the buffer that then holds the constraint rows
+        daqp gets (``_problem``): P = L Lᵀ in the transposed (Fortran-ordered) view of those rows, L⁻¹
+        over it, and read row-wise that is L⁻ᵀ = R⁻¹ — no copy, no allocation."""
+        d = self.data
+        n = d.n
+        if self._M is None:
+            self._M = np.empty((n + d.m, n))
+        H = d.hessian_dense()
+        R_inv = self._M[:n]
+        for attempt in range(2):
+            R_inv[:] = H  # P is symmetric: its rows are the columns of the transposed view
+            if attempt:
+                R_inv.flat[:: n + 1] += max(self.regularisation * np.trace(H) / n, 1e-12)
+            _, info = lapack.dpotrf(R_inv.T, lower=1, overwrite_a=1, clean=1)
+            if info == 0:
+                break
+        else:
+            raise np.linalg.LinAlgError("P is not positive definite")
+        _, info = lapack.dtrtri(R_inv.T, lower=1, overwrite_c=1)
         if info != 0:
             raise np.linalg.LinAlgError("singular Cholesky factor")
         return R_inv
@@ -444,13 +485,12 @@ class _Daqp:
         if R_inv is None:
             return d.hessian_dense(), d.q, A, upper, lower, lambda x: x
         x_shift = R_inv @ (R_inv.T @ d.q)  # = P⁻¹ q;  x = R⁻¹ v − P⁻¹ q
-        M = np.empty((d.n + rows.size, d.n))
-        M[: d.n] = R_inv
-        M[d.n :] = A @ R_inv
+        M = self._M[: d.n + rows.size]  # its first n rows are R⁻¹ (``_factor``)
+        np.matmul(A, R_inv, out=M[d.n :])
         offset = np.concatenate([x_shift, A @ x_shift])
         upper = np.minimum(upper + offset, INFINITY)
         lower = np.maximum(lower + offset, -INFINITY)
-        return self.identity, np.zeros(d.n), M, upper, lower, lambda v: R_inv @ v - x_shift
+        return self.identity, self.zeros, M, upper, lower, lambda v: R_inv @ v - x_shift
 
     def _initial_rows(self) -> np.ndarray:
         d = self.data

@@ -62,6 +62,32 @@ class Linearisation:
             a[:-1] = a[1:]
 
 
+class SlidingWindow:
+    """A matrix of N×N blocks that moves on by one block — loses its first block row and column,
+    gains a last of each — without copying: it is a view into a buffer of twice its size in each
+    direction, whose window advances one block per shift and is copied back to the buffer's start
+    once it reaches the end (every N shifts). Entries of the buffer never written stay zero, so a
+    block triangular matrix keeps its zero blocks when only its lower blocks are written."""
+
+    def __init__(self, blocks: int, row_block: int, col_block: int) -> None:
+        self.blocks, self.row_block, self.col_block = blocks, row_block, col_block
+        self.buffer = np.zeros((2 * blocks * row_block, 2 * blocks * col_block))
+        self.offset = 0
+        self.view = self._view()
+
+    def _view(self) -> np.ndarray:
+        o, N = self.offset, self.blocks
+        return self.buffer[o * self.row_block : (o + N) * self.row_block, o * self.col_block : (o + N) * self.col_block]
+
+    def shift(self) -> None:
+        if self.offset == self.blocks:  # at the end: back to the start (the two regions do not overlap)
+            N = self.blocks
+            self.buffer[: N * self.row_block, : N * self.col_block] = self.view
+            self.offset = 0
+        self.offset += 1
+        self.view = self._view()
+
+
 class DynamicMpc:
     mode = "torque"
 
@@ -112,6 +138,10 @@ class DynamicMpc:
         self.x_hi_all = np.tile(self.x_hi, (N, 1))
         self.sqrt_w2 = np.sqrt(2.0 * self.w)
         self.sqrt_qd2 = np.sqrt(2.0 * self.Q_d)
+        # the QP's objective is scaled by 1/dt² (``build_qp``); the condensed Hessian is kept scaled
+        self.cost_scale = 1.0 / dt_s**2
+        self._sqrt_w2_scaled = self.sqrt_w2 * np.sqrt(self.cost_scale)
+        self._P_u_diag_scaled = self.P_u_diag * self.cost_scale
         if config.formulation == "sparse":
             self._setup_sparse()
         else:
@@ -247,21 +277,23 @@ class DynamicMpc:
         n, N = self.n, self.N
         nx, nu = 2 * n * N, n * N
         self.nz = nu
-        # full patterns: G is written straight into the QP through the dense view of C
+        # full patterns; G and the Hessian are sliding windows handed to the QP by reference
         self.qp = QpData(sparse.csc_matrix(np.ones((nu, nu))), sparse.csc_matrix(np.ones((nx, nu))))
         self.qp.set_stage_shift([(0, N, n)], [(0, N, 2 * n)])
-        self.G = self.qp.C_dense
-        self.G[:] = 0.0
-        self.h = np.zeros(nx)
+        self._G = SlidingWindow(N, 2 * n, n)
+        self._P = SlidingWindow(N, n, n)
+        self._T = SlidingWindow(N, 2 * n, 2 * n)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
+        self.x_free = np.zeros((N, 2 * n))
         self.task_rows = m = self.w.size
         self._F = np.zeros((N, m + n, 2 * n))
-        self._F[:, m:, n:] = np.diag(self.sqrt_qd2)
+        self._F[:, m:, n:] = np.diag(self.sqrt_qd2 * np.sqrt(self.cost_scale))
         self._condensed_at: np.ndarray | None = None
         self._G_valid = False
         self._pending_shifts = 0
 
     def _condense(self, x0: np.ndarray) -> None:
-        """G and h of x_{1..N} = G u + h (eq. 20–22) at the present state x0."""
+        """G and the free response of x_{1..N} = x_free + G δ (eq. 20–22, in the deviation δ from the
+        nominal torques) at the present state x0."""
         p = self._pending_shifts
         if self._G_valid and p < self.N:
             for j in range(1, p + 1):  # the j-th shift's new last stage is now p − j stages back
@@ -269,77 +301,102 @@ class DynamicMpc:
         else:
             self._condense_matrices()
         self._pending_shifts = 0
-        self._condense_h(x0)
+        self._condense_free(x0)
+
+    @property
+    def G(self) -> np.ndarray:
+        """x_{1..N} = G u + h: the condensed dynamics (a view; valid until the next shift)."""
+        return self._G.view
+
+    @property
+    def Pu(self) -> np.ndarray:
+        """The condensed Hessian ΣₛGₛᵀFₛᵀFₛGₛ + 2Q_u, scaled as the QP's objective (``build_qp``); a view."""
+        return self._P.view
 
     def _condense_matrices(self) -> None:
         """G by forward recursion over the stages (only the block lower triangle is written; the
-        rest of G stays zero), and the Hessian ΣₛGₛᵀFₛᵀFₛGₛ + 2Q_u it makes (``_Pu_raw``, unscaled)."""
+        rest of G stays zero), and the Hessian it makes."""
         n, N, lin = self.n, self.N, self.lin
         nu = n * N
-        G = self.G
+        G, T, r = self.G, self._T.view, 2 * n
+        G[:] = 0.0
+        T[:] = 0.0
         for k in range(N):
-            rows = slice(2 * n * k, 2 * n * (k + 1))
+            rows = slice(r * k, r * (k + 1))
             if k > 0:
-                prev = slice(2 * n * (k - 1), 2 * n * k)
+                prev = slice(r * (k - 1), r * k)
                 G[rows, : n * k] = lin.A[k] @ G[prev, : n * k]
+                T[rows, : r * k] = lin.A[k] @ T[prev, : r * k]
             G[rows, n * k : n * (k + 1)] = lin.B[k]
+            T[rows, r * k : r * (k + 1)] = lin.A[k]
         # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
-        F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)): the cost's square root on x_s
-        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * self.sqrt_w2[None, :, None]
+        F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)) · √scale: the cost's square root on x_s
+        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * self._sqrt_w2_scaled[None, :, None]
         TV = np.matmul(F, G.reshape(N, 2 * n, nu)).reshape(-1, nu)
-        Pu = TV.T @ TV
-        Pu.flat[:: nu + 1] += self.P_u_diag
-        self._Pu_raw = Pu
+        Pu = self.Pu
+        np.matmul(TV.T, TV, out=Pu)
+        diagonal = np.arange(nu)
+        Pu[diagonal, diagonal] += self._P_u_diag_scaled
         self._G_valid = True
 
     def _shift_condensed(self, back: int = 0) -> None:
-        """G and its Hessian moved on by one stage after the nominal was (O(N²) copies, one new
-        stage of products, instead of the O(N³) recursion): along a shifted nominal the condensed
+        """G and its Hessian moved on by one stage after the nominal was (their windows advance, one
+        new stage of products, instead of the O(N³) recursion): along a shifted nominal the condensed
         matrices are the old ones without their first stage and input, plus one new last stage,
         whose linearisation now sits ``back`` stages before the end when several shifts are pending."""
         n, N, lin = self.n, self.N, self.lin
         nu = n * N
-        G, r = self.G, 2 * n  # G is a strided view into the QP's data: 2-D slices only
+        r = 2 * n
         nx = r * N
-        G[: nx - r, : nu - n] = G[r:, n:].copy()
-        G[: nx - r, nu - n :] = 0.0
+        for window in (self._G, self._P, self._T):  # the new last block column of G and T is zero
+            window.shift()  # above their last block row (never written)
+        G, Pu, T = self.G, self.Pu, self._T.view
+        A_last = lin.A[N - 1 - back]
         if N > 1:
-            G[nx - r :, : nu - n] = lin.A[N - 1 - back] @ G[nx - 2 * r : nx - r, : nu - n]
+            np.matmul(A_last, G[nx - 2 * r : nx - r, : nu - n], out=G[nx - r :, : nu - n])
+            np.matmul(A_last, T[nx - 2 * r : nx - r, : nx - r], out=T[nx - r :, : nx - r])
         G[nx - r :, nu - n :] = lin.B[N - 1 - back]
-        Pu = self._Pu_raw
-        Pu[: nu - n, : nu - n] = Pu[n:, n:].copy()
+        T[nx - r :, nx - r :] = A_last
         Pu[nu - n :, :] = 0.0
         Pu[:, nu - n :] = 0.0
         F_last = self._F[-1]
-        F_last[: self.task_rows, :n] = lin.J[N - back] * self.sqrt_w2[:, None]
+        F_last[: self.task_rows, :n] = lin.J[N - back] * self._sqrt_w2_scaled[:, None]
         TV_last = F_last @ G[nx - r :]
         Pu += TV_last.T @ TV_last
         last = np.arange(nu - n, nu)
-        Pu[last, last] += self.P_u_diag[last]
+        Pu[last, last] += self._P_u_diag_scaled[last]
 
-    def _condense_h(self, x0: np.ndarray) -> None:
-        n, N, lin = self.n, self.N, self.lin
-        h = self.h.reshape(N, 2 * n)
-        x = x0
-        for k in range(N):
-            x = lin.A[k] @ x + lin.r[k]
-            h[k] = x
+    def _condense_free(self, x0: np.ndarray) -> None:
+        """The states the nominal torques give from x0: the nominal's, plus the transitions of the
+        deviation x0 − x̂_0 (the model is exact on the nominal, eq. 19)."""
+        n, N = self.n, self.N
+        delta0 = x0 - self.lin.x[0]
+        np.matmul(self._T.view[:, : 2 * n], delta0, out=self.x_free.reshape(-1))
+        self.x_free += self.lin.x[1 : N + 1]
         self._condensed_at = x0.copy()
 
     def _build_condensed(self, x0: np.ndarray) -> None:
+        """The QP in the deviation δ from the nominal torques z̄: x_{1..N} = x_free + G δ, so the
+        state rows are bounds minus x_free, and the gradient is Gᵀ (the state cost's gradient at
+        x_free) + 2 Q_u z̄ — all scaled as the Hessian (``build_qp``)."""
         n, N, qp = self.n, self.N, self.qp
         self._condense(x0)
-        hs = self.h.reshape(N, 2 * n)
+        self.z_bar = z_bar = self.lin.u[:N].reshape(-1).copy()
+        xs = self.x_free
         P_q, lin_q = self._task_terms()
         g = np.empty((N, 2 * n))
-        g[:, :n] = np.matmul(P_q, hs[:, :n, None])[:, :, 0] + lin_q
-        g[:, n:] = 2.0 * self.Q_d * hs[:, n:]
-        qp.q[:] = self.G.T @ g.reshape(-1)  # P is written by build_qp (scaled)
+        g[:, :n] = np.matmul(P_q, xs[:, :n, None])[:, :, 0] + lin_q
+        g[:, n:] = 2.0 * self.Q_d * xs[:, n:]
+        g *= self.cost_scale
+        np.matmul(self.G.T, g.reshape(-1), out=qp.q)
+        qp.q += self._P_u_diag_scaled * z_bar
         lo_x, hi_x = self._state_bounds()
-        qp.l[:] = lo_x.reshape(-1) - self.h
-        qp.u[:] = hi_x.reshape(-1) - self.h
-        qp.lb[:] = -self.u_max_all
-        qp.ub[:] = self.u_max_all
+        np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
+        np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
+        np.subtract(-self.u_max_all, z_bar, out=qp.lb)
+        np.subtract(self.u_max_all, z_bar, out=qp.ub)
+        qp.set_hessian_dense(self.Pu)
+        qp.set_constraints_dense(self.G)
 
     # -- shared pieces ------------------------------------------------------------------------------
     def _stage_task_terms(self, s: int) -> None:
@@ -396,20 +453,14 @@ class DynamicMpc:
         solvers' own regularisation then pulls towards the nominal torque rather than towards zero,
         and the costs stay above the solvers' tolerances."""
         N, qp = self.N, self.qp
-        scale = 1.0 / self.dt**2
-        if self.config.formulation == "sparse":
-            self._build_sparse(x0)
-            self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
-            qp.P_data *= scale
-            qp.q *= scale
-            qp.q += qp.hessian_times(self.z_bar)
-        else:
-            self._build_condensed(x0)
-            self.z_bar = self.lin.u[:N].reshape(-1).copy()
-            self.Pu = Pu = self._Pu_raw * scale
-            qp.set_hessian_dense(Pu)
-            qp.q *= scale
-            qp.q += Pu @ self.z_bar
+        if self.config.formulation == "condensed":
+            self._build_condensed(x0)  # written in δ directly
+            return qp
+        self._build_sparse(x0)
+        self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
+        qp.P_data *= self.cost_scale
+        qp.q *= self.cost_scale
+        qp.q += qp.hessian_times(self.z_bar)
         Cz = qp.constraints_times(self.z_bar)
         qp.l -= Cz
         qp.u -= Cz
@@ -426,7 +477,7 @@ class DynamicMpc:
             return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
         if self._condensed_at is None or not np.array_equal(self._condensed_at, x0):
             self._condense(x0)
-        return (self.G @ z + self.h).reshape(N, 2 * n), z.reshape(N, n)
+        return self.x_free + (self.G @ delta).reshape(N, 2 * n), z.reshape(N, n)
 
     # -- the controller interface -------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:

@@ -190,18 +190,21 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(300, x0)
     mpc.build_qp(x0)
-    for tick in range(301, 306):  # five shifts: G and P updated stage by stage
+    offsets = [mpc._G.offset]
+    for tick in range(301, 315):  # 14 shifts, stage by stage: the windows wrap round their buffers
         mpc.advance_nominal(tick)
         mpc.build_qp(x0)
-    mpc.advance_nominal(308)  # three at once
+        offsets.append(mpc._G.offset)
+    mpc.advance_nominal(317)  # three at once
     mpc.build_qp(x0)
+    assert any(b < a for a, b in zip(offsets, offsets[1:]))  # wrapped
     assert mpc._G_valid and mpc._pending_shifts == 0
-    G_shifted, P_shifted = mpc.G.copy(), mpc._Pu_raw.copy()
+    G_shifted, P_shifted = mpc.G.copy(), mpc.Pu.copy()
     mpc._G_valid = False
     mpc._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
-    scale = np.abs(mpc._Pu_raw).max()
+    scale = np.abs(mpc.Pu).max()
     np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
-    np.testing.assert_allclose(P_shifted, mpc._Pu_raw, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(P_shifted, mpc.Pu, rtol=0, atol=1e-10 * scale)
 
 
 def test_solver_settings_from_the_config_reach_the_solver():
