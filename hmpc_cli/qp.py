@@ -95,6 +95,8 @@ class QpData:
         self._C_data_stale = False
         self._ones_n = np.ones(self.n)
         self._ones_m = np.ones(self.m)
+        self._ones_P = np.ones(self.P_data.size)
+        self._ones_C = np.ones(self.C_data.size)
         # warm starts across ticks: for each constraint of this tick ([bounds; rows of C]), the
         # constraint of the previous tick it continues (stage s+1 then is stage s now), or −1
         self.shift: np.ndarray | None = None
@@ -150,23 +152,22 @@ class QpData:
         return pos
 
     def finite(self) -> bool:
-        # a sum is finite only if every term is (the bounds' INFINITY stays far from overflow; a sum
-        # that overflows has terms near 1e308, garbage as well). A dense matrix set by reference may
-        # be a strided window: summed as a product with ones (BLAS: any strides; a one is never
-        # skipped as a zero may be)
-        ones_n, ones_m = self._ones_n, self._ones_m
-        arrays = [self.q, self.l, self.u, self.lb, self.ub]
-        sums = []
-        if self._P_dense_ref is not None:
-            sums.append(ones_n @ (self._P_dense_ref @ ones_n))
-        else:
-            arrays.append(self.P_data)
-        if self._C_data_stale:
-            sums.append(ones_m @ (self._C_dense @ ones_n))
-        else:
-            arrays.append(self.C_data)
-        with np.errstate(over="ignore", invalid="ignore"):
-            return all(math.isfinite(a.sum()) for a in arrays) and all(math.isfinite(x) for x in sums)
+        """Whether every value of the QP is finite. A sum is finite only if every term is (the
+        bounds' INFINITY stays far from overflow; a sum that overflows has terms near 1e308, garbage
+        as well); the sums are products with vectors of ones (BLAS: any strides, as a dense matrix
+        set by reference may be a window into a larger buffer; no overflow warnings; a one is never
+        skipped as a zero may be)."""
+        n_ones, m_ones = self._ones_n, self._ones_m
+        P = self._P_dense_ref
+        P_rows = P @ n_ones if P is not None else None
+        C_rows = self._C_dense @ n_ones if self.C_full else None
+        total = n_ones @ ((P_rows + self.q) if P_rows is not None else self.q) + n_ones @ (self.lb + self.ub)
+        total += m_ones @ ((C_rows + self.l) if C_rows is not None else self.l) + m_ones @ self.u
+        if P is None:
+            total += self._ones_P @ self.P_data
+        if not self.C_full:
+            total += self._ones_C @ self.C_data
+        return math.isfinite(total)
 
     # -- dense images ------------------------------------------------------------------------------
     def hessian_dense(self) -> np.ndarray:
@@ -440,15 +441,17 @@ class _Daqp:
         self.zeros = np.zeros(data.n)
         self._M: np.ndarray | None = None  # R⁻¹ and the rows of C times it (``_factor``, ``_problem``)
 
-    def _sense(self, rows: np.ndarray, warm: bool) -> np.ndarray:
-        d = self.data
-        sense = np.zeros(d.n + rows.size, dtype=np.intc)  # C int, as daqp's sense
-        if warm and self.lam is not None:
-            lam = self.lam if d.shift is None else self.lam[d.shift]
-            lam = np.concatenate([lam[: d.n], lam[d.n + rows]])
+    def _sense(self, rows: np.ndarray, equality: np.ndarray, lam: np.ndarray | None) -> np.ndarray:
+        """daqp's sense of [bounds; C's ``rows``]: equalities, and the active set of the multipliers
+        ``lam`` over [bounds; all rows of C] (a warm start; None: cold)."""
+        n = self.data.n
+        sense = np.zeros(n + rows.size, dtype=np.intc)  # C int, as daqp's sense
+        if lam is not None:
+            lam = np.concatenate([lam[:n], lam[n + rows]]) if rows.size else lam[:n]
             sense[lam > 0] = DAQP_ACTIVE
             sense[lam < 0] = DAQP_ACTIVE | DAQP_LOWER
-        sense[d.n :][d.equality_rows[rows]] = DAQP_EQUALITY
+        if rows.size:
+            sense[n:][equality[rows]] = DAQP_EQUALITY
         return sense
 
     def _factor(self) -> np.ndarray:
@@ -492,14 +495,11 @@ class _Daqp:
         lower = np.maximum(lower + offset, -INFINITY)
         return self.identity, self.zeros, M, upper, lower, lambda v: R_inv @ v - x_shift
 
-    def _initial_rows(self) -> np.ndarray:
+    def _initial_rows(self, equality: np.ndarray, lam: np.ndarray | None) -> np.ndarray:
         d = self.data
         if not self.lazy:
             return np.arange(d.m)
-        keep = d.equality_rows.copy()
-        if self.lam is not None:
-            lam = self.lam if d.shift is None else self.lam[d.shift]
-            keep |= lam[d.n :] != 0
+        keep = equality if lam is None else equality | (lam[d.n :] != 0)
         return np.flatnonzero(keep)
 
     def solve(self) -> QpResult:
@@ -508,22 +508,26 @@ class _Daqp:
             R_inv = self._factor() if self.factorize == "lapack" else None
         except np.linalg.LinAlgError:
             return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
-        rows = self._initial_rows()
-        warm = self.warm_start and self.lam is not None
+        equality = d.equality_rows
+        # the previous tick's multipliers, moved on by a stage where the QP declares its stages
+        previous = self.lam if self.lam is None or d.shift is None else self.lam[d.shift]
+        rows = self._initial_rows(equality, previous)
+        start = previous if self.warm_start else None
         iterations = 0
         for _ in range(self.MAX_ROUNDS):
             H, f, A, upper, lower, recover = self._problem(rows, R_inv)
-            v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, warm), **self.settings)
+            v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, equality, start), **self.settings)
             iterations += int(info.get("iterations", 0))
-            if warm and exitflag not in (1, 2):  # a stale active set it cannot start from: cold
-                v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, False), **self.settings)
+            if start is not None and exitflag not in (1, 2):  # an active set it cannot start from: cold
+                v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, equality, None), **self.settings)
                 iterations += int(info.get("iterations", 0))
             if exitflag not in (1, 2):  # 1 optimal, 2 optimal with soft constraints
                 break
-            x = recover(np.asarray(v))
+            x = recover(v)
             lam = np.zeros(d.n + d.m)
             lam[: d.n] = info["lam"][: d.n]
-            lam[d.n + rows] = info["lam"][d.n :]
+            if rows.size:
+                lam[d.n + rows] = info["lam"][d.n :]
             self.lam = lam
             if rows.size == d.m:
                 break
@@ -534,7 +538,7 @@ class _Daqp:
             if not violated.any():
                 break
             rows = np.union1d(rows, np.flatnonzero(violated))
-            warm = self.warm_start
+            start = lam if self.warm_start else None  # this tick's own solution, unshifted
         else:
             exitflag = -4  # rows still violated after MAX_ROUNDS: count it as an iteration limit
         solved = exitflag in (1, 2)

@@ -70,22 +70,29 @@ def hierarchical_acceleration(
     M_inv: np.ndarray,
     threshold: float,
     projected: list[np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
+    null_space: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None]:
     """Hierarchical operational-space resolution at the acceleration level with dynamically
     consistent inverses J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)† (the inverse by truncated eigen-
     decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque
     is then M ddq + b: each lower task acts only through N^(j−1)ᵀ, inside the higher tasks' dynamic
-    null space. Returns ddq and the final null-space projector N (joint space); the projected
-    Jacobians J^(j|pre) = J^(j) N^(j−1) are appended to ``projected`` when it is given."""
+    null space. Returns ddq and the final null-space projector N (joint space; None with
+    ``null_space=False``, which skips it); the projected Jacobians J^(j|pre) = J^(j) N^(j−1) are
+    appended to ``projected`` when it is given."""
     n = M_inv.shape[0]
-    ddq = np.zeros(n)
+    ddq = None  # zero before the first task
     N = None  # the identity before the first task
-    for J, a in zip(jacobians, targets):
+    last = len(jacobians) - 1
+    for j, (J, a) in enumerate(zip(jacobians, targets)):
         J_pre = J if N is None else J @ N
         if projected is not None:
             projected.append(J_pre)
         X = M_inv @ J_pre.T
         J_bar = X @ truncated_inv_psd(J_pre @ X, threshold)
-        ddq += J_bar @ (a - J @ ddq)
-        N = np.eye(n) - J_bar @ J_pre if N is None else N - J_bar @ J_pre
-    return ddq, N
+        if ddq is None:
+            ddq = J_bar @ a
+        else:
+            ddq += J_bar @ (a - J @ ddq)
+        if j < last or null_space:
+            N = np.eye(n) - J_bar @ J_pre if N is None else N - J_bar @ J_pre
+    return (np.zeros(n) if ddq is None else ddq), (N if null_space else None)

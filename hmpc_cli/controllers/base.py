@@ -94,8 +94,10 @@ class TaskStack:
     """The tasks in priority order, evaluated against the reference at a time index.
 
     After ``evaluate(k)`` (the model updated first) ``errors[j]`` is e^(j) = desired − actual,
-    ``jacobians[j]`` the task's 3×n rows of the world-aligned Jacobian, and ``velocity_errors[j]``
-    the task velocity error (desired − J dq) when dq is given.
+    ``jacobians[j]`` the task's 3×n rows of the world-aligned Jacobian, and ``desired_velocity[j]``,
+    ``desired_acceleration[j]`` the reference's. The per-task vectors are views into stacked
+    arrays (``error``, ``velocity``, ``acceleration``: 3 rows a task, priority order), overwritten
+    by the next ``evaluate``; ``rows`` indexes the stacked tasks' rows of the model's 6-row Jacobian.
     """
 
     def __init__(self, tasks: list[TaskConfig], model: RobotModel, reference: Reference) -> None:
@@ -103,12 +105,19 @@ class TaskStack:
         self.model = model
         self.reference = reference
         self.rows = [TASK_ROWS[t.kind] for t in tasks]
+        self.stacked_rows = np.concatenate([np.arange(6)[r] for r in self.rows]) if tasks else np.zeros(0, int)
         self.kp = [np.array(t.kp) for t in tasks]
         self.kd = [np.array(t.kd) for t in tasks]
+        self.stacked_kp = np.concatenate(self.kp) if tasks else np.zeros(0)
+        self.stacked_kd = np.concatenate(self.kd) if tasks else np.zeros(0)
         self.weights = np.array([t.mpc_weight for t in tasks])
-        self.errors = [np.zeros(3) for _ in tasks]
-        self.desired_velocity = [np.zeros(3) for _ in tasks]
-        self.desired_acceleration = [np.zeros(3) for _ in tasks]
+        self.error = np.zeros(3 * len(tasks))
+        self.velocity = np.zeros(3 * len(tasks))
+        self.acceleration = np.zeros(3 * len(tasks))
+        self.slices = [slice(3 * j, 3 * j + 3) for j in range(len(tasks))]
+        self.errors = [self.error[s] for s in self.slices]
+        self.desired_velocity = [self.velocity[s] for s in self.slices]
+        self.desired_acceleration = [self.acceleration[s] for s in self.slices]
 
     def index(self, t: float) -> int:
         ref = self.reference
@@ -128,10 +137,10 @@ class TaskStack:
         ref, model = self.reference, self.model
         for j, task in enumerate(self.tasks):
             if task.kind == "position":
-                self.errors[j] = ref.position[k] - model.position
-                self.desired_velocity[j] = ref.velocity[k]
-                self.desired_acceleration[j] = ref.acceleration[k]
+                self.errors[j][:] = ref.position[k] - model.position
+                self.desired_velocity[j][:] = ref.velocity[k]
+                self.desired_acceleration[j][:] = ref.acceleration[k]
             else:
-                self.errors[j] = orientation_error(ref.rotation[k], model.rotation)
-                self.desired_velocity[j] = ref.angular_velocity[k]
-                self.desired_acceleration[j] = ref.angular_acceleration[k]
+                self.errors[j][:] = orientation_error(ref.rotation[k], model.rotation)
+                self.desired_velocity[j][:] = ref.angular_velocity[k]
+                self.desired_acceleration[j][:] = ref.angular_acceleration[k]

@@ -287,6 +287,7 @@ class DynamicMpc:
         self.task_rows = m = self.w.size
         self._F = np.zeros((N, m + n, 2 * n))
         self._F[:, m:, n:] = np.diag(self.sqrt_qd2 * np.sqrt(self.cost_scale))
+        self._outer = np.zeros((nu, nu))
         self._condensed_at: np.ndarray | None = None
         self._G_valid = False
         self._pending_shifts = 0
@@ -362,7 +363,7 @@ class DynamicMpc:
         F_last = self._F[-1]
         F_last[: self.task_rows, :n] = lin.J[N - back] * self._sqrt_w2_scaled[:, None]
         TV_last = F_last @ G[nx - r :]
-        Pu += TV_last.T @ TV_last
+        Pu += np.matmul(TV_last.T, TV_last, out=self._outer)  # one buffer, reused: it stays in cache
         last = np.arange(nu - n, nu)
         Pu[last, last] += self._P_u_diag_scaled[last]
 

@@ -46,17 +46,27 @@ class Osc:
         model, stack = self.model, self.stack
         model.update(q, dq)
         stack.evaluate(k)
-        jacobians = stack.jacobians
-        targets = []
-        for j, (J, drift) in enumerate(zip(jacobians, stack.drifts)):
-            velocity_error = stack.desired_velocity[j] - J @ dq
-            a = stack.desired_acceleration[j] + stack.kd[j] * velocity_error + stack.kp[j] * stack.errors[j]
-            targets.append(a - drift)
-        M_inv = np.linalg.inv(model.M)
+        rows = stack.stacked_rows
+        J = model.J[rows]  # the tasks' rows, stacked in priority order
+        # each task's PD law on the reference with feed-forward, minus the drift J̇q̇ (all tasks at once)
+        targets = (
+            stack.acceleration
+            + stack.stacked_kd * (stack.velocity - J @ dq)
+            + stack.stacked_kp * stack.error
+            - model.dJdq[rows]
+        )
         self.projected = []
-        ddq, N = hierarchical_acceleration(jacobians, targets, M_inv, self.config.svd_threshold, self.projected)
+        damping = self.config.null_space_damping > 0
+        ddq, N = hierarchical_acceleration(
+            [J[s] for s in stack.slices],
+            [targets[s] for s in stack.slices],
+            model.inverse_mass_matrix(q),
+            self.config.svd_threshold,
+            self.projected,
+            null_space=damping,
+        )
         tau = model.M @ ddq + model.b
-        if self.config.null_space_damping > 0:
+        if damping:
             tau -= N.T @ (self.config.null_space_damping * dq)
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

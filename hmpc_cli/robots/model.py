@@ -72,7 +72,7 @@ class RobotModel:
             pin.forwardKinematics(model, data, q)
         else:
             pin.forwardKinematics(model, data, q, dq, self._zero)
-        pin.computeJointJacobians(model, data, q)
+        pin.computeJointJacobians(model, data)  # on the forward kinematics just computed
         pin.updateFramePlacement(model, data, self.frame_id)
         oMf = data.oMf[self.frame_id]
         self.position[:] = oMf.translation
@@ -101,6 +101,13 @@ class RobotModel:
         M = pin.crba(self.model, self.data, q).copy()
         M[self._lower] = M.T[self._lower]
         return M
+
+    def inverse_mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q)⁻¹ (Pinocchio's ABA-based inverse, symmetrised; in Pinocchio's data, overwritten by the
+        next call)."""
+        M_inv = pin.computeMinverse(self.model, self.data, q)  # upper triangle
+        M_inv[self._lower] = M_inv.T[self._lower]
+        return M_inv
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
