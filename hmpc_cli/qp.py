@@ -240,6 +240,7 @@ class QpResult:
     solved: bool
     iterations: int
     solve_time_s: float
+    Cx: np.ndarray | None = None  # C x, where the solver computed it anyway (else None)
 
 
 class QpSolver:
@@ -483,16 +484,19 @@ class _Daqp:
         """(H, f, A, upper, lower, recover) of the problem daqp is given for C's ``rows``."""
         d = self.data
         A = d.constraints_dense()[rows]
-        upper = np.concatenate([d.ub, d.u[rows]])
-        lower = np.concatenate([d.lb, d.l[rows]])
         if R_inv is None:
+            upper = np.concatenate([d.ub, d.u[rows]])
+            lower = np.concatenate([d.lb, d.l[rows]])
             return d.hessian_dense(), d.q, A, upper, lower, lambda x: x
         x_shift = R_inv @ (R_inv.T @ d.q)  # = P⁻¹ q;  x = R⁻¹ v − P⁻¹ q
         M = self._M[: d.n + rows.size]  # its first n rows are R⁻¹ (``_factor``)
-        np.matmul(A, R_inv, out=M[d.n :])
-        offset = np.concatenate([x_shift, A @ x_shift])
-        upper = np.minimum(upper + offset, INFINITY)
-        lower = np.maximum(lower + offset, -INFINITY)
+        if rows.size:
+            np.matmul(A, R_inv, out=M[d.n :])
+            A_shift = A @ x_shift
+            upper = np.concatenate([d.ub + x_shift, d.u[rows] + A_shift])
+            lower = np.concatenate([d.lb + x_shift, d.l[rows] + A_shift])
+        else:  # the usual case: no row of C active
+            upper, lower = d.ub + x_shift, d.lb + x_shift
         return self.identity, self.zeros, M, upper, lower, lambda v: R_inv @ v - x_shift
 
     def _initial_rows(self, equality: np.ndarray, lam: np.ndarray | None) -> np.ndarray:
@@ -504,19 +508,24 @@ class _Daqp:
 
     def solve(self) -> QpResult:
         d = self.data
-        try:
-            R_inv = self._factor() if self.factorize == "lapack" else None
-        except np.linalg.LinAlgError:
-            return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
+        # the bookkeeping first, then the factorisation: LAPACK's kernels evict numpy's code from
+        # the caches, and every small operation after them pays for it (~3x on this machine)
         equality = d.equality_rows
         # the previous tick's multipliers, moved on by a stage where the QP declares its stages
         previous = self.lam if self.lam is None or d.shift is None else self.lam[d.shift]
         rows = self._initial_rows(equality, previous)
         start = previous if self.warm_start else None
+        sense = self._sense(rows, equality, start)
+        try:
+            R_inv = self._factor() if self.factorize == "lapack" else None
+        except np.linalg.LinAlgError:
+            return QpResult(None, "NotPositiveDefinite", False, 0, 0.0)
         iterations = 0
+        Cx = None
         for _ in range(self.MAX_ROUNDS):
+            Cx = None
             H, f, A, upper, lower, recover = self._problem(rows, R_inv)
-            v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, equality, start), **self.settings)
+            v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, sense, **self.settings)
             iterations += int(info.get("iterations", 0))
             if start is not None and exitflag not in (1, 2):  # an active set it cannot start from: cold
                 v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, equality, None), **self.settings)
@@ -532,20 +541,24 @@ class _Daqp:
             if rows.size == d.m:
                 break
             Cx = d.constraints_dense() @ x
-            tol = self.primal_tol
-            violated = (Cx > d.u + tol) | (Cx < d.l - tol)
-            violated[rows] = False
-            if not violated.any():
+            violation = np.maximum(Cx - d.u, d.l - Cx)
+            if rows.size:
+                violation[rows] = 0.0  # the rows given: daqp's own tolerance holds them
+            if violation.max() <= self.primal_tol:
                 break
-            rows = np.union1d(rows, np.flatnonzero(violated))
+            rows = np.union1d(rows, np.flatnonzero(violation > self.primal_tol))
             start = lam if self.warm_start else None  # this tick's own solution, unshifted
+            sense = self._sense(rows, equality, start)
         else:
             exitflag = -4  # rows still violated after MAX_ROUNDS: count it as an iteration limit
         solved = exitflag in (1, 2)
         if not solved:
             self.lam = None
         status = DAQP_STATUS.get(exitflag, f"exit{exitflag}")
-        return QpResult(x if solved else None, status, solved, iterations, 0.0)
+        result = QpResult(x if solved else None, status, solved, iterations, 0.0)
+        if solved and Cx is not None:
+            result.Cx = Cx
+        return result
 
 
 class _Quadprog:

@@ -470,15 +470,19 @@ class DynamicMpc:
         qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
         return qp
 
-    def unpack(self, delta: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ."""
+    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ (condensed: ``G_delta`` is
+        G δ where the solver computed it, else None)."""
         n, N = self.n, self.N
         z = self.z_bar + delta
         if self.config.formulation == "sparse":
             return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
-        if self._condensed_at is None or not np.array_equal(self._condensed_at, x0):
+        if self._condensed_at is None or not (self._condensed_at == x0).all():
             self._condense(x0)
-        return self.x_free + (self.G @ delta).reshape(N, 2 * n), z.reshape(N, n)
+            G_delta = None  # of another condensing
+        if G_delta is None:
+            G_delta = self.G @ delta
+        return self.x_free + G_delta.reshape(N, 2 * n), z.reshape(N, n)
 
     # -- the controller interface -------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
@@ -513,7 +517,7 @@ class DynamicMpc:
         stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
         stats.nominal_rollout = rolled
         if result.solved:
-            self.plans.store(*self.unpack(result.x, x0))
+            self.plans.store(*self.unpack(result.x, x0, result.Cx))
             x1, u0 = self.plans.first()
         else:
             used_plan = self.plans.advance()
