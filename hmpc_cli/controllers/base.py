@@ -118,11 +118,14 @@ class TaskStack:
         self.errors = [self.error[s] for s in self.slices]
         self.desired_velocity = [self.velocity[s] for s in self.slices]
         self.desired_acceleration = [self.acceleration[s] for s in self.slices]
+        self._t0: float | None = None
 
     def index(self, t: float) -> int:
-        ref = self.reference
-        dt = ref.t[1] - ref.t[0] if len(ref.t) > 1 else 1.0
-        return int(min(max(round((t - ref.t[0]) / dt), 0), len(ref.t) - 1))
+        if self._t0 is None:  # the reference's time grid, as Python floats (called every tick)
+            ref = self.reference
+            self._t0, self._dt = float(ref.t[0]), float(ref.t[1] - ref.t[0]) if len(ref.t) > 1 else 1.0
+            self._last = len(ref.t) - 1
+        return min(max(round((t - self._t0) / self._dt), 0), self._last)
 
     @property
     def jacobians(self) -> list[np.ndarray]:

@@ -64,14 +64,19 @@ class Linearisation:
 
 class SlidingWindow:
     """A matrix of N×N blocks that moves on by one block — loses its first block row and column,
-    gains a last of each — without copying: it is a view into a buffer of twice its size in each
-    direction, whose window advances one block per shift and is copied back to the buffer's start
-    once it reaches the end (every N shifts). Entries of the buffer never written stay zero, so a
-    block triangular matrix keeps its zero blocks when only its lower blocks are written."""
+    gains a last of each — without copying: it is a view into a buffer of ``CAPACITY`` times its
+    size in each direction, whose window advances one block per shift and is copied back to the
+    buffer's start once it reaches the end (every (CAPACITY − 1)·N shifts: the copy, ~0.1 ms for
+    the condensed MPC at N = 20, then falls on under 2 % of the ticks). Entries of the buffer never
+    written stay zero, so a block triangular matrix keeps its zero blocks when only its lower
+    blocks are written. The buffer's pages are touched only as the window reaches them."""
+
+    CAPACITY = 4
 
     def __init__(self, blocks: int, row_block: int, col_block: int) -> None:
         self.blocks, self.row_block, self.col_block = blocks, row_block, col_block
-        self.buffer = np.zeros((2 * blocks * row_block, 2 * blocks * col_block))
+        size = self.CAPACITY * blocks
+        self.buffer = np.zeros((size * row_block, size * col_block))
         self.offset = 0
         self.view = self._view()
 
@@ -80,8 +85,8 @@ class SlidingWindow:
         return self.buffer[o * self.row_block : (o + N) * self.row_block, o * self.col_block : (o + N) * self.col_block]
 
     def shift(self) -> None:
-        if self.offset == self.blocks:  # at the end: back to the start (the two regions do not overlap)
-            N = self.blocks
+        N = self.blocks
+        if self.offset == (self.CAPACITY - 1) * N:  # at the end: back to the start (no overlap)
             self.buffer[: N * self.row_block, : N * self.col_block] = self.view
             self.offset = 0
         self.offset += 1
@@ -142,6 +147,7 @@ class DynamicMpc:
         self.cost_scale = 1.0 / dt_s**2
         self._sqrt_w2_scaled = self.sqrt_w2 * np.sqrt(self.cost_scale)
         self._P_u_diag_scaled = self.P_u_diag * self.cost_scale
+        self._torque_weighted = bool(np.any(self.Q_u))  # the paper's Q_u = 0: no torque terms to add
         if config.formulation == "sparse":
             self._setup_sparse()
         else:
@@ -364,8 +370,9 @@ class DynamicMpc:
         F_last[: self.task_rows, :n] = lin.J[N - back] * self._sqrt_w2_scaled[:, None]
         TV_last = F_last @ G[nx - r :]
         Pu += np.matmul(TV_last.T, TV_last, out=self._outer)  # one buffer, reused: it stays in cache
-        last = np.arange(nu - n, nu)
-        Pu[last, last] += self._P_u_diag_scaled[last]
+        if self._torque_weighted:
+            last = np.arange(nu - n, nu)
+            Pu[last, last] += self._P_u_diag_scaled[last]
 
     def _condense_free(self, x0: np.ndarray) -> None:
         """The states the nominal torques give from x0: the nominal's, plus the transitions of the
@@ -390,8 +397,9 @@ class DynamicMpc:
         g[:, n:] = 2.0 * self.Q_d * xs[:, n:]
         g *= self.cost_scale
         np.matmul(self.G.T, g.reshape(-1), out=qp.q)
-        qp.q += self._P_u_diag_scaled * z_bar
-        lo_x, hi_x = self._state_bounds()
+        if self._torque_weighted:
+            qp.q += self._P_u_diag_scaled * z_bar
+        lo_x, hi_x = self._state_bounds(copy=False)
         np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
         np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
         np.subtract(-self.u_max_all, z_bar, out=qp.lb)
@@ -416,11 +424,16 @@ class DynamicMpc:
         """Per stage s = 1..N: the q-block of P and the q part of the linear term."""
         return self.lin.P_q[1 : self.N + 1], self.lin.lin_q[1 : self.N + 1]
 
-    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def _state_bounds(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The state bounds of stages 1..N (the terminal box on the last when it is active); with
+        ``copy=False`` they may be the controller's own constant arrays, to be read only."""
         N, n = self.N, self.n
+        active = self.terminal_box_active(self.nominal_step)
+        if not (copy or active):
+            return self.x_lo_all, self.x_hi_all
         lo = self.x_lo_all.copy()
         hi = self.x_hi_all.copy()
-        if self.terminal_box_active(self.nominal_step):
+        if active:
             x_hat = self.lin.x[N]
             eps = np.concatenate(
                 [

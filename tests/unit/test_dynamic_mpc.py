@@ -8,6 +8,7 @@ import pytest
 
 from hmpc_cli.config import load_scenario
 from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.controllers.dynamic_mpc import SlidingWindow
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import build_reference
@@ -191,11 +192,12 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
     mpc.rollout_fresh(300, x0)
     mpc.build_qp(x0)
     offsets = [mpc._G.offset]
-    for tick in range(301, 315):  # 14 shifts, stage by stage: the windows wrap round their buffers
+    shifts = (SlidingWindow.CAPACITY - 1) * 8 + 2  # stage by stage: the windows wrap round their buffers
+    for tick in range(301, 301 + shifts):
         mpc.advance_nominal(tick)
         mpc.build_qp(x0)
         offsets.append(mpc._G.offset)
-    mpc.advance_nominal(317)  # three at once
+    mpc.advance_nominal(303 + shifts)  # three at once
     mpc.build_qp(x0)
     assert any(b < a for a, b in zip(offsets, offsets[1:]))  # wrapped
     assert mpc._G_valid and mpc._pending_shifts == 0
