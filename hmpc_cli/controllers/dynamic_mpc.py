@@ -65,18 +65,24 @@ class Linearisation:
 class SlidingWindow:
     """A matrix of N×N blocks that moves on by one block — loses its first block row and column,
     gains a last of each — without copying: it is a view into a buffer of ``CAPACITY`` times its
-    size in each direction, whose window advances one block per shift and is copied back to the
-    buffer's start once it reaches the end (every (CAPACITY − 1)·N shifts: the copy, ~0.1 ms for
-    the condensed MPC at N = 20, then falls on under 2 % of the ticks). Entries of the buffer never
-    written stay zero, so a block triangular matrix keeps its zero blocks when only its lower
-    blocks are written. The buffer's pages are touched only as the window reaches them."""
+    size in each direction, whose window advances one block per shift and goes back to the
+    buffer's start once it reaches the end (every (CAPACITY − 1)·N shifts). Entries of the buffer
+    never written stay zero, so a block triangular matrix keeps its zero blocks when only its lower
+    blocks are written; the buffer's pages are touched only as the window reaches them.
 
-    CAPACITY = 4
+    Going back copies the window to the buffer's start (~0.1 ms for the condensed MPC's matrices
+    at N = 20), unless the matrix is ``mirrored``: one whose block rows, once written, never change
+    (G, the transitions) has each row that lies in the buffer's last N block rows written to its
+    place after the wrap as well, as it is written (``mirror``), so going back is free."""
 
-    def __init__(self, blocks: int, row_block: int, col_block: int) -> None:
+    CAPACITY = 4  # ≥ 3: the mirrored rows then lie outside every window before the wrap
+
+    def __init__(self, blocks: int, row_block: int, col_block: int, mirrored: bool = False) -> None:
         self.blocks, self.row_block, self.col_block = blocks, row_block, col_block
+        self.mirrored = mirrored
         size = self.CAPACITY * blocks
         self.buffer = np.zeros((size * row_block, size * col_block))
+        self.end = (self.CAPACITY - 1) * blocks  # the last offset
         self.offset = 0
         self.view = self._view()
 
@@ -84,10 +90,21 @@ class SlidingWindow:
         o, N = self.offset, self.blocks
         return self.buffer[o * self.row_block : (o + N) * self.row_block, o * self.col_block : (o + N) * self.col_block]
 
+    def mirror(self, first: int = 0) -> None:
+        """Copy the window's block rows from ``first`` on, where they lie in the buffer's last N block
+        rows, to where the window finds them after the wrap (their blocks from column ``end`` on)."""
+        o, N, end, rb, cb = self.offset, self.blocks, self.end, self.row_block, self.col_block
+        top = max(o + first, end)
+        if top < o + N:
+            self.buffer[(top - end) * rb : (o + N - end) * rb, : (o + N - end) * cb] = self.buffer[
+                top * rb : (o + N) * rb, end * cb : (o + N) * cb
+            ]
+
     def shift(self) -> None:
         N = self.blocks
-        if self.offset == (self.CAPACITY - 1) * N:  # at the end: back to the start (no overlap)
-            self.buffer[: N * self.row_block, : N * self.col_block] = self.view
+        if self.offset == self.end:  # at the end: back to the start (the regions do not overlap)
+            if not self.mirrored:
+                self.buffer[: N * self.row_block, : N * self.col_block] = self.view
             self.offset = 0
         self.offset += 1
         self.view = self._view()
@@ -286,9 +303,9 @@ class DynamicMpc:
         # full patterns; G and the Hessian are sliding windows handed to the QP by reference
         self.qp = QpData(sparse.csc_matrix(np.ones((nu, nu))), sparse.csc_matrix(np.ones((nx, nu))))
         self.qp.set_stage_shift([(0, N, n)], [(0, N, 2 * n)])
-        self._G = SlidingWindow(N, 2 * n, n)
+        self._G = SlidingWindow(N, 2 * n, n, mirrored=True)
         self._P = SlidingWindow(N, n, n)
-        self._T = SlidingWindow(N, 2 * n, 2 * n)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
+        self._T = SlidingWindow(N, 2 * n, 2 * n, mirrored=True)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
         self.x_free = np.zeros((N, 2 * n))
         self.task_rows = m = self.w.size
         self._F = np.zeros((N, m + n, 2 * n))
@@ -336,6 +353,8 @@ class DynamicMpc:
                 T[rows, : r * k] = lin.A[k] @ T[prev, : r * k]
             G[rows, n * k : n * (k + 1)] = lin.B[k]
             T[rows, r * k : r * (k + 1)] = lin.A[k]
+        self._G.mirror()
+        self._T.mirror()
         # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
         F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)) · √scale: the cost's square root on x_s
         F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * self._sqrt_w2_scaled[None, :, None]
@@ -364,6 +383,8 @@ class DynamicMpc:
             np.matmul(A_last, T[nx - 2 * r : nx - r, : nx - r], out=T[nx - r :, : nx - r])
         G[nx - r :, nu - n :] = lin.B[N - 1 - back]
         T[nx - r :, nx - r :] = A_last
+        self._G.mirror(N - 1)
+        self._T.mirror(N - 1)
         Pu[nu - n :, :] = 0.0
         Pu[:, nu - n :] = 0.0
         F_last = self._F[-1]

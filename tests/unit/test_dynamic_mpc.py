@@ -185,28 +185,47 @@ def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
     assert not result.solved and result.x is None and result.status == "maximum_iterations_reached"
 
 
+def transitions_and_G(mpc):
+    """G (x_{1..N} = x_free + G δ) and the transitions T_kj = A_k ⋯ A_j straight from the nominal's
+    linearisation, by the textbook recursion (no windows)."""
+    n, N, A, B = mpc.n, mpc.N, mpc.lin.A, mpc.lin.B
+    r = 2 * n
+    G, T = np.zeros((r * N, n * N)), np.zeros((r * N, r * N))
+    for k in range(N):
+        for j in range(k + 1):
+            G[r * k : r * (k + 1), n * j : n * (j + 1)] = B[j] if j == k else A[k] @ G[r * (k - 1) : r * k, n * j : n * (j + 1)]
+            T[r * k : r * (k + 1), r * j : r * (j + 1)] = A[k] if j == k else A[k] @ T[r * (k - 1) : r * k, r * j : r * (j + 1)]
+    return G, T
+
+
 def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
-    mpc, state, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed", "controllers.dynamic_mpc.horizon=8"])
+    """Shift after shift, through the windows' wrap round their buffers (G and the transitions are
+    mirrored there as they are written), the condensed matrices equal the textbook recursion."""
+    N = 8
+    mpc, state, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed", f"controllers.dynamic_mpc.horizon={N}"])
     state = moving_state(mpc, 300)
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(300, x0)
     mpc.build_qp(x0)
     offsets = [mpc._G.offset]
-    shifts = (SlidingWindow.CAPACITY - 1) * 8 + 2  # stage by stage: the windows wrap round their buffers
-    for tick in range(301, 301 + shifts):
+    for tick in range(301, 301 + SlidingWindow.CAPACITY * N + 2):
         mpc.advance_nominal(tick)
         mpc.build_qp(x0)
         offsets.append(mpc._G.offset)
-    mpc.advance_nominal(303 + shifts)  # three at once
+        G, T = transitions_and_G(mpc)
+        np.testing.assert_allclose(mpc.G, G, rtol=0, atol=1e-12 * np.abs(G).max(), err_msg=f"offset {offsets[-1]}")
+        np.testing.assert_allclose(mpc._T.view, T, rtol=0, atol=1e-12 * np.abs(T).max(), err_msg=f"offset {offsets[-1]}")
+    assert sum(b < a for a, b in zip(offsets, offsets[1:])) == 1  # wrapped once
+    mpc.advance_nominal(303 + SlidingWindow.CAPACITY * N + 2)  # three at once
     mpc.build_qp(x0)
-    assert any(b < a for a, b in zip(offsets, offsets[1:]))  # wrapped
     assert mpc._G_valid and mpc._pending_shifts == 0
-    G_shifted, P_shifted = mpc.G.copy(), mpc.Pu.copy()
+    G_shifted, P_shifted, T_shifted = mpc.G.copy(), mpc.Pu.copy(), mpc._T.view.copy()
     mpc._G_valid = False
     mpc._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
     scale = np.abs(mpc.Pu).max()
     np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
     np.testing.assert_allclose(P_shifted, mpc.Pu, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(T_shifted, mpc._T.view, rtol=0, atol=1e-12 * np.abs(mpc._T.view).max())
 
 
 def test_solver_settings_from_the_config_reach_the_solver():
