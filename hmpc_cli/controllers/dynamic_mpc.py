@@ -185,10 +185,10 @@ class DynamicMpc:
         u = self.osc.compute_torque(k, q, dq)
         lin.x[s] = x
         lin.u[s] = u
-        J, residual, errors = lin.J[s], lin.residual[s], self.osc.stack.errors
+        J = lin.J[s]
         for j, J_pre in enumerate(self.osc.projected):
             J[3 * j : 3 * j + 3] = J_pre
-            residual[3 * j : 3 * j + 3] = errors[j]
+        lin.residual[s] = self.osc.stack.error  # the tasks' errors, stacked
         self._stage_task_terms(s)
         t0 = time.perf_counter()
         ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model.model, self.model.data, q, dq, u)
@@ -551,8 +551,9 @@ class DynamicMpc:
         stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
         stats.nominal_rollout = rolled
         if result.solved:
-            self.plans.store(*self.unpack(result.x, x0, result.Cx))
-            x1, u0 = self.plans.first()
+            xs, us = self.unpack(result.x, x0, result.Cx)  # new arrays: their rows serve as they are
+            self.plans.store(xs, us)
+            x1, u0 = xs[0], us[0]
         else:
             used_plan = self.plans.advance()
             if used_plan:
