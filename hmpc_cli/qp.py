@@ -9,9 +9,10 @@ active-set and proximal solvers treat them natively, far cheaper than general ro
 fixes the sparsity patterns of P (upper triangle, CSC) and C (CSC) for the whole run; controllers
 write new *values* into ``P_data``, ``C_data``, ``q``, ``l``, ``u``, ``lb`` and ``ub`` in place each
 step, through index maps built once, and never build a sparse matrix in the loop. A pattern that is
-full (every entry structural) also has a dense view (``C_dense``) over the same memory, so a
-condensed formulation writes its dense matrix straight into the QP. A ``QpSolver`` solves the
-current data:
+full (every entry structural) also has a dense view (``C_dense``) over the same memory; a condensed
+formulation hands its dense matrices over by reference instead (``set_hessian_dense``,
+``set_constraints_dense``: windows into its own buffers), copied into the sparse data only when a
+sparse solver asks. A ``QpSolver`` solves the current data:
 
 - ``clarabel`` (default): interior point, sparse; the solver object is built on the first solve
   and then only updated (``presolve_enable = False``), so its KKT pattern is reused.
@@ -528,7 +529,9 @@ class _Daqp:
             v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, sense, **self.settings)
             iterations += int(info.get("iterations", 0))
             if start is not None and exitflag not in (1, 2):  # an active set it cannot start from: cold
-                v, _, exitflag, info = self.daqp.solve(H, f, A, upper, lower, self._sense(rows, equality, None), **self.settings)
+                v, _, exitflag, info = self.daqp.solve(
+                    H, f, A, upper, lower, self._sense(rows, equality, None), **self.settings
+                )
                 iterations += int(info.get("iterations", 0))
             if exitflag not in (1, 2):  # 1 optimal, 2 optimal with soft constraints
                 break

@@ -329,7 +329,7 @@ class DynamicMpc:
 
     @property
     def G(self) -> np.ndarray:
-        """x_{1..N} = G u + h: the condensed dynamics (a view; valid until the next shift)."""
+        """x_{1..N} = x_free + G δ: the condensed dynamics (a view; valid until the next shift)."""
         return self._G.view
 
     @property
@@ -504,7 +504,9 @@ class DynamicMpc:
         qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
         return qp
 
-    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def unpack(
+        self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ (condensed: ``G_delta`` is
         G δ where the solver computed it, else None)."""
         n, N = self.n, self.N

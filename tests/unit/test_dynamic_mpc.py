@@ -193,8 +193,12 @@ def transitions_and_G(mpc):
     G, T = np.zeros((r * N, n * N)), np.zeros((r * N, r * N))
     for k in range(N):
         for j in range(k + 1):
-            G[r * k : r * (k + 1), n * j : n * (j + 1)] = B[j] if j == k else A[k] @ G[r * (k - 1) : r * k, n * j : n * (j + 1)]
-            T[r * k : r * (k + 1), r * j : r * (j + 1)] = A[k] if j == k else A[k] @ T[r * (k - 1) : r * k, r * j : r * (j + 1)]
+            G[r * k : r * (k + 1), n * j : n * (j + 1)] = (
+                B[j] if j == k else A[k] @ G[r * (k - 1) : r * k, n * j : n * (j + 1)]
+            )
+            T[r * k : r * (k + 1), r * j : r * (j + 1)] = (
+                A[k] if j == k else A[k] @ T[r * (k - 1) : r * k, r * j : r * (j + 1)]
+            )
     return G, T
 
 
@@ -214,7 +218,9 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
         offsets.append(mpc._G.offset)
         G, T = transitions_and_G(mpc)
         np.testing.assert_allclose(mpc.G, G, rtol=0, atol=1e-12 * np.abs(G).max(), err_msg=f"offset {offsets[-1]}")
-        np.testing.assert_allclose(mpc._T.view, T, rtol=0, atol=1e-12 * np.abs(T).max(), err_msg=f"offset {offsets[-1]}")
+        np.testing.assert_allclose(
+            mpc._T.view, T, rtol=0, atol=1e-12 * np.abs(T).max(), err_msg=f"offset {offsets[-1]}"
+        )
     assert sum(b < a for a, b in zip(offsets, offsets[1:])) == 1  # wrapped once
     mpc.advance_nominal(303 + SlidingWindow.CAPACITY * N + 2)  # three at once
     mpc.build_qp(x0)
