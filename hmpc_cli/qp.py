@@ -618,6 +618,10 @@ class _Osqp:
         d.sync_sparse()
         Ax = _extended_data(d, self.src)
         lo, hi = self._bounds()
+        if np.any(lo > hi):
+            # crossed bounds: OSQP's update would refuse them with only a printed error, and its solve
+            # then return the previous problem's solution as solved
+            return QpResult(None, "PrimalInfeasible", False, 0, 0.0)
         if self.solver is None:
             A = self.E.copy()
             A.data = Ax

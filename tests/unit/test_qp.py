@@ -138,3 +138,22 @@ def test_a_dense_hessian_reaches_sparse_and_dense_solvers_alike():
     np.testing.assert_allclose(via_dense.x, reference.x, atol=1e-8)
     data2.q[0] = np.nan
     assert QpSolver(data2, "clarabel").solve().status == "NonFiniteData"
+
+
+@pytest.mark.parametrize("solver", ["clarabel", *OTHER_SOLVERS])
+def test_crossed_bounds_are_infeasible_for_every_solver(solver):
+    """A QP whose lower bound passes its upper one (a terminal box outside the joint limits, say) is
+    not solved — never the previous tick's solution handed back as solved (OSQP's update refuses such
+    data with only a printed error, and its solve then returns the old problem's solution)."""
+    if solver not in available_solvers():
+        pytest.skip(f"{solver} not installed")
+    data = bounded_qp(seed=4)
+    qp = QpSolver(data, solver)
+    assert qp.solve().solved
+    data.l[1], data.u[1] = 0.8, 0.7  # a row
+    assert not qp.solve().solved
+    data.l[1], data.u[1] = -1.0, 1.0
+    assert qp.solve().solved
+    data.lb[2], data.ub[2] = 0.6, 0.5  # a variable bound
+    result = qp.solve()
+    assert not result.solved and result.x is None
