@@ -131,10 +131,6 @@ class TaskStack:
     def jacobians(self) -> list[np.ndarray]:
         return [self.model.J[rows] for rows in self.rows]
 
-    @property
-    def drifts(self) -> list[np.ndarray]:
-        return [self.model.dJdq[rows] for rows in self.rows]
-
     def evaluate(self, k: int) -> None:
         """Task errors and desired derivatives at reference index k (model already updated)."""
         ref, model = self.reference, self.model
