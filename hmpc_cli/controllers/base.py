@@ -118,13 +118,12 @@ class TaskStack:
         self.errors = [self.error[s] for s in self.slices]
         self.desired_velocity = [self.velocity[s] for s in self.slices]
         self.desired_acceleration = [self.acceleration[s] for s in self.slices]
-        self._t0: float | None = None
+        # the reference's time grid as Python floats (``index`` runs every tick)
+        self._t0 = float(reference.t[0])
+        self._dt = float(reference.t[1] - reference.t[0]) if len(reference.t) > 1 else 1.0
+        self._last = len(reference.t) - 1
 
     def index(self, t: float) -> int:
-        if self._t0 is None:  # the reference's time grid, as Python floats (called every tick)
-            ref = self.reference
-            self._t0, self._dt = float(ref.t[0]), float(ref.t[1] - ref.t[0]) if len(ref.t) > 1 else 1.0
-            self._last = len(ref.t) - 1
         return min(max(round((t - self._t0) / self._dt), 0), self._last)
 
     @property

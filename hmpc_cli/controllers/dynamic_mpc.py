@@ -420,7 +420,7 @@ class DynamicMpc:
         np.matmul(self.G.T, g.reshape(-1), out=qp.q)
         if self._torque_weighted:
             qp.q += self._P_u_diag_scaled * z_bar
-        lo_x, hi_x = self._state_bounds(copy=False)
+        lo_x, hi_x = self._state_bounds()
         np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
         np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
         np.subtract(-self.u_max_all, z_bar, out=qp.lb)
@@ -445,25 +445,23 @@ class DynamicMpc:
         """Per stage s = 1..N: the q-block of P and the q part of the linear term."""
         return self.lin.P_q[1 : self.N + 1], self.lin.lin_q[1 : self.N + 1]
 
-    def _state_bounds(self, copy: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """The state bounds of stages 1..N (the terminal box on the last when it is active); with
-        ``copy=False`` they may be the controller's own constant arrays, to be read only."""
+    def _state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The state bounds of stages 1..N (the terminal box on the last when it is active): to be
+        read only, as without the box they are the controller's own constant arrays."""
         N, n = self.N, self.n
-        active = self.terminal_box_active(self.nominal_step)
-        if not (copy or active):
+        if not self.terminal_box_active(self.nominal_step):
             return self.x_lo_all, self.x_hi_all
         lo = self.x_lo_all.copy()
         hi = self.x_hi_all.copy()
-        if active:
-            x_hat = self.lin.x[N]
-            eps = np.concatenate(
-                [
-                    np.full(n, self.config.terminal_position_tolerance_rad),
-                    np.full(n, self.config.terminal_velocity_tolerance_rad_s),
-                ]
-            )
-            lo[-1] = np.maximum(lo[-1], x_hat - eps)
-            hi[-1] = np.minimum(hi[-1], x_hat + eps)
+        x_hat = self.lin.x[N]
+        eps = np.concatenate(
+            [
+                np.full(n, self.config.terminal_position_tolerance_rad),
+                np.full(n, self.config.terminal_velocity_tolerance_rad_s),
+            ]
+        )
+        lo[-1] = np.maximum(lo[-1], x_hat - eps)
+        hi[-1] = np.minimum(hi[-1], x_hat + eps)
         return lo, hi
 
     def terminal_box_active(self, i: int) -> bool:
