@@ -192,6 +192,11 @@ class KinematicMpcConfig(_MpcConfig):
         description="the known present of each plan (q_i, q_i-1): the measured state, or the last command "
         "(the plan then runs open loop on its own reference and the joint loop absorbs tracking errors)",
     )
+    task_jacobians: Literal["projected", "full"] = Field(
+        "projected",
+        description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
+        "strict priority) or each task's full Jacobian (the true first-order error of every task; priority by weight)",
+    )
     svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
@@ -211,6 +216,24 @@ class DynamicMpcConfig(_MpcConfig):
         "dq/dtau = sigma dq/dt, sigma = N dt), i.e. Q_d sigma^2 on dq/dt; false: Q_d on dq/dt as given",
     )
     torque_weight: PerJoint = Field(0.0, description="Q_u on the torque (0: the paper's 'without Q_u')")
+    torque_rate_weight: PerJoint = Field(
+        0.0,
+        description="weight on the torque rate u_k - u_k-1 in N.m per tick (u_-1: the torque applied at the last "
+        "tick), so a plan cannot ring at the sampling rate",
+    )
+    nominal_torque_weight: PerJoint = Field(
+        0.0, description="weight on the deviation u_k - u^_k from the nominal OSC torque, in N.m"
+    )
+    task_jacobians: Literal["projected", "full"] = Field(
+        "projected",
+        description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
+        "strict priority) or each task's full Jacobian (the true first-order error of every task; priority by weight)",
+    )
+    discretization: Literal["semi_implicit", "explicit"] = Field(
+        "semi_implicit",
+        description="Euler step of the model and its linearisation: semi_implicit (q_k+1 = q_k + dt dq_k+1, as the "
+        "simulator integrates: the torque reaches the position in the same step) or explicit (the paper's eq. 19)",
+    )
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"

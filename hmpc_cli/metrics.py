@@ -10,6 +10,15 @@
   ``first_fault_s`` when.
 - ``max_acceleration_ratio``: max |q̈| / acceleration limit, q̈ the finite difference of the measured q̇
   (empty when the robot has no acceleration limits).
+- Smoothness of the applied torque (what a drive sees; Δτ_k = τ_k − τ_{k−1}, each joint over its
+  limit): ``torque_step_mean_ratio`` the mean over ticks of maxⱼ |Δτ_k,j| / limitⱼ,
+  ``torque_step_max_ratio`` its maximum; ``chatter_share`` the share of ticks where some joint's
+  torque step reverses sign with both steps above ``CHATTER_STEP_RATIO`` of its limit (bang-bang
+  ringing at the sampling rate: 1.0; a smooth signal: 0); ``torque_at_limit_share`` the share of ticks
+  where some joint's *demanded* torque is at least ``AT_LIMIT_RATIO`` of its limit.
+- ``acceleration_chatter_share``: the same reversal test on the measured joint acceleration (the
+  finite difference of q̇, each step over 10 % of the acceleration limit, or of the run's largest
+  |q̈| on that joint when the robot has none): joints that buzz.
 - ``compute_time_*_ms``: the controller's compute() per step; ``deadline_misses``: steps over dt.
 - ``solver_failures``, ``fallback_steps``: QP steps not solved, and steps that used a fallback.
 - ``{nominal,linearization,build,solve}_time_{median,p99}_ms``: the MPCs' split of the compute
@@ -44,6 +53,11 @@ METRIC_COLUMNS = [
     "velocity_fault",
     "first_fault_s",
     "max_acceleration_ratio",
+    "torque_step_mean_ratio",
+    "torque_step_max_ratio",
+    "chatter_share",
+    "torque_at_limit_share",
+    "acceleration_chatter_share",
     "compute_time_median_ms",
     "compute_time_p99_ms",
     "compute_time_max_ms",
@@ -63,6 +77,49 @@ METRIC_COLUMNS = [
     "diverged_at_s",
 ]
 PHASES = ("nominal", "linearization", "build", "solve")
+CHATTER_STEP_RATIO = 0.1  # a torque step counts towards chatter above this share of the limit
+AT_LIMIT_RATIO = 0.999
+
+
+def step_ratios(signal: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """|x_k − x_{k−1}| / scale per tick k ≥ 1 and joint ((K − 1) × n)."""
+    return np.abs(np.diff(signal, axis=0)) / scale
+
+
+def chatter_share(signal: np.ndarray, scale: np.ndarray, ratio: float = CHATTER_STEP_RATIO) -> float:
+    """Share of ticks at which some joint's step reverses sign with both steps above ``ratio`` ×
+    ``scale`` (of the K − 2 ticks that have a step before and after; NaN when there are none)."""
+    if len(signal) < 3:
+        return float("nan")
+    steps = np.diff(signal, axis=0) / scale
+    before, after = steps[:-1], steps[1:]
+    reversal = (before * after < 0) & (np.abs(before) > ratio) & (np.abs(after) > ratio)
+    return float(reversal.any(axis=1).mean())
+
+
+def smoothness(r: Rollout) -> dict:
+    """The torque and acceleration smoothness figures (see the module docstring)."""
+    limit = r.limits["torque_nm"]
+    out = {
+        "torque_step_mean_ratio": float("nan"),
+        "torque_step_max_ratio": float("nan"),
+        "chatter_share": chatter_share(r.tau_applied, limit),
+        "torque_at_limit_share": _nan_if_empty(
+            (np.abs(r.tau_demanded) >= AT_LIMIT_RATIO * limit).any(axis=1), np.mean
+        ),
+        "acceleration_chatter_share": float("nan"),
+    }
+    if r.steps > 1:
+        per_tick = step_ratios(r.tau_applied, limit).max(axis=1)
+        out["torque_step_mean_ratio"] = float(per_tick.mean())
+        out["torque_step_max_ratio"] = float(per_tick.max())
+    if r.steps > 3:
+        ddq = np.diff(r.dq, axis=0) / r.dt
+        accel = r.limits.get("acceleration_rad_s2")
+        if accel is None:
+            accel = np.abs(ddq).max(axis=0)
+        out["acceleration_chatter_share"] = chatter_share(ddq, np.where(accel > 0, accel, 1.0))
+    return out
 
 
 def _nan_if_empty(values: np.ndarray, fn) -> float:
@@ -110,6 +167,7 @@ def compute_metrics(r: Rollout) -> dict:
         "velocity_fault": bool(fault_steps.size),
         "first_fault_s": float(r.t[fault_steps[0]]) if fault_steps.size else float("nan"),
         "max_acceleration_ratio": max_accel,
+        **smoothness(r),
         "compute_time_median_ms": _nan_if_empty(ct_ms, np.median),
         "compute_time_p99_ms": _nan_if_empty(ct_ms, lambda v: np.percentile(v, 99)),
         "compute_time_max_ms": _nan_if_empty(ct_ms, np.max),

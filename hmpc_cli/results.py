@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_cli import yamlio
-from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors
+from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, step_ratios
 from hmpc_cli.runner import Rollout
 
 PACKAGES = ("hmpc_cli", "pin", "pybullet", "clarabel", "numpy", "scipy", "pydantic", "pandas", "matplotlib")
@@ -174,6 +174,7 @@ def write_plots(directory: Path, rollouts: list[Rollout]) -> list[Path]:
         _plot_tracking(plt, directory / "tracking.png", rollouts),
         _plot_accumulated(plt, directory / "accumulated_errors.png", rollouts),
         _plot_joints(plt, directory / "joints.png", rollouts),
+        _plot_torques(plt, directory / "torques.png", rollouts),
         _plot_compute_time(plt, directory / "compute_time.png", rollouts),
     ]
     plt.close("all")
@@ -246,6 +247,58 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
         axes[1, j].set_xlabel("t [s]")
     axes[1, 0].legend(fontsize=7)
     fig.suptitle("Joint positions and velocities (red: limits)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+ZOOM_S = 0.1  # the torques plot's zoom window
+
+
+def zoom_window(rollouts: list[Rollout], width_s: float = ZOOM_S) -> tuple[float, float]:
+    """The window of ``width_s`` where the controllers' applied torques move most: the largest sum,
+    over the window's ticks, of the largest per-joint torque step (over its limit) of any controller."""
+    rough = [step_ratios(r.tau_applied, r.limits["torque_nm"]).max(axis=1) for r in rollouts if r.steps > 1]
+    if not rough:
+        return 0.0, width_s
+    K = min(len(v) for v in rough)
+    worst = np.max([v[:K] for v in rough], axis=0)
+    dt = rollouts[0].dt
+    w = max(1, min(K, int(round(width_s / dt))))
+    sums = np.convolve(worst, np.ones(w), mode="valid")
+    start = int(np.argmax(sums)) * dt
+    return start, start + w * dt
+
+
+def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Each joint's demanded (dotted) and applied (solid) torque against its limits (red), every
+    controller: the whole run on the left, on the right the window where they move most (chatter,
+    bang-bang switching and saturation show there at the tick scale)."""
+    n = rollouts[0].q.shape[1]
+    limit = rollouts[0].limits["torque_nm"]
+    t0, t1 = zoom_window(rollouts)
+    fig, axes = plt.subplots(n, 2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
+    axes = np.atleast_2d(axes)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(n):
+        for col, (lo, hi) in enumerate(((None, None), (t0, t1))):
+            a = axes[j, col]
+            for c, r in enumerate(rollouts):
+                color = colors[c % len(colors)]
+                sel = slice(None) if lo is None else (r.t >= lo) & (r.t <= hi)
+                marker = "." if lo is not None else None
+                a.plot(r.t[sel], r.tau_applied[sel, j], color=color, lw=0.7, marker=marker, ms=2, label=r.controller)
+                a.plot(r.t[sel], r.tau_demanded[sel, j], color=color, lw=0.5, ls=":")
+            for value in (-limit[j], limit[j]):
+                a.axhline(value, color="r", lw=0.8, ls="--")
+            a.set_ylim(-1.15 * limit[j], 1.15 * limit[j])
+            a.grid(alpha=0.3)
+        axes[j, 0].set_ylabel(f"τ{j + 1} [N·m]")
+    axes[0, 0].set_title("applied (solid) and demanded (dotted) torque; red: limits")
+    axes[0, 1].set_title(f"zoom {t0:.3f}–{t1:.3f} s (most torque motion)")
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    axes[0, 0].legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path

@@ -140,6 +140,11 @@ class DynamicMpc:
         sigma = N * dt_s if config.normalized_time else 1.0
         self.Q_d = per_joint(config.damping_weight, n) * sigma**2
         self.Q_u = per_joint(config.torque_weight, n)
+        self.Q_r = per_joint(config.torque_rate_weight, n)  # on u_k − u_{k−1}
+        self.Q_n = per_joint(config.nominal_torque_weight, n)  # on u_k − û_k
+        self.semi_implicit = config.discretization == "semi_implicit"
+        self.full_jacobians = config.task_jacobians == "full"
+        self.tau_prev = np.zeros(n)  # the torque applied at the last tick (u_{−1} of the rate term)
         self.kp = np.asarray(impedance.kp, float)
         self.kd = np.asarray(impedance.kd, float)
         self.tau_max = limits.torque_nm.copy()
@@ -154,7 +159,13 @@ class DynamicMpc:
         self._A_const[:n, n:] += dt_s * np.eye(n)
         # per-tick constants, tiled once
         self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
-        self.P_u_diag = np.tile(2.0 * self.Q_u, N)
+        self.P_u_diag = np.tile(2.0 * (self.Q_u + self.Q_n), N)
+        # the rate term Σ (u_k − u_{k−1})ᵀ Q_r (u_k − u_{k−1}): diagonal 2 Q_r on every stage but the
+        # last (two differences meet there), Q_r on the last, −Q_r between neighbours (times 2)
+        rate_diag = np.tile(4.0 * self.Q_r, N)
+        rate_diag[-n:] = 2.0 * self.Q_r
+        self.P_u_diag = self.P_u_diag + rate_diag
+        self.P_u_off = np.tile(-2.0 * self.Q_r, max(N - 1, 0))  # between u_k and u_{k+1}
         self.u_max_all = np.tile(self.u_max, N)
         self.x_lo_all = np.tile(self.x_lo, (N, 1))
         self.x_hi_all = np.tile(self.x_hi, (N, 1))
@@ -164,7 +175,12 @@ class DynamicMpc:
         self.cost_scale = 1.0 / dt_s**2
         self._sqrt_w2_scaled = self.sqrt_w2 * np.sqrt(self.cost_scale)
         self._P_u_diag_scaled = self.P_u_diag * self.cost_scale
-        self._torque_weighted = bool(np.any(self.Q_u))  # the paper's Q_u = 0: no torque terms to add
+        self._P_u_off_scaled = self.P_u_off * self.cost_scale
+        self._Q_u2_scaled = 2.0 * self.Q_u * self.cost_scale
+        self._Q_r2_scaled = 2.0 * self.Q_r * self.cost_scale
+        self._rate_weighted = bool(np.any(self.Q_r))
+        # the paper's Q_u = 0 and no rate or deviation weight: no torque terms to add
+        self._torque_weighted = bool(np.any(self.Q_u) or np.any(self.Q_n) or self._rate_weighted)
         if config.formulation == "sparse":
             self._setup_sparse()
         else:
@@ -186,8 +202,11 @@ class DynamicMpc:
         lin.x[s] = x
         lin.u[s] = u
         J = lin.J[s]
-        for j, J_pre in enumerate(self.osc.projected):
-            J[3 * j : 3 * j + 3] = J_pre
+        if self.full_jacobians:
+            J[:] = self.model.J[self.osc.stack.stacked_rows]
+        else:
+            for j, J_pre in enumerate(self.osc.projected):
+                J[3 * j : 3 * j + 3] = J_pre
         lin.residual[s] = self.osc.stack.error  # the tasks' errors, stacked
         self._stage_task_terms(s)
         t0 = time.perf_counter()
@@ -197,13 +216,20 @@ class DynamicMpc:
         A[:] = self._A_const  # I + dt [[0, I], [0, 0]]
         A[n:, :n] = dt * ddq_dq
         A[n:, n:] += dt * ddq_dv
-        B = lin.B[s]  # its upper half stays zero
+        B = lin.B[s]
         B[n:] = dt * M_inv
         x_next = x.copy()
-        x_next[:n] += dt * dq
         x_next[n:] += dt * ddq
-        lin.r[s] = x_next - A @ x
-        lin.r[s, n:] -= B[n:] @ u
+        if self.semi_implicit:  # q_{k+1} = q_k + dt q̇_{k+1}: the position rows are dt × the velocity rows
+            A[:n] += dt * A[n:]
+            A[:n, n:] -= dt * np.eye(n)  # [I + dt² ∂q̈/∂q, dt I + dt² ∂q̈/∂q̇]
+            B[:n] = dt * B[n:]
+            x_next[:n] += dt * x_next[n:]
+            lin.r[s] = x_next - A @ x - B @ u
+        else:  # the upper half of B stays zero
+            x_next[:n] += dt * dq
+            lin.r[s] = x_next - A @ x
+            lin.r[s, n:] -= B[n:] @ u
         self._linearisation_s += time.perf_counter() - t0
         return x_next
 
@@ -230,14 +256,17 @@ class DynamicMpc:
         eyeN = sparse.identity(N, format="csc")
         sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
         dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
-        dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((n, n)), np.ones((n, n))]))
+        b_rows = 2 * n if self.semi_implicit else n  # explicit Euler: B's upper half is zero
+        self.B_rows = slice(2 * n - b_rows, 2 * n)
+        dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((2 * n - b_rows, n)), np.ones((b_rows, n))]))
         C_pattern = sparse.hstack([dyn_x, dyn_u], format="csc")  # the bounds on z are the QP's lb/ub
         C_pattern.data[:] = 1.0
         q_block = np.zeros((2 * n, 2 * n))
         q_block[:n, :n] = 1.0
-        P_pattern = sparse.block_diag(
-            [sparse.kron(eyeN, q_block) + sparse.identity(nx), sparse.identity(nu)], format="csc"
-        )
+        u_block = sparse.identity(nu)
+        if self._rate_weighted:  # the rate term couples neighbouring stages' torques
+            u_block = u_block + sparse.kron(sub + sub.T, np.eye(n))
+        P_pattern = sparse.block_diag([sparse.kron(eyeN, q_block) + sparse.identity(nx), u_block], format="csc")
         self.qp = QpData(P_pattern, C_pattern)
         qp = self.qp
         qp.set_stage_shift([(0, N, 2 * n), (nx, N, n)], [])
@@ -250,10 +279,11 @@ class DynamicMpc:
         self.A_pos = np.array(
             [qp.positions("C", (2 * n * k + r2).ravel(), (2 * n * (k - 1) + c2).ravel()) for k in range(1, N)]
         ).reshape(max(N - 1, 0), 2 * n, 2 * n)
-        rb, cb = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        rb, cb = np.meshgrid(np.arange(b_rows), np.arange(n), indexing="ij")
+        first = 2 * n - b_rows
         self.B_pos = np.array(
-            [qp.positions("C", (2 * n * k + n + rb).ravel(), (nx + n * k + cb).ravel()) for k in range(N)]
-        ).reshape(N, n, n)
+            [qp.positions("C", (2 * n * k + first + rb).ravel(), (nx + n * k + cb).ravel()) for k in range(N)]
+        ).reshape(N, b_rows, n)
         # P: task blocks on the q part of each x_s, diagonals on q̇ and u
         iu, ju = np.triu_indices(n)
         offsets = np.arange(N) * 2 * n
@@ -265,6 +295,7 @@ class DynamicMpc:
         self.Pdq_pos = qp.positions("P", dq_idx, dq_idx)
         u_idx = nx + np.arange(nu)
         self.Pu_pos = qp.positions("P", u_idx, u_idx)
+        self.Pu_off_pos = qp.positions("P", u_idx[:-n], u_idx[n:]) if self._rate_weighted else None
         diag_q = (offsets[:, None] + np.arange(n)).ravel()
         self.Pq_diag_pos = qp.positions("P", diag_q, diag_q)
 
@@ -274,7 +305,7 @@ class DynamicMpc:
         # dynamics: x_1 − B_0 u_0 = A_0 x_0 + r_0;  x_{k+1} − A_k x_k − B_k u_k = r_k
         if N > 1:
             qp.C_data[self.A_pos] = -lin.A[1:N]
-        qp.C_data[self.B_pos] = -lin.B[:N, n:]
+        qp.C_data[self.B_pos] = -lin.B[:N, self.B_rows]
         rhs = lin.r[:N].copy()
         rhs[0] += lin.A[0] @ x0
         qp.l[:nx] = rhs.reshape(-1)
@@ -285,9 +316,15 @@ class DynamicMpc:
         qp.P_data[self.Pq_pos] = P_q[:, self.Pq_rows, self.Pq_cols]
         qp.P_data[self.Pdq_pos] = self.P_dq_diag
         qp.P_data[self.Pu_pos] = self.P_u_diag
+        if self.Pu_off_pos is not None:
+            qp.P_data[self.Pu_off_pos] = self.P_u_off
         qp.q[:] = 0.0
         qx = qp.q[:nx].reshape(N, 2 * n)
         qx[:, :n] = lin_q
+        if self._torque_weighted:  # deviation from the nominal torques, and the rate from the last applied
+            qu = qp.q[nx:].reshape(N, n)
+            qu[:] = -2.0 * self.Q_n * lin.u[:N]
+            qu[0] -= 2.0 * self.Q_r * self.tau_prev
         # bounds on z
         lo_x, hi_x = self._state_bounds()
         qp.lb[:nx] = lo_x.reshape(-1)
@@ -363,6 +400,10 @@ class DynamicMpc:
         np.matmul(TV.T, TV, out=Pu)
         diagonal = np.arange(nu)
         Pu[diagonal, diagonal] += self._P_u_diag_scaled
+        if self._rate_weighted:
+            off = diagonal[: nu - n]
+            Pu[off, off + n] += self._P_u_off_scaled
+            Pu[off + n, off] += self._P_u_off_scaled
         self._G_valid = True
 
     def _shift_condensed(self, back: int = 0) -> None:
@@ -394,6 +435,11 @@ class DynamicMpc:
         if self._torque_weighted:
             last = np.arange(nu - n, nu)
             Pu[last, last] += self._P_u_diag_scaled[last]
+            if self._rate_weighted and N > 1:  # the old last stage gains its second difference
+                before = last - n
+                Pu[before, before] += self._Q_r2_scaled
+                Pu[before, last] += self._P_u_off_scaled[-n:]
+                Pu[last, before] += self._P_u_off_scaled[-n:]
 
     def _condense_free(self, x0: np.ndarray) -> None:
         """The states the nominal torques give from x0: the nominal's, plus the transitions of the
@@ -418,8 +464,17 @@ class DynamicMpc:
         g[:, n:] = 2.0 * self.Q_d * xs[:, n:]
         g *= self.cost_scale
         np.matmul(self.G.T, g.reshape(-1), out=qp.q)
-        if self._torque_weighted:
-            qp.q += self._P_u_diag_scaled * z_bar
+        if self._torque_weighted:  # the torque terms' gradient at δ = 0 (the deviation term's is zero)
+            u_bar = z_bar.reshape(N, n)
+            grad = self._Q_u2_scaled * u_bar
+            if self._rate_weighted:
+                w = np.empty((N, n))
+                w[0] = u_bar[0] - self.tau_prev
+                np.subtract(u_bar[1:], u_bar[:-1], out=w[1:])
+                w *= self._Q_r2_scaled
+                grad += w
+                grad[:-1] -= w[1:]
+            qp.q += grad.reshape(-1)
         lo_x, hi_x = self._state_bounds()
         np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
         np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
@@ -522,6 +577,7 @@ class DynamicMpc:
     def reset(self, state: RobotState) -> None:
         self.anchor = np.concatenate([state.q, state.dq])
         self.rollout_fresh(0, self.anchor)
+        self.tau_prev = np.clip(self.lin.u[0], -self.tau_max, self.tau_max)
         self.plans.left = 0
         self.last_stats = StepStats()
 
@@ -564,6 +620,7 @@ class DynamicMpc:
             mark_fallback(stats, used_plan)
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
+        self.tau_prev = tau
         self.anchor = x1
         stats.timings_s = {
             "nominal": t1 - t0 - self._linearisation_s,

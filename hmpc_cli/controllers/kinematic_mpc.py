@@ -72,6 +72,7 @@ class KinematicMpc:
         self.dq_nom_next = np.zeros(n)  # the IK velocity leaving the last stage
         self.nominal_step = 0  # tick index the nominal's stage 0 belongs to
         self.Q_d = per_joint(config.damping_weight, n)
+        self.full_jacobians = config.task_jacobians == "full"
         self.Q_a = per_joint(config.acceleration_weight, n)
         self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)
         self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
@@ -127,10 +128,13 @@ class KinematicMpc:
         k = min(k, self.reference_length - 1)
         dq, projected = self.ik.velocity_command(k, q)
         self.q_nom[stage] = q
-        J, r, errors = self.J_nom[stage], self.r_nom[stage], self.ik.stack.errors
-        for j, J_pre in enumerate(projected):
-            J[3 * j : 3 * j + 3] = J_pre
-            r[3 * j : 3 * j + 3] = errors[j]
+        J, r, stack = self.J_nom[stage], self.r_nom[stage], self.ik.stack
+        if self.full_jacobians:
+            J[:] = self.ik.model.J[stack.stacked_rows]
+        else:
+            for j, J_pre in enumerate(projected):
+                J[3 * j : 3 * j + 3] = J_pre
+        r[:] = stack.error
         self.dq_nom_next = dq
 
     def rollout_fresh(self, i: int, q: np.ndarray) -> None:

@@ -34,6 +34,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
         "tracking.png",
         "accumulated_errors.png",
         "joints.png",
+        "torques.png",
         "compute_time.png",
     } <= names
     metrics = pd.read_csv(run_dir / "metrics.csv")

@@ -28,10 +28,12 @@ def make_mpc(overrides=()):
     return mpc, state, model
 
 
-def euler_step(model, dt, x, u):
+def euler_step(model, dt, x, u, semi_implicit=True):
+    """One step of the model: semi-implicit Euler (the simulator's, the default) or explicit."""
     n = model.n
     ddq = pin.aba(model.model, model.data, x[:n], x[n:], u)
-    return x + dt * np.concatenate([x[n:], ddq])
+    dq_next = x[n:] + dt * ddq
+    return np.concatenate([x[:n] + dt * (dq_next if semi_implicit else x[n:]), dq_next])
 
 
 def moving_state(mpc, ticks=450):
@@ -43,22 +45,27 @@ def moving_state(mpc, ticks=450):
     return state
 
 
-def test_discrete_model_matches_finite_differences_of_the_nonlinear_step():
-    mpc, state, model = make_mpc()
+@pytest.mark.parametrize("discretization", ["semi_implicit", "explicit"])
+def test_discrete_model_matches_finite_differences_of_the_nonlinear_step(discretization):
+    mpc, state, model = make_mpc([f"controllers.dynamic_mpc.discretization={discretization}"])
     moving_state(mpc, 300)
     lin, dt, h = mpc.lin, mpc.dt, 1e-6
+    semi = discretization == "semi_implicit"
+
+    def step(x, u):
+        return euler_step(model, dt, x, u, semi)
+
     for s in (0, 3, mpc.N):
         x, u = lin.x[s].copy(), lin.u[s].copy()
-        A_fd = np.column_stack(
-            [(euler_step(model, dt, x + h * e, u) - euler_step(model, dt, x - h * e, u)) / (2 * h) for e in np.eye(12)]
-        )
-        B_fd = np.column_stack(
-            [(euler_step(model, dt, x, u + h * e) - euler_step(model, dt, x, u - h * e)) / (2 * h) for e in np.eye(6)]
-        )
+        A_fd = np.column_stack([(step(x + h * e, u) - step(x - h * e, u)) / (2 * h) for e in np.eye(12)])
+        B_fd = np.column_stack([(step(x, u + h * e) - step(x, u - h * e)) / (2 * h) for e in np.eye(6)])
         np.testing.assert_allclose(lin.A[s], A_fd, atol=1e-8)
         np.testing.assert_allclose(lin.B[s], B_fd, atol=1e-10)
         # exact on the nominal: A x̂ + B û + r = the nonlinear Euler step
-        np.testing.assert_allclose(lin.A[s] @ x + lin.B[s] @ u + lin.r[s], euler_step(model, dt, x, u), atol=1e-12)
+        np.testing.assert_allclose(lin.A[s] @ x + lin.B[s] @ u + lin.r[s], step(x, u), atol=1e-12)
+        # and the nominal is that step rolled out
+        if s < mpc.N:
+            np.testing.assert_allclose(lin.x[s + 1], step(x, u), atol=1e-12)
 
 
 def test_a_small_perturbation_propagates_to_first_order():
