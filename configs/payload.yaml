@@ -87,5 +87,4 @@ controllers:
   kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario
-    acceleration_weight: 1e-9
-    keep_residual: true
+    acceleration_weight: 1e-10  # Q_a on q'' in rad/s^2 (hmpc's; 1e-9 already dragged the 1 kg path: sum|e_ori| 0.84 vs 0.23 rad)

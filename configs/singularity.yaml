@@ -35,20 +35,15 @@ trajectory:
 controllers:
   hierarchical_ik:             # the nominal alone (paper: "plain hierarchical IK + truncated SVD")
     svd_threshold: 0.02
-  kinematic_mpc:               # the paper's form: eq. (5) drops the nominal's residual
+  kinematic_mpc:               # the paper's form: eq. (5) drops the nominal's residual (keep_residual: true
+                               # made the pass jerky here: max accel 183x the limit, and velocity faults)
     horizon: 10
-    damping_weight: 0.01       # paper: Q_d = 0.01 I (Q_e = 2000 I is each task's mpc_weight)
+    damping_weight: 0.01       # paper: Q_d = 0.01 I on the normalised-time velocity (Q_e = 2000 I is each
+                               # task's mpc_weight); read on rad/s it drags the whole path (sum|e_pos| 3.3 m)
     acceleration_weight: 1e-6  # not given in the paper; with Q_a = 0 the truncated SVD's switches
                                # reach the joints as acceleration spikes (hmpc's choice, see README)
     solver: clarabel
     nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
-    reanchor_tolerance_rad: 0.05  # here better than the default 0.01 on every count (N = 10: sum|e_pos|
-                               # 3.32 m against 4.60, max accel/limit 6.46 against 7.07, 56 rollouts, not 236)
-    svd_threshold: 0.02
-  kinematic_mpc_residual:      # the same, keeping the nominal's task residual in the linearisation
-    kind: kinematic_mpc
-    horizon: 10
-    damping_weight: 0.01
-    acceleration_weight: 1e-6
-    keep_residual: true
+    reanchor_tolerance_rad: 0.05  # here better than the default 0.01 (N = 10: sum|e_ori| outside the pass
+                               # 0.047 rad against 0.077, 112 rollouts against 256)
     svd_threshold: 0.02

@@ -171,6 +171,12 @@ class KinematicMpcConfig(_MpcConfig):
     kind: Literal["kinematic_mpc"] = "kinematic_mpc"
     horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
     damping_weight: PerJoint = Field(0.01, description="Q_d on the finite-difference joint velocity")
+    normalized_time: bool = Field(
+        True,
+        description="read Q_d as the paper's, on the velocity in the horizon's normalised time (dq/dtau = sigma "
+        "dq/dt, sigma = N dt), i.e. Q_d sigma^2 on dq/dt, as the dynamic MPC does; false: Q_d on dq/dt as given "
+        "(it then outweighs Q_e on millimetre errors and drags every plan: 1 kg payload sum|e_pos| 9.8 m vs 0.18)",
+    )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
     nominal: Literal["shifted", "fresh"] = Field(
@@ -217,15 +223,16 @@ class DynamicMpcConfig(_MpcConfig):
     )
     torque_weight: PerJoint = Field(0.0, description="Q_u on the torque (0: the paper's 'without Q_u')")
     torque_rate_weight: PerJoint = Field(
-        0.0,
+        1e-9,
         description="weight on the torque rate u_k - u_k-1 in N.m per tick (u_-1: the torque applied at the last "
-        "tick), so a plan cannot ring at the sampling rate",
+        "tick): no bang-bang switching under saturation (payload: largest torque step 2.0 -> 0.63 of the limit); "
+        "0: none. Much more (1e-8) and a 10 ms horizon cannot follow the parcel",
     )
     nominal_torque_weight: PerJoint = Field(
         0.0, description="weight on the deviation u_k - u^_k from the nominal OSC torque, in N.m"
     )
     task_jacobians: Literal["projected", "full"] = Field(
-        "projected",
+        "full",
         description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
         "strict priority) or each task's full Jacobian (the true first-order error of every task; priority by weight)",
     )

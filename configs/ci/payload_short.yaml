@@ -43,8 +43,7 @@ controllers:
   kinematic_mpc:
     horizon: 10
     damping_weight: 1e-4
-    acceleration_weight: 1e-9
-    keep_residual: true
+    acceleration_weight: 1e-10  # Q_a on q'' in rad/s^2 (hmpc's; 1e-9 already dragged the 1 kg path: sum|e_ori| 0.84 vs 0.23 rad)
   dynamic_mpc:
     horizon: 10
     damping_weight: 1e-4     # the paper's Q_d (on the normalised-time velocity); Q_e = 10 is each task's mpc_weight

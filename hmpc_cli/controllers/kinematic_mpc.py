@@ -71,7 +71,8 @@ class KinematicMpc:
         self.r_nom = np.zeros((N + 1, task_rows))
         self.dq_nom_next = np.zeros(n)  # the IK velocity leaving the last stage
         self.nominal_step = 0  # tick index the nominal's stage 0 belongs to
-        self.Q_d = per_joint(config.damping_weight, n)
+        sigma = N * dt_s if config.normalized_time else 1.0
+        self.Q_d = per_joint(config.damping_weight, n) * sigma**2
         self.full_jacobians = config.task_jacobians == "full"
         self.Q_a = per_joint(config.acceleration_weight, n)
         self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)

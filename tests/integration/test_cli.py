@@ -126,11 +126,7 @@ def test_shipped_configs_expose_their_controllers():
     from hmpc_cli.config import load_scenario
 
     assert list(load_scenario(CONFIGS / "payload.yaml").controllers) == ["osc", "dynamic_mpc", "kinematic_mpc"]
-    assert list(load_scenario(CONFIGS / "singularity.yaml").controllers) == [
-        "hierarchical_ik",
-        "kinematic_mpc",
-        "kinematic_mpc_residual",
-    ]
+    assert list(load_scenario(CONFIGS / "singularity.yaml").controllers) == ["hierarchical_ik", "kinematic_mpc"]
 
 
 def test_a_failure_mid_run_leaves_nothing_behind(tmp_path, write_scenario, monkeypatch):

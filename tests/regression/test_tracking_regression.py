@@ -31,7 +31,7 @@ CASES = {
         [],
         ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"],
     ),
-    "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc", "kinematic_mpc_residual"]),
+    "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
 }
 
 # metric -> (relative tolerance, absolute tolerance)

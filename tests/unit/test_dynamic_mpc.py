@@ -86,12 +86,25 @@ def test_a_small_perturbation_propagates_to_first_order():
     assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.2)  # the error is second order in eps
 
 
-def test_sparse_and_condensed_give_the_same_first_torque():
-    sparse_mpc, state, _ = make_mpc()
-    condensed_mpc, _, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed"])
+TORQUE_TERMS = [
+    [],  # the defaults (the torque-rate weight only)
+    [  # every torque term at once, large enough to shape the plan
+        "controllers.dynamic_mpc.torque_rate_weight=1e-6",
+        "controllers.dynamic_mpc.nominal_torque_weight=1e-7",
+        "controllers.dynamic_mpc.torque_weight=1e-9",
+    ],
+    ["controllers.dynamic_mpc.torque_rate_weight=0", "controllers.dynamic_mpc.discretization=explicit"],
+]
+
+
+@pytest.mark.parametrize("terms", TORQUE_TERMS)
+def test_sparse_and_condensed_give_the_same_first_torque(terms):
+    sparse_mpc, state, _ = make_mpc(terms)
+    condensed_mpc, _, _ = make_mpc([*terms, "controllers.dynamic_mpc.formulation=condensed"])
     tick = 300
     state = moving_state(sparse_mpc, tick)
     x0 = np.concatenate([state.q, state.dq])
+    condensed_mpc.tau_prev = sparse_mpc.tau_prev.copy()  # the torque-rate term's last applied torque
     for mpc in (sparse_mpc, condensed_mpc):
         mpc.rollout_fresh(tick, x0)
         mpc.build_qp(x0)
@@ -209,11 +222,15 @@ def transitions_and_G(mpc):
     return G, T
 
 
-def test_the_shifted_condensed_matrices_equal_a_fresh_condensing():
+@pytest.mark.parametrize("terms", TORQUE_TERMS)
+def test_the_shifted_condensed_matrices_equal_a_fresh_condensing(terms):
     """Shift after shift, through the windows' wrap round their buffers (G and the transitions are
-    mirrored there as they are written), the condensed matrices equal the textbook recursion."""
+    mirrored there as they are written), the condensed matrices equal the textbook recursion, and
+    the shifted Hessian (torque terms included) a fresh condensing."""
     N = 8
-    mpc, state, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed", f"controllers.dynamic_mpc.horizon={N}"])
+    mpc, state, _ = make_mpc(
+        [*terms, "controllers.dynamic_mpc.formulation=condensed", f"controllers.dynamic_mpc.horizon={N}"]
+    )
     state = moving_state(mpc, 300)
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(300, x0)
