@@ -17,22 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from hmpc_cli.config import load_scenario
-from hmpc_cli.metrics import compute_metrics
-from hmpc_cli.runner import simulate
-from tests.conftest import CONFIGS
+from tests.regression.cases import CASES, REFERENCE_CASES, metrics
 
 REFERENCES = Path(__file__).with_name("references.json")
-
-# case name -> (scenario file, overrides, controllers)
-CASES = {
-    "payload_short": (
-        CONFIGS / "ci" / "payload_short.yaml",
-        [],
-        ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"],
-    ),
-    "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
-}
 
 # metric -> (relative tolerance, absolute tolerance)
 TOLERANCES = {
@@ -51,20 +38,14 @@ TOLERANCES = {
 
 
 def compute_case(name: str) -> dict[str, dict]:
-    path, overrides, controllers = CASES[name]
-    config = load_scenario(path, overrides)
-    out = {}
-    for controller in controllers:
-        metrics = compute_metrics(simulate(config, controller))
-        out[controller] = {key: metrics[key] for key in TOLERANCES}
-    return out
+    return {c: {key: metrics(name, c)[key] for key in TOLERANCES} for c in CASES[name][2]}
 
 
 def _load() -> dict:
     return json.loads(REFERENCES.read_text()) if REFERENCES.exists() else {}
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("case", sorted(REFERENCE_CASES))
 def test_tracking_numbers_match_the_references(case, request):
     measured = compute_case(case)
     if request.config.getoption("--regen-references"):
@@ -89,6 +70,6 @@ def test_tracking_numbers_match_the_references(case, request):
 
 def test_the_references_cover_every_case():
     refs = _load()
-    assert sorted(refs) == sorted(CASES)
-    for case, (_, _, controllers) in CASES.items():
-        assert sorted(refs[case]) == sorted(controllers)
+    assert sorted(refs) == sorted(REFERENCE_CASES)
+    for case in REFERENCE_CASES:
+        assert sorted(refs[case]) == sorted(CASES[case][2])

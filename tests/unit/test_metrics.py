@@ -94,3 +94,54 @@ def test_acceleration_ratio_from_measured_velocity():
 def test_no_fault_when_within_limits():
     m = compute_metrics(_rollout())
     assert m["velocity_fault"] is False and np.isnan(m["first_fault_s"]) and m["saturated_steps"] == 0
+
+
+def _torque_rollout(tau_applied, tau_demanded=None, limit=(10.0, 5.0)):
+    K = len(tau_applied)
+    r = _rollout(K)
+    r.limits["torque_nm"] = np.array(limit)
+    r.tau_applied[:] = tau_applied
+    r.tau_demanded[:] = tau_applied if tau_demanded is None else tau_demanded
+    return r
+
+
+def test_bang_bang_torque_is_chatter_and_a_smooth_one_is_not():
+    K = 400
+    k = np.arange(K)
+    bang = np.column_stack([10.0 * (-1.0) ** k, np.zeros(K)])  # ±limit on joint 1 every tick
+    m = compute_metrics(_torque_rollout(bang))
+    assert m["chatter_share"] == pytest.approx(1.0)
+    assert m["torque_step_mean_ratio"] == pytest.approx(2.0)
+    assert m["torque_step_max_ratio"] == pytest.approx(2.0)
+    assert m["torque_at_limit_share"] == pytest.approx(1.0)
+    # a smooth swing between the same limits (a 1 Hz sine at 1 kHz)
+    smooth = np.column_stack([np.zeros(K), 4.0 * np.sin(2 * np.pi * k * 1e-3)])
+    m = compute_metrics(_torque_rollout(smooth))
+    assert m["chatter_share"] == 0.0 and m["torque_at_limit_share"] == 0.0
+    assert m["torque_step_max_ratio"] == pytest.approx(4.0 * 2 * np.pi * 1e-3 / 5.0, rel=1e-3)
+
+
+def test_chatter_needs_both_steps_above_a_tenth_of_the_limit_and_a_reversal():
+    tau = np.zeros((6, 2))
+    tau[:, 1] = [0.0, 0.6, 0.0, 0.0, 0.4, 0.0]  # 0.6 / 5 = 12 %: reversal at tick 1; 0.4 / 5 = 8 %: none
+    assert compute_metrics(_torque_rollout(tau))["chatter_share"] == pytest.approx(1 / 4)
+    tau[:, 1] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]  # big steps, one direction: a ramp, not chatter
+    m = compute_metrics(_torque_rollout(tau))
+    assert m["chatter_share"] == 0.0 and m["torque_step_mean_ratio"] == pytest.approx(0.2)
+    assert m["torque_at_limit_share"] == pytest.approx(1 / 6)  # 5 N·m = the limit in the last tick
+
+
+def test_at_limit_share_reads_the_demanded_torque():
+    applied = np.full((4, 2), 1.0)
+    demanded = applied.copy()
+    demanded[2, 0] = 12.0  # over the 10 N·m limit, clipped by the actuator
+    assert compute_metrics(_torque_rollout(applied, demanded))["torque_at_limit_share"] == pytest.approx(0.25)
+
+
+def test_acceleration_chatter_of_buzzing_joints():
+    K = 200
+    r = _rollout(K)
+    r.dq[:, 0] = 0.5 * (-1.0) ** np.arange(K)  # q̈ = ±1000 rad/s², limit 100
+    assert compute_metrics(r)["acceleration_chatter_share"] == pytest.approx(1.0)
+    r.dq[:, 0] = np.linspace(0, 1, K)
+    assert compute_metrics(r)["acceleration_chatter_share"] == 0.0

@@ -1,0 +1,69 @@
+"""What the controllers must do, not only what they did: behavioural bounds on the CI-sized cases
+with the shipped settings (issue 11). A controller that tracks well only because its torque rings
+at the sampling rate, or an MPC worse than its own nominal where nothing binds, fails here.
+
+- every controller: ``chatter_share`` ≤ 0.5 % (a bang-bang torque is 1.0);
+- 12 kg parcel (OSC saturates and loses its hierarchy): the dynamic MPC halves OSC's Σ‖e_pos‖, cuts
+  its Σ‖e_ori‖ ten-fold, with torque steps ≤ 3 × OSC's on average, no failed QP, demanded torque
+  within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
+- 1 kg parcel (nothing saturates): the dynamic MPC at least as good as OSC on both tasks, the
+  kinematic MPC within 2 × of the IK on both;
+- singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass it
+  tracks within 3 × of the IK (measured: 1.2 × position, 2.4 × orientation; the README says why).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.regression.cases import CASES, metrics, rollout
+
+CHATTER = 0.005
+
+
+@pytest.mark.parametrize(
+    "case, controller", [(case, c) for case, (_, _, controllers) in CASES.items() for c in controllers]
+)
+def test_no_controller_chatters(case, controller):
+    m = metrics(case, controller)
+    assert m["chatter_share"] <= CHATTER, f"{case}/{controller}: chatter on {m['chatter_share']:.1%} of ticks"
+    assert np.isnan(m["diverged_at_s"])
+
+
+def _errors(case, controller):
+    m = metrics(case, controller)
+    return m["accumulated_position_error_m"], m["accumulated_orientation_error_rad"]
+
+
+def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
+    mpc, osc = metrics("payload_short", "dynamic_mpc"), metrics("payload_short", "osc")
+    (pos, ori), (pos_osc, ori_osc) = _errors("payload_short", "dynamic_mpc"), _errors("payload_short", "osc")
+    assert osc["saturated_steps"] > 0  # the case is one where OSC saturates
+    assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc
+    assert mpc["torque_step_mean_ratio"] <= 3.0 * osc["torque_step_mean_ratio"]
+    assert mpc["solver_failures"] == 0 and mpc["max_torque_ratio"] <= 1.0 + 1e-12
+
+
+@pytest.mark.parametrize("case", ["payload_short", "easy_short"])
+def test_kinematic_mpc_is_as_good_as_its_nominal(case):
+    (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
+    assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
+
+
+def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates():
+    assert metrics("easy_short", "osc")["saturated_steps"] == 0
+    (pos, ori), (pos_osc, ori_osc) = _errors("easy_short", "dynamic_mpc"), _errors("easy_short", "osc")
+    assert pos <= pos_osc and ori <= ori_osc
+
+
+def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
+    assert metrics("singularity", "hierarchical_ik")["velocity_fault"]
+    assert not metrics("singularity", "kinematic_mpc")["velocity_fault"]
+    ik, mpc = rollout("singularity", "hierarchical_ik"), rollout("singularity", "kinematic_mpc")
+    t_pass = ik.t[np.argmin(np.abs(ik.q[:, 4]))]  # the IK's closest approach to q5 = 0
+    away = np.abs(ik.t - t_pass) > 0.5
+    for quantity in ("position_error", "orientation_error"):
+        e_ik = np.linalg.norm(getattr(ik, quantity), axis=1)[away].sum()
+        e_mpc = np.linalg.norm(getattr(mpc, quantity), axis=1)[away].sum()
+        assert e_mpc <= 3.0 * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
