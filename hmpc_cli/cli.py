@@ -384,6 +384,8 @@ def _print_summary(console, rows: list[dict]) -> None:
         ("Σ‖e_ori‖ [rad]", "accumulated_orientation_error_rad", "{:.4g}"),
         ("max τ/limit", "max_torque_ratio", "{:.3g}"),
         ("saturated", "saturated_steps", "{}"),
+        ("Δτ/limit mean", "torque_step_mean_ratio", "{:.3g}"),
+        ("chatter", "chatter_share", "{:.2%}"),
         ("max q̇/limit", "max_velocity_ratio", "{:.3g}"),
         ("fault", "velocity_fault", "{}"),
         ("median [ms]", "compute_time_median_ms", "{:.3f}"),

@@ -104,9 +104,7 @@ def smoothness(r: Rollout) -> dict:
         "torque_step_mean_ratio": float("nan"),
         "torque_step_max_ratio": float("nan"),
         "chatter_share": chatter_share(r.tau_applied, limit),
-        "torque_at_limit_share": _nan_if_empty(
-            (np.abs(r.tau_demanded) >= AT_LIMIT_RATIO * limit).any(axis=1), np.mean
-        ),
+        "torque_at_limit_share": _nan_if_empty((np.abs(r.tau_demanded) >= AT_LIMIT_RATIO * limit).any(axis=1), np.mean),
         "acceleration_chatter_share": float("nan"),
     }
     if r.steps > 1:
