@@ -83,7 +83,8 @@ def main() -> None:
             }
             worst = max(deviations, key=deviations.get)
             print(f"{c:16s} {figure:36s} {base:12.6g} {deviations[worst]:20.3g}  {worst}")
-            rows.append({"controller": c, "figure": figure, "default": base, **{k: results[k][c][figure] for k in results}})
+            per_variant = {k: results[k][c][figure] for k in results}
+            rows.append({"controller": c, "figure": figure, **per_variant})
     if args.out:
         import pandas as pd
 

@@ -41,7 +41,8 @@ CASES = {"12 kg, 30 s": [], "1 kg, 10 s": ["payload.mass_kg=1", "simulation.dura
 
 def row(case: str, variant: str, m: dict) -> str:
     return (
-        f"| {case} | {variant} | {m['accumulated_position_error_m']:.3g} | {m['accumulated_orientation_error_rad']:.3g} "
+        f"| {case} | {variant} | {m['accumulated_position_error_m']:.3g} "
+        f"| {m['accumulated_orientation_error_rad']:.3g} "
         f"| {m['torque_step_mean_ratio']:.3g} / {m['torque_step_max_ratio']:.2f} | {100 * m['chatter_share']:.2f} "
         f"| {100 * m['torque_at_limit_share']:.1f} | {m['solver_failures']} "
         f"| {m['compute_time_median_ms']:.2f} / {m['compute_time_p99_ms']:.2f} |"
@@ -52,7 +53,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="*", default=None, help="variant names to run (default: all)")
     args = parser.parse_args()
-    print("| case | variant | Σ‖e_pos‖ m | Σ‖e_ori‖ rad | torque step mean / max | chatter % | at limit % | failed QPs | step ms median / p99 |")
+    print(
+        "| case | variant | Σ‖e_pos‖ m | Σ‖e_ori‖ rad | torque step mean / max | chatter % | at limit % "
+        "| failed QPs | step ms median / p99 |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for case, case_overrides in CASES.items():
         osc = compute_metrics(simulate(load_scenario(SCENARIO, case_overrides), "osc"))
