@@ -5,7 +5,12 @@ simulates on first use and caches the rollout's metrics (a payload_short dynamic
 
 from __future__ import annotations
 
+import re
+import tempfile
 from functools import cache
+from pathlib import Path
+
+import yaml
 
 from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
@@ -20,15 +25,58 @@ CASES = {
     # the same path with a 1 kg parcel: nothing saturates, so each MPC must be as good as its nominal
     "easy_short": (CONFIGS / "ci" / "payload_short.yaml", ["payload.mass_kg=1"], ALL),
     "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
+    # a robot nobody here described: UFACTORY's xArm6 as pybullet_data ships it, on a 2.9 s path
+    "xarm6": (None, [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
 
 
+XARM_SCENARIO = {
+    "name": "xarm6",
+    "robot": {"urdf": "xarm6.urdf", "ee_frame": "link6", "initial_q_rad": [0.0, -0.3, -0.8, 0.0, 1.1, 0.0]},
+    "tasks": [
+        {"kind": "position", "kp": [100, 100, 100], "kd": [20, 20, 20], "mpc_weight": 10},
+        {"kind": "orientation", "kp": [50, 50, 50], "kd": [14, 14, 14], "mpc_weight": 10},
+    ],
+    "joint_impedance": {"kp": [100, 100, 100, 50, 50, 10], "kd": [3, 5, 5, 0.2, 0.2, 0.1]},
+    "simulation": {"dt_s": 0.001},
+    "trajectory": {
+        "start_dwell_s": 0.2,
+        "waypoints": [
+            {"position_m": [0.35, 0.15, 0.25], "rpy_rad": [3.14159, 0.0, 0.4], "duration_s": 1.2, "dwell_s": 0.2},
+            {"position_m": [0.30, -0.15, 0.35], "rpy_rad": [3.14159, 0.3, -0.2], "duration_s": 1.2, "dwell_s": 0.1},
+        ],
+    },
+    "controllers": {
+        "osc": {},
+        "hierarchical_ik": {},
+        "kinematic_mpc": {"horizon": 10, "damping_weight": 1e-4, "acceleration_weight": 1e-10},
+        "dynamic_mpc": {"horizon": 10, "damping_weight": 1e-4, "solver": "daqp", "formulation": "condensed"},
+    },
+}
+
+
+@cache
+def xarm_scenario() -> Path:
+    """The xArm6 URDF of pybullet_data without its meshes and joint damping/friction (which the plant
+    would load and the model not: issue 13), and a scenario on it, in a temporary folder."""
+    import pybullet_data
+
+    text = (Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf").read_text()
+    for tag in ("visual", "collision", "transmission", "gazebo"):
+        text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
+    text = re.sub(r"<dynamics[^>]*/>", "", text)
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-xarm6-"))
+    (folder / "xarm6.urdf").write_text(text)
+    (folder / "xarm6.yaml").write_text(yaml.safe_dump(XARM_SCENARIO, sort_keys=False))
+    return folder / "xarm6.yaml"
+
+
 @cache
 def rollout(case: str, controller: str) -> Rollout:
     path, overrides, _ = CASES[case]
-    return simulate(load_scenario(path, overrides), controller)
+    return simulate(load_scenario(path or xarm_scenario(), overrides), controller)
 
 
 @cache
