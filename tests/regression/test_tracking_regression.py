@@ -30,6 +30,10 @@ TOLERANCES = {
     "max_torque_ratio": (1e-4, 1e-9),
     "max_velocity_ratio": (1e-4, 1e-9),
     "max_acceleration_ratio": (1e-3, 1e-6),
+    "torque_step_mean_ratio": (1e-4, 1e-9),
+    "torque_step_max_ratio": (1e-4, 1e-9),
+    "chatter_share": (0, 1e-3),  # at most a few ticks (of ~4600)
+    "torque_at_limit_share": (0, 1e-3),
     "solver_failures": (0, 0),
     "saturated_steps": (0.01, 1),
     "velocity_fault": (0, 0),
