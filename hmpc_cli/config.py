@@ -229,7 +229,10 @@ class DynamicMpcConfig(_MpcConfig):
         "0: none. Much more (1e-8) and a 10 ms horizon cannot follow the parcel",
     )
     nominal_torque_weight: PerJoint = Field(
-        0.0, description="weight on the deviation u_k - u^_k from the nominal OSC torque, in N.m"
+        1e-9,
+        description="weight on the deviation u_k - u^_k from the nominal OSC torque, in N.m (a 10 N.m deviation "
+        "costs what a 0.1 mm error does at Q_e = 10): under the parcel the torque swings less (mean step 0.0034 -> "
+        "0.0024 of the limit, largest 0.63 -> 0.41) at 1.3x the error; 0: none",
     )
     task_jacobians: Literal["projected", "full"] = Field(
         "full",
