@@ -23,18 +23,19 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "configs" / "payload.yaml"
 D = "controllers.dynamic_mpc."
 FAST = [f"{D}solver=daqp", f"{D}formulation=condensed"]
-PAPER = [f"{D}discretization=explicit", f"{D}task_jacobians=projected", f"{D}torque_rate_weight=0"]
+NO_TORQUE_TERMS = [f"{D}torque_rate_weight=0", f"{D}nominal_torque_weight=0"]
+PAPER = [f"{D}discretization=explicit", f"{D}task_jacobians=projected", *NO_TORQUE_TERMS]
 VARIANTS = {
-    "paper (explicit Euler, projected J, no rate term)": PAPER,
-    "paper, anchor: command": [*PAPER, f"{D}anchor=command"],
-    "paper + torque-rate 1e-7": [*PAPER, f"{D}torque_rate_weight=1e-7"],
-    "paper + nominal-torque 1e-8": [*PAPER, f"{D}nominal_torque_weight=1e-8"],
-    "semi-implicit Euler": [f"{D}task_jacobians=projected", f"{D}torque_rate_weight=0"],
-    "semi-implicit + full J": [f"{D}torque_rate_weight=0"],
-    "semi-implicit + full J + rate 1e-9 (shipped)": [],
-    "shipped, rate 1e-8": [f"{D}torque_rate_weight=1e-8"],
-    "shipped + nominal-torque 1e-9": [f"{D}nominal_torque_weight=1e-9"],
-    "shipped, Q_d on rad/s": [f"{D}normalized_time=false"],
+    "the paper's (explicit Euler, projected J, no torque terms)": PAPER,
+    "the paper's, anchor: command": [*PAPER, f"{D}anchor=command"],
+    "the paper's + torque rate 1e-7": [*PAPER, f"{D}torque_rate_weight=1e-7"],
+    "the paper's + deviation from the OSC torque 1e-8": [*PAPER, f"{D}nominal_torque_weight=1e-8"],
+    "semi-implicit Euler": [f"{D}task_jacobians=projected", *NO_TORQUE_TERMS],
+    "semi-implicit + full J": NO_TORQUE_TERMS,
+    "+ torque rate 1e-9": [f"{D}nominal_torque_weight=0"],
+    "+ torque rate 1e-8 instead": [f"{D}nominal_torque_weight=0", f"{D}torque_rate_weight=1e-8"],
+    "+ deviation from the OSC torque 1e-9 (shipped)": [],
+    "shipped, Q_d read on rad/s": [f"{D}normalized_time=false"],
 }
 CASES = {"12 kg, 30 s": [], "1 kg, 10 s": ["payload.mass_kg=1", "simulation.duration_s=10"]}
 
