@@ -1,14 +1,20 @@
 """Dynamic MPC (paper Sec. III, eq. 11–26) for torque-controlled robots.
 
 State x = [q; q̇], input u = joint torque. The nominal is the hierarchical OSC rolled out with the
-model's forward dynamics (explicit Euler, as the linearisation). Along it the dynamics are
-linearised with Pinocchio's analytical ABA derivatives and discretised as in eq. (19):
-A_k = I + dt ∂f/∂x, B_k = dt ∂f/∂u, r_k = dt (f(x̂_k, û_k) − ∂f/∂x x̂_k − ∂f/∂u û_k), so the model is
-exact on the nominal. A shifted nominal needs fresh derivatives for its new last stage only.
+model's forward dynamics, by the same Euler step as the linearisation. Along it the dynamics are
+linearised with Pinocchio's analytical ABA derivatives and discretised, by default semi-implicitly
+as the simulator integrates (q̇_{k+1} = q̇_k + dt q̈_k, q_{k+1} = q_k + dt q̇_{k+1}: the torque reaches
+the position in the same step), or explicitly as the paper's eq. (19) (``discretization:
+explicit``: A_k = I + dt ∂f/∂x, B_k = dt ∂f/∂u; the plan then sees each torque one tick late, and a
+feedback MPC re-planning from the measured state rang at the sampling rate). Either way
+r_k = x̂_{k+1} − A_k x̂_k − B_k û_k, so the model is exact on the nominal. A shifted nominal needs
+fresh derivatives for its new last stage only.
 
-Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + Σ_{s=0..N−1} u_sᵀ Q_u u_s, with Ĵ_s the
-stacked projected Jacobians of the nominal OSC (ρ_s its task residual, kept only with
-``keep_residual``). Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14,
+Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + Σ_{s=0..N−1} u_sᵀ Q_u u_s
++ (u_s − û_s)ᵀ Q_n (u_s − û_s) + (u_s − u_{s−1})ᵀ Q_r (u_s − u_{s−1}), with Ĵ_s the stacked task
+Jacobians at the nominal (each task's own by default; the projected J^(j|pre) of the nominal OSC
+with ``task_jacobians: projected``), ρ_s the nominal's task residual (kept only with
+``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick. Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14,
 σ = N dt): taken on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan
 slows the motion by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it
 literally). Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position

@@ -7,9 +7,12 @@ acceleration (x_s − 2x_{s−1} + x_{s−2})/dt² are affine in x (eq. 1, 3). C
     ‖r_s + Ĵ_s (q̂_s − x_s)‖²_W  +  ‖q̇_s‖²_{Q_d}  +  ‖q̈_s‖²_{Q_a}
 
 with q̂ the nominal (hierarchical IK rolled out along the reference), Ĵ_s the stacked projected
-Jacobians J^(j|pre) of the nominal at stage s (the hierarchy carries into the MPC), W one weight per
-task (``mpc_weight``), and r_s the nominal's own task error, kept only with ``keep_residual`` (the
-paper's eq. 5 drops it). Constraints: joint position limits and finite-difference velocity limits
+Jacobians J^(j|pre) of the nominal at stage s (the hierarchy carries into the MPC; each task's own
+Jacobian with ``task_jacobians: full``), W one weight per task (``mpc_weight``), and r_s the
+nominal's own task error, kept only with ``keep_residual`` (the paper's eq. 5 drops it). Q_d is read,
+by default, on the normalised-time velocity σ q̇, σ = N dt, as the dynamic MPC reads it
+(``normalized_time``): on q̇ in rad/s the paper's Q_d outweighs Q_e on millimetre errors and drags
+every plan behind its nominal. Constraints: joint position limits and finite-difference velocity limits
 (times ``velocity_limit_margin``) on every stage, and, once the horizon reaches the end of the
 trajectory, the terminal box |x_N − q̂_N| ≤ ε_q, |q̇_N − q̂̇_N| ≤ ε_v on the last stage.
 
