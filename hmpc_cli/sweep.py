@@ -301,7 +301,8 @@ def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):
 
 
 def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) -> list[Path]:
-    """Per axis: compute time (median, p99, with the real-time line) and accumulated errors against it."""
+    """Per axis: compute time (median, p99, with the real-time line), accumulated errors and the
+    applied torque's smoothness (mean step over the limit; chatter share) against it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -310,7 +311,7 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
     paths = []
     for axis in axes:
         numeric = summary[axis].map(lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)).all()
-        fig, (a_time, a_pos, a_ori) = plt.subplots(1, 3, figsize=(16, 4.5))
+        fig, (a_time, a_pos, a_ori, a_smooth) = plt.subplots(1, 4, figsize=(21, 4.5))
         others = [a for a in axes if a != axis]  # one line per controller and value of the other axes
         for group, rows in summary.groupby(["controller", *others], sort=False):
             group = group if isinstance(group, tuple) else (group,)
@@ -321,14 +322,22 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
             a_time.plot(x, rows["compute_time_p99_ms"], "s--", alpha=0.6, label=f"{label} p99")
             a_pos.plot(x, rows["accumulated_position_error_m"], "o-", label=label)
             a_ori.plot(x, rows["accumulated_orientation_error_rad"], "o-", label=label)
+            a_smooth.plot(x, rows["torque_step_mean_ratio"], "o-", label=f"{label} mean |Δτ|/limit")
+            a_smooth.plot(x, rows["chatter_share"], "x:", alpha=0.7, label=f"{label} chatter share")
         a_time.axhline(dt_s * 1e3, color="r", ls="--", lw=1, label="real time (dt)")
-        for a, column in ((a_pos, "accumulated_position_error_m"), (a_ori, "accumulated_orientation_error_rad")):
+        a_smooth.axhline(0.005, color="r", ls="--", lw=1, label="0.5 % chatter")
+        for a, column in (
+            (a_pos, "accumulated_position_error_m"),
+            (a_ori, "accumulated_orientation_error_rad"),
+            (a_smooth, "torque_step_mean_ratio"),
+        ):
             if (summary[column] > 0).all():
                 a.set_yscale("log")
         a_time.set_ylabel("compute time per step [ms]")
         a_pos.set_ylabel("Σ‖e_pos‖ [m]")
         a_ori.set_ylabel("Σ‖e_ori‖ [rad]")
-        for a in (a_time, a_pos, a_ori):
+        a_smooth.set_ylabel("applied torque: mean step / limit, chatter share")
+        for a in (a_time, a_pos, a_ori, a_smooth):
             a.set_xlabel(axis)
             a.grid(alpha=0.3)
             a.legend(fontsize=7)

@@ -14,10 +14,10 @@ Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + �
 + (u_s − û_s)ᵀ Q_n (u_s − û_s) + (u_s − u_{s−1})ᵀ Q_r (u_s − u_{s−1}), with Ĵ_s the stacked task
 Jacobians at the nominal (each task's own by default; the projected J^(j|pre) of the nominal OSC
 with ``task_jacobians: projected``), ρ_s the nominal's task residual (kept only with
-``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick. Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14,
-σ = N dt): taken on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan
-slows the motion by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it
-literally). Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position
+``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick.
+Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14, σ = N dt): taken
+on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan slows the motion
+by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it literally). Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position
 and velocity limits, and the terminal box once the horizon reaches the end of the trajectory.
 
 Two formulations of the same QP: ``sparse`` keeps x_{k+1} = A_k x_k + B_k u_k + r_k as stage-wise
