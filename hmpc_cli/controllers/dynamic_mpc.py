@@ -17,8 +17,9 @@ with ``task_jacobians: projected``), ρ_s the nominal's task residual (kept only
 ``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick.
 Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14, σ = N dt): taken
 on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan slows the motion
-by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it literally). Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position
-and velocity limits, and the terminal box once the horizon reaches the end of the trajectory.
+by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it literally).
+Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position and velocity limits,
+and the terminal box once the horizon reaches the end of the trajectory.
 
 Two formulations of the same QP: ``sparse`` keeps x_{k+1} = A_k x_k + B_k u_k + r_k as stage-wise
 equalities over z = [x_1..x_N, u_0..u_{N−1}] (banded KKT, time linear in N, fixed patterns, values
