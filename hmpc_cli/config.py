@@ -142,6 +142,17 @@ class HierarchicalIkConfig(_Strict):
 PerJoint = Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]]
 
 
+TaskJacobians = Literal["projected", "full"]
+
+
+def _task_jacobians(default: str):
+    return Field(
+        default,
+        description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
+        "strict priority) or each task's own Jacobian (the true first-order error of every task; priority by weight)",
+    )
+
+
 class _MpcConfig(_Strict):
     """What both MPCs share: a QP solver and its settings, which must be ones the solver takes."""
 
@@ -188,9 +199,8 @@ class KinematicMpcConfig(_MpcConfig):
         0.01,
         ge=0,
         description="shifted nominal: roll it out afresh from the plan's present state when its current "
-        "joint position is further than this from it (max over joints); 0: every tick. Under torque "
-        "saturation (payload_short) 0.01 holds orientation best (sum|e_ori| 54 rad; 0.05: 159, 0.1: 112 "
-        "with 42x torque spikes); through the singularity 0.05 tracks better (3.32 m against 4.60)",
+        "joint position is further than this from it (max over joints); 0: every tick (the singularity "
+        "scenario uses 0.05: sum|e_ori| away from the pass 0.047 rad against 0.077 with 0.01)",
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     anchor: Literal["measured", "command"] = Field(
@@ -198,11 +208,9 @@ class KinematicMpcConfig(_MpcConfig):
         description="the known present of each plan (q_i, q_i-1): the measured state, or the last command "
         "(the plan then runs open loop on its own reference and the joint loop absorbs tracking errors)",
     )
-    task_jacobians: Literal["projected", "full"] = Field(
-        "projected",
-        description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
-        "strict priority) or each task's full Jacobian (the true first-order error of every task; priority by weight)",
-    )
+    # with a 1 kg parcel (nothing binds) projected tracks within 1.05x / 1.17x of the IK nominal; through the
+    # singularity full lost the orientation away from the pass (8.6x the IK's, projected 2.4x)
+    task_jacobians: TaskJacobians = _task_jacobians("projected")
     svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
@@ -234,11 +242,9 @@ class DynamicMpcConfig(_MpcConfig):
         "costs what a 0.1 mm error does at Q_e = 10): under the parcel the torque swings less (mean step 0.0034 -> "
         "0.0024 of the limit, largest 0.63 -> 0.41) at 1.3x the error; 0: none",
     )
-    task_jacobians: Literal["projected", "full"] = Field(
-        "full",
-        description="the tasks' rows of the MPC's cost: the nominal's projected Jacobians J^(j|pre) (the paper: "
-        "strict priority) or each task's full Jacobian (the true first-order error of every task; priority by weight)",
-    )
+    # projected: with a 1 kg parcel Σ|e_ori| 6.6 rad against OSC's 5.4 (the plan's corrections of the position
+    # task move the orientation, which projected rows do not see); full: 0.002
+    task_jacobians: TaskJacobians = _task_jacobians("full")
     discretization: Literal["semi_implicit", "explicit"] = Field(
         "semi_implicit",
         description="Euler step of the model and its linearisation: semi_implicit (q_k+1 = q_k + dt dq_k+1, as the "
