@@ -164,11 +164,13 @@ class DynamicMpc:
         )
         self._A_const = np.eye(2 * n)
         self._A_const[:n, n:] += dt_s * np.eye(n)
+        self._dt_eye = dt_s * np.eye(n)
         # per-tick constants, tiled once
         self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
         self.P_u_diag = np.tile(2.0 * (self.Q_u + self.Q_n), N)
-        # the rate term Σ (u_k − u_{k−1})ᵀ Q_r (u_k − u_{k−1}): diagonal 2 Q_r on every stage but the
-        # last (two differences meet there), Q_r on the last, −Q_r between neighbours (times 2)
+        # the rate term Σ_k (u_k − u_{k−1})ᵀ Q_r (u_k − u_{k−1}), u_{−1} the last applied torque: its
+        # Hessian has 4 Q_r on each stage's diagonal (two differences meet there), 2 Q_r on the last
+        # stage's (one), and −2 Q_r between neighbours
         rate_diag = np.tile(4.0 * self.Q_r, N)
         rate_diag[-n:] = 2.0 * self.Q_r
         self.P_u_diag = self.P_u_diag + rate_diag
@@ -229,7 +231,7 @@ class DynamicMpc:
         x_next[n:] += dt * ddq
         if self.semi_implicit:  # q_{k+1} = q_k + dt q̇_{k+1}: the position rows are dt × the velocity rows
             A[:n] += dt * A[n:]
-            A[:n, n:] -= dt * np.eye(n)  # [I + dt² ∂q̈/∂q, dt I + dt² ∂q̈/∂q̇]
+            A[:n, n:] -= self._dt_eye  # [I + dt² ∂q̈/∂q, dt I + dt² ∂q̈/∂q̇]
             B[:n] = dt * B[n:]
             x_next[:n] += dt * x_next[n:]
             lin.r[s] = x_next - A @ x - B @ u
