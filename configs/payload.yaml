@@ -84,6 +84,11 @@ controllers:
     damping_weight: 1e-4
     torque_weight: 0.0
     keep_residual: true     # hmpc's improvement over eq. (5); false: the paper's form
+    # and, by default, where hmpc departs from the paper by measurement (README, "Models"): the model's
+    # Euler step semi-implicit as the plant's (discretization), each task's own Jacobian in the cost
+    # (task_jacobians: full), small weights on the torque rate and on the deviation from the OSC torque
+    # (torque_rate_weight, nominal_torque_weight: 1e-9). The paper's own: discretization=explicit
+    # task_jacobians=projected torque_rate_weight=0 nominal_torque_weight=0 (its torque rings at 500 Hz)
   kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario
