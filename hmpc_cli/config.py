@@ -261,10 +261,12 @@ class DynamicMpcConfig(_MpcConfig):
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(
-        0.1,
+        0.01,
         ge=0,
-        description="re-roll the shifted nominal past this drift (max over joints). 0.1 (was 0.01): "
-        "configs/payload.yaml sum|e_pos| 5.31 m / sum|e_ori| 18.1 rad with no rollout, against 5.78 / 19.3 with 261",
+        description="re-roll the shifted nominal past this drift (max over joints): a far nominal is a poor "
+        "linearisation. 0.01 (0.1 before issue 11): configs/payload.yaml sum|e_pos| 3.51 m / sum|e_ori| 0.257 rad "
+        "with 11 rollouts against 3.63 / 0.285 with none; a 7-DOF iiwa, whose nominal drifts in the null space, "
+        "0.17 / 1.19 against 1.71 / 5.77",
     )
     anchor: Literal["command", "measured"] = Field(
         "measured",
