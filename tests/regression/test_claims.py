@@ -68,3 +68,18 @@ def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
         e_ik = np.linalg.norm(getattr(ik, quantity), axis=1)[away].sum()
         e_mpc = np.linalg.norm(getattr(mpc, quantity), axis=1)[away].sum()
         assert e_mpc <= 3.0 * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
+
+
+def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
+    """The root cause of issue 11, kept visible: the paper's explicit Euler model in a feedback MPC at
+    1 kHz flips the torque between its limits at almost every tick, and the metrics say so."""
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    path, _, _ = CASES["payload_short"]
+    d = "controllers.dynamic_mpc."
+    paper = [f"{d}discretization=explicit", f"{d}task_jacobians=projected", f"{d}torque_rate_weight=0"]
+    config = load_scenario(path, ["simulation.duration_s=1.0", f"{d}nominal_torque_weight=0", *paper])
+    m = compute_metrics(simulate(config, "dynamic_mpc"))
+    assert m["chatter_share"] > 0.5 and m["torque_step_mean_ratio"] > 1.0
