@@ -277,6 +277,12 @@ class DynamicMpcConfig(_MpcConfig):
     anchor_tolerance_rad: float = Field(0.001, gt=0)
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
+    null_space_damping: float = Field(
+        0.0,
+        ge=0,
+        description="joint damping in the nominal OSC's remaining null space (redundant arms: without it the "
+        "nominal drifts there; no effect on a 6-joint arm with a full pose task)",
+    )
     torque_limit_margin: float = Field(
         1.0,
         gt=0,

@@ -139,7 +139,8 @@ class DynamicMpc:
         self.end_index = end_index
         self.n = n = model.n
         self.N = N = config.horizon
-        self.osc = Osc(f"{name}/nominal", OscConfig(svd_threshold=config.svd_threshold), tasks, model, reference)
+        nominal = OscConfig(svd_threshold=config.svd_threshold, null_space_damping=config.null_space_damping)
+        self.osc = Osc(f"{name}/nominal", nominal, tasks, model, reference)
         self.reference_length = len(reference)
         self.w = np.repeat([t.mpc_weight for t in tasks], 3)
         self.lin = Linearisation(N, n, 3 * len(tasks))
