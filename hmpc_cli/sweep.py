@@ -339,6 +339,7 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
         for a in (a_time, a_pos, a_ori, a_smooth):
             a.set_xlabel(axis)
             a.grid(alpha=0.3)
+        for a in (a_time, a_pos, a_ori):
             a.legend(fontsize=7)
         handles, labels = (
             sum(pair, []) for pair in zip(*(ax.get_legend_handles_labels() for ax in (a_smooth, a_chatter)))
