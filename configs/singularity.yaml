@@ -44,6 +44,10 @@ controllers:
                                # reach the joints as acceleration spikes (hmpc's choice, see README)
     solver: clarabel
     nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
-    reanchor_tolerance_rad: 0.05  # here better than the default 0.01 (N = 10: sum|e_ori| outside the pass
-                               # 0.047 rad against 0.077, 112 rollouts against 256)
-    svd_threshold: 0.02
+    reanchor_tolerance_rad: 0.05  # the default 0.01 tracks about as well here (1.6x the IK away from the pass
+                               # instead of 1.7x) but its accelerations buzz on 0.9 % of ticks (0.04 % with 0.05)
+    svd_threshold: 0.13        # the MPC's own nominal truncates the wrist's singular direction for |q5| below ~0.13
+                               # (inside +-0.21 s of the crossing, so away from the pass it is the IK's law): it then
+                               # stops winding joints 4 and 6 up before the flip, and the MPC passes with half the
+                               # orientation error (sum 14.6 rad, not 29) and 1.7x the IK's away from the pass, not
+                               # 2.4x. 0.085-0.15 all give 1.6-1.9x; 0.2 (truncating for +-0.3 s) 5x; 0.02 2.4x

@@ -8,9 +8,9 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
 - 1 kg parcel, and a robot from another package's URDF (xArm6; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
-- singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass it
-  tracks within 2 × of the IK in position and 3 × in orientation (measured: 1.2 ×, 2.4 ×; issue 11
-  asks for 2 × on both, the README says why the orientation misses it).
+- singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass (outside
+  ±0.5 s of the IK's closest approach to q5 = 0) it tracks within 2 × of the IK in position and
+  orientation (measured: 1.1 ×, 1.7 ×).
 """
 
 from __future__ import annotations
@@ -65,12 +65,10 @@ def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
     ik, mpc = rollout("singularity", "hierarchical_ik"), rollout("singularity", "kinematic_mpc")
     t_pass = ik.t[np.argmin(np.abs(ik.q[:, 4]))]  # the IK's closest approach to q5 = 0
     away = np.abs(ik.t - t_pass) > 0.5
-    # issue 11 asks for 2x on both; the orientation misses it (2.4x: the acceleration weight that smooths
-    # the pass slows the approach to it, README "Measured"), so it is held at 3x until that is solved
-    for quantity, ratio in (("position_error", 2.0), ("orientation_error", 3.0)):
+    for quantity in ("position_error", "orientation_error"):
         e_ik = np.linalg.norm(getattr(ik, quantity), axis=1)[away].sum()
         e_mpc = np.linalg.norm(getattr(mpc, quantity), axis=1)[away].sum()
-        assert e_mpc <= ratio * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
+        assert e_mpc <= 2.0 * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
 
 
 def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
