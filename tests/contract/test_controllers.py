@@ -1,5 +1,7 @@
 """Every controller through the same checks: command shapes, zero error gives no correction, and
-the lower-priority task leaves the higher one untouched."""
+the lower-priority task leaves the higher one untouched (exactly for OSC and the IK; for the MPCs,
+whose hierarchy is their nominal's and their weights', to 1e-3 of the lower task's own change where
+no limit binds)."""
 
 import dataclasses
 
@@ -13,13 +15,20 @@ from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import build_reference
 from tests.conftest import small_scenario
 
-KINDS = ["osc", "hierarchical_ik"]
+KINDS = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]
+# a QP solution is exact to the solver's tolerance (Clarabel's 1e-8 relative: tens of nanoradians)
+ZERO_COMMAND_ATOL = {"kinematic_mpc": (1e-7, 1e-4)}  # q_ref [rad], dq_ref [rad/s]
+# the higher task's share of the change the lower task's error makes: exact hierarchies, and the
+# MPCs' (their Q_d, Q_a and torque terms leak 2.8e-4 (dynamic) and 1e-5 (kinematic), measured)
+HIERARCHY_LEAK = {"osc": 1e-8, "hierarchical_ik": 1e-8, "kinematic_mpc": 1e-3, "dynamic_mpc": 1e-3}
+IMPEDANCE = {"kp": [100, 100, 100, 50, 50, 10], "kd": [3, 5, 5, 0.2, 0.2, 0.1]}
+CONTROLLERS = {"osc": {}, "hierarchical_ik": {}, "kinematic_mpc": {"horizon": 5}, "dynamic_mpc": {"horizon": 5}}
 
 
 @pytest.fixture
 def built(write_scenario):
     def make(name, reference_change=None):
-        config = load_scenario(write_scenario(small_scenario()))
+        config = load_scenario(write_scenario(small_scenario(controllers=CONTROLLERS, joint_impedance=IMPEDANCE)))
         setup = build_robot_setup(config)
         reference, _, end_index = build_reference(config, setup)
         if reference_change is not None:
@@ -42,7 +51,7 @@ def test_command_shapes(built, name):
     else:
         assert command.q_ref.shape == command.dq_ref.shape == (6,)
         assert np.all(np.isfinite(command.q_ref))
-    assert controller.last_stats.status == "ok"
+    assert not controller.last_stats.solver_failed
 
 
 @pytest.mark.parametrize("name", KINDS)
@@ -52,14 +61,16 @@ def test_zero_error_gives_no_correction(built, name):
     if controller.mode == "torque":
         np.testing.assert_allclose(command.tau, model.gravity(state.q), atol=1e-8)
     else:
-        np.testing.assert_allclose(command.dq_ref, 0.0, atol=1e-10)
-        np.testing.assert_allclose(command.q_ref, state.q, atol=1e-12)
+        q_atol, dq_atol = ZERO_COMMAND_ATOL.get(name, (1e-12, 1e-10))
+        np.testing.assert_allclose(command.dq_ref, 0.0, atol=dq_atol)
+        np.testing.assert_allclose(command.q_ref, state.q, atol=q_atol)
 
 
 def _rotate_reference(reference):
     from scipy.spatial.transform import Rotation
 
-    extra = Rotation.from_rotvec([0.0, 0.2, 0.1]).as_matrix()
+    # 0.022 rad: enough to move every command, little enough that no joint limit binds in the MPCs
+    extra = Rotation.from_rotvec([0.0, 0.02, 0.01]).as_matrix()
     return dataclasses.replace(reference, rotation=extra @ reference.rotation)
 
 
@@ -69,12 +80,15 @@ def test_lower_task_leaves_the_higher_one_untouched(built, name):
     rotated, state2, _ = built(name, _rotate_reference)
     c1, c2 = base.compute(0.0, state), rotated.compute(0.0, state2)
     model.update(state.q, state.dq)
-    J_pos = model.J[:3].copy()
     if base.mode == "torque":
         delta = c2.tau - c1.tau
-        effect = J_pos @ np.linalg.solve(model.M, delta)  # task-1 acceleration caused by the change
+        motion = np.linalg.solve(model.M, delta)  # the joint acceleration the change causes
     else:
         delta = c2.dq_ref - c1.dq_ref
-        effect = J_pos @ delta
-    assert np.abs(delta).max() > 1e-3  # the orientation error did change the command
-    np.testing.assert_allclose(effect, 0.0, atol=1e-8 * max(1.0, np.abs(delta).max()))
+        motion = delta  # the joint velocity it causes
+    higher, lower = model.J[:3] @ motion, model.J[3:] @ motion
+    assert np.abs(lower).max() > 1e-2  # the orientation error did move the orientation task
+    assert np.abs(higher).max() <= HIERARCHY_LEAK[name] * np.abs(lower).max(), (
+        f"{name}: the orientation change moves the position task by {np.abs(higher).max():.3g} "
+        f"against {np.abs(lower).max():.3g} for the orientation"
+    )
