@@ -390,7 +390,7 @@ def _print_summary(console, rows: list[dict]) -> None:
         ("fault", "velocity_fault", "{}"),
         ("median [ms]", "compute_time_median_ms", "{:.3f}"),
         ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),
-        ("fallbacks", "fallback_steps", "{}"),
+        ("failed QPs", "solver_failures", "{}"),
     ]
     _print_table(console, table, columns, rows)
 

@@ -20,7 +20,8 @@
   finite difference of q̇, each step over 10 % of the acceleration limit, or of the run's largest
   |q̈| on that joint when the robot has none): joints that buzz.
 - ``compute_time_*_ms``: the controller's compute() per step; ``deadline_misses``: steps over dt.
-- ``solver_failures``, ``fallback_steps``: QP steps not solved, and steps that used a fallback.
+- ``solver_failures``, ``nominal_fallback_steps``: QP steps not solved (each one's command is the last
+  solved plan moved on by a stage), and those of them with no plan left, which sent the nominal's command.
 - ``{nominal,linearization,build,solve}_time_{median,p99}_ms``: the MPCs' split of the compute
   time (nominal rollout, dynamics linearisation, QP build, QP solve; empty for controllers without
   a QP); ``solver_iterations_median``;
@@ -63,7 +64,7 @@ METRIC_COLUMNS = [
     "compute_time_max_ms",
     "deadline_misses",
     "solver_failures",
-    "fallback_steps",
+    "nominal_fallback_steps",
     "nominal_time_median_ms",
     "nominal_time_p99_ms",
     "linearization_time_median_ms",
@@ -171,7 +172,7 @@ def compute_metrics(r: Rollout) -> dict:
         "compute_time_max_ms": _nan_if_empty(ct_ms, np.max),
         "deadline_misses": int((r.compute_time_s > r.dt).sum()),
         "solver_failures": int(r.solver_failed.sum()),
-        "fallback_steps": int(r.fallback.sum()),
+        "nominal_fallback_steps": int(r.nominal_fallback.sum()),
         **_phase_times(r),
         "solver_iterations_median": float(np.median(r.iterations)) if "solve" in r.timings_s else float("nan"),
         "nominal_rollouts": int(r.nominal_rollout.sum()),

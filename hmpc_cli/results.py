@@ -141,7 +141,7 @@ def timeseries_frame(r: Rollout):
         cols[f"{phase}_time_ms"] = seconds * 1e3
     cols["solver_iterations"] = r.iterations
     cols["solver_status"] = r.status
-    cols["fallback"] = r.fallback
+    cols["nominal_fallback"] = r.nominal_fallback
     cols["nominal_rollout"] = r.nominal_rollout
     return pd.DataFrame(cols)
 

@@ -52,7 +52,7 @@ class Rollout:
     q_nominal: np.ndarray  # MPCs: the nominal's next joint position per tick (NaN otherwise)
     iterations: np.ndarray
     solver_failed: np.ndarray
-    fallback: np.ndarray
+    nominal_fallback: np.ndarray
     nominal_rollout: np.ndarray  # MPCs: ticks whose nominal was rolled out afresh
     status: list[str]
     limits: dict[str, np.ndarray | None] = field(default_factory=dict)
@@ -160,7 +160,7 @@ def simulate(
         q_nominal=np.full((K, n), np.nan),
         iterations=np.zeros(K, dtype=int),
         solver_failed=np.zeros(K, dtype=bool),
-        fallback=np.zeros(K, dtype=bool),
+        nominal_fallback=np.zeros(K, dtype=bool),
         nominal_rollout=np.zeros(K, dtype=bool),
         status=[""] * K,
         limits={
@@ -211,7 +211,7 @@ def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, repor
             r.status[k] = stats.status
             r.iterations[k] = stats.iterations
             r.solver_failed[k] = stats.solver_failed
-            r.fallback[k] = stats.fallback
+            r.nominal_fallback[k] = stats.nominal_fallback
             r.nominal_rollout[k] = stats.nominal_rollout
             if command.q_ref is not None:
                 r.q_command[k] = command.q_ref

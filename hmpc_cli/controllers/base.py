@@ -43,7 +43,7 @@ class StepStats:
     iterations: int = 0
     solve_time_s: float = 0.0
     solver_failed: bool = False
-    fallback: bool = False
+    nominal_fallback: bool = False  # the QP failed and no solved plan was left: the nominal's command went out
     nominal_rollout: bool = False  # MPCs: the nominal was rolled out afresh this tick
     timings_s: dict[str, float] = field(default_factory=dict)
 
@@ -76,7 +76,8 @@ class PlanBuffer:
 
 
 def mark_fallback(stats: StepStats, used_plan: bool) -> None:
-    stats.solver_failed = stats.fallback = True
+    stats.solver_failed = True
+    stats.nominal_fallback = not used_plan
     stats.status = f"{'fallback_plan' if used_plan else 'fallback_nominal'}:{stats.status}"
 
 

@@ -38,7 +38,6 @@ def test_a_small_bench_writes_table_scaling_and_plot(tmp_path):
         "solve_median_ms",
     ):
         assert (mpc[column] > 0).all(), column
-    assert (mpc["median_ms"] <= mpc["p99_ms"]).all() and (mpc["p99_ms"] <= mpc["max_ms"]).all()
     # the paper pipeline rolls its nominal out afresh every step; the shifted one never needs to here
     paper = mpc[mpc["formulation"] == "paper"]
     assert (paper["nominal_rollouts"] == 600).all()

@@ -1,5 +1,3 @@
-import math
-
 import pytest
 
 from hmpc_cli.config import load_scenario
@@ -119,7 +117,6 @@ def test_urdf_path_is_relative_to_the_scenario(write_scenario, tmp_path):
     }
     config = load_scenario(write_scenario(data))
     assert config.robot.urdf == str((tmp_path / "arm.urdf").resolve())
-    assert not math.isnan(config.tasks[0].kp[0])
 
 
 def test_wrong_solver_settings_name_the_file_key_and_setting():

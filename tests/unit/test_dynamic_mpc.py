@@ -146,7 +146,8 @@ def test_a_payload_no_torque_can_hold_falls_back_counts_and_completes():
     config = load_scenario(SCENARIO, ["payload.mass_kg=150", "simulation.duration_s=0.6"])
     m = compute_metrics(simulate(config, "dynamic_mpc"))
     assert m["steps"] == 600 and np.isnan(m["diverged_at_s"])
-    assert m["solver_failures"] > 0 and m["fallback_steps"] == m["solver_failures"]
+    # failures for longer than a plan lasts: the plan runs out and the nominal's torque goes out
+    assert m["solver_failures"] > 0 and m["nominal_fallback_steps"] > 0
     assert m["max_torque_ratio"] <= 1.0 + 1e-12
     assert np.isfinite(m["accumulated_position_error_m"])
 
@@ -276,6 +277,6 @@ def test_a_blown_up_nominal_is_a_counted_failure_then_rolled_out_afresh():
     mpc.compute(0.0, state)
     wild = RobotState(state.q + 0.5, np.full(6, 1e155))  # past the re-anchor tolerance: rolled out from here
     mpc.compute(0.001, wild)
-    assert mpc.last_stats.solver_failed and mpc.last_stats.fallback  # counted; the last plan used
+    assert mpc.last_stats.solver_failed and not mpc.last_stats.nominal_fallback  # counted; the last plan used
     mpc.compute(0.002, state)
     assert mpc.last_stats.status == "Solved" and mpc.last_stats.nominal_rollout

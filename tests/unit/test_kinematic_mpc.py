@@ -161,7 +161,7 @@ def test_an_infeasible_step_falls_back_and_is_counted():
     mpc.advance_nominal = lambda i: None
     command = mpc.compute(300 * mpc.dt, state)
     stats = mpc.last_stats
-    assert stats.solver_failed and stats.fallback and stats.status.startswith("fallback_plan:")
+    assert stats.solver_failed and not stats.nominal_fallback and stats.status.startswith("fallback_plan:")
     np.testing.assert_allclose(command.q_ref, previous_plan[1])
     assert np.all(np.isfinite(command.q_ref))
 
@@ -183,5 +183,6 @@ def test_failures_in_a_run_are_counted_and_the_run_completes(monkeypatch):
     config = load_scenario(CONFIGS / "singularity.yaml", ["simulation.duration_s=0.7"])
     m = compute_metrics(simulate(config, "kinematic_mpc"))
     assert m["steps"] == 700
-    assert m["solver_failures"] == 100 and m["fallback_steps"] == 100
+    # every 7th tick alone: a solved plan is always left, the nominal never needed
+    assert m["solver_failures"] == 100 and m["nominal_fallback_steps"] == 0
     assert np.isfinite(m["accumulated_position_error_m"]) and m["max_position_error_m"] < 0.01

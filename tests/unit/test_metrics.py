@@ -31,7 +31,7 @@ def _rollout(K=5, mode="torque"):
         q_nominal=z(n),
         iterations=np.zeros(K, int),
         solver_failed=np.zeros(K, bool),
-        fallback=np.zeros(K, bool),
+        nominal_fallback=np.zeros(K, bool),
         nominal_rollout=np.zeros(K, bool),
         status=["ok"] * K,
         limits={
