@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,40 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
+
+
+@dataclass
+class Built:
+    """A controller built the way the runner builds it, reset at the scenario's initial state."""
+
+    controller: object
+    state: object
+    model: object
+    setup: object
+    end_index: int
+
+
+def build_from_scenario(path: Path, name: str, overrides=(), reference_change=None) -> Built:
+    """Build controller ``name`` of the scenario file ``path`` (with ``overrides``; the reference
+    passed through ``reference_change`` if given) and reset it at rest at the initial q."""
+    import numpy as np
+
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.controllers import RobotState, build_controller
+    from hmpc_cli.robots.model import RobotModel
+    from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.runner import build_reference
+
+    config = load_scenario(path, list(overrides))
+    setup = build_robot_setup(config)
+    reference, _, end_index = build_reference(config, setup)
+    if reference_change is not None:
+        reference = reference_change(reference)
+    model = RobotModel.controller_model(setup)
+    controller = build_controller(name, config, model, reference, setup.limits, end_index)
+    state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
+    controller.reset(state)
+    return Built(controller, state, model, setup, end_index)
 
 
 def small_scenario(**changes) -> dict:

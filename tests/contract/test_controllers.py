@@ -8,12 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
-from hmpc_cli.controllers import RobotState, build_controller
-from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.robots.robot import build_robot_setup
-from hmpc_cli.runner import build_reference
-from tests.conftest import small_scenario
+from tests.conftest import build_from_scenario, small_scenario
 
 KINDS = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]
 # a QP solution is exact to the solver's tolerance (Clarabel's 1e-8 relative: tens of nanoradians)
@@ -27,17 +22,11 @@ CONTROLLERS = {"osc": {}, "hierarchical_ik": {}, "kinematic_mpc": {"horizon": 5}
 
 @pytest.fixture
 def built(write_scenario):
+    path = write_scenario(small_scenario(controllers=CONTROLLERS, joint_impedance=IMPEDANCE))
+
     def make(name, reference_change=None):
-        config = load_scenario(write_scenario(small_scenario(controllers=CONTROLLERS, joint_impedance=IMPEDANCE)))
-        setup = build_robot_setup(config)
-        reference, _, end_index = build_reference(config, setup)
-        if reference_change is not None:
-            reference = reference_change(reference)
-        model = RobotModel.controller_model(setup)
-        controller = build_controller(name, config, model, reference, setup.limits, end_index)
-        state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
-        controller.reset(state)
-        return controller, state, model
+        b = build_from_scenario(path, name, reference_change=reference_change)
+        return b.controller, b.state, b.model
 
     return make
 

@@ -7,25 +7,16 @@ import pinocchio as pin
 import pytest
 
 from hmpc_cli.config import load_scenario
-from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.controllers import RobotState
 from hmpc_cli.controllers.dynamic_mpc import SlidingWindow
-from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.robots.robot import build_robot_setup
-from hmpc_cli.runner import build_reference
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
 
 
 def make_mpc(overrides=()):
-    config = load_scenario(SCENARIO, list(overrides))
-    setup = build_robot_setup(config)
-    reference, _, end_index = build_reference(config, setup)
-    model = RobotModel.controller_model(setup)
-    mpc = build_controller("dynamic_mpc", config, model, reference, setup.limits, end_index)
-    state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
-    mpc.reset(state)
-    return mpc, state, model
+    built = build_from_scenario(SCENARIO, "dynamic_mpc", overrides)
+    return built.controller, built.state, built.model
 
 
 def euler_step(model, dt, x, u, semi_implicit=True):

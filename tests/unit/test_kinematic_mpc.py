@@ -6,23 +6,14 @@ import numpy as np
 import pytest
 
 from hmpc_cli.config import load_scenario
-from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.controllers import RobotState
 from hmpc_cli.qp import QpResult, QpSolver, available_solvers
-from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.robots.robot import build_robot_setup
-from hmpc_cli.runner import build_reference
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, build_from_scenario
 
 
 def make_mpc(name="kinematic_mpc", overrides=()):
-    config = load_scenario(CONFIGS / "singularity.yaml", list(overrides))
-    setup = build_robot_setup(config)
-    reference, K, end_index = build_reference(config, setup)
-    model = RobotModel.controller_model(setup)
-    mpc = build_controller(name, config, model, reference, setup.limits, end_index)
-    state = RobotState(setup.initial_q.copy(), np.zeros(setup.n))
-    mpc.reset(state)
-    return mpc, state, setup, end_index
+    built = build_from_scenario(CONFIGS / "singularity.yaml", name, overrides)
+    return built.controller, built.state, built.setup, built.end_index
 
 
 def drive_to(mpc, state, tick):
