@@ -2,6 +2,7 @@
 overwritten; bad input leaves nothing behind."""
 
 import pandas as pd
+import pytest
 from typer.testing import CliRunner
 
 from hmpc_cli.bench import COLUMNS, SCALING_COLUMNS
@@ -12,6 +13,7 @@ runner = CliRunner()
 SHORT = str(CONFIGS / "ci" / "payload_short.yaml")
 
 
+@pytest.mark.slow
 def test_a_small_bench_writes_table_scaling_and_plot(tmp_path):
     out = tmp_path / "b" / "bench.csv"
     args = ["bench", SHORT, "-c", "dynamic_mpc", "--horizon", "2,4", "--solver", "daqp"]

@@ -63,6 +63,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
     assert "duration_s: 0.3" in (run_dir / "config.yaml").read_text()
 
 
+@pytest.mark.slow
 def test_controller_selection_and_no_overwrite(tmp_path, write_scenario):
     path = write_scenario(small_scenario())
     args = [path, "simulation.duration_s=0.05", "-c", "hierarchical_ik", "--results-dir", tmp_path, "-q"]

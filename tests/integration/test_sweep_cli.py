@@ -20,6 +20,7 @@ def scenario(write_scenario):
     return write_scenario(data)
 
 
+@pytest.mark.slow
 def test_a_small_sweep_writes_runs_summary_and_plots(scenario, tmp_path):
     result = runner.invoke(
         app,
@@ -58,6 +59,7 @@ def test_a_small_sweep_writes_runs_summary_and_plots(scenario, tmp_path):
     assert (sweep_dir / "sweep_horizon.png").is_file() and (sweep_dir / "sweep_payload.mass_kg.png").is_file()
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_resumes_each_run_exactly_once(scenario, tmp_path, monkeypatch):
     definition = sw.SweepDefinition(
         str(scenario), ["simulation.duration_s=0.04"], {"simulation.dt_s": [0.001, 0.002, 0.004]}, False, ["osc"]
@@ -103,6 +105,7 @@ def test_bad_sweeps_are_refused_before_anything_runs(scenario, tmp_path, args, m
     assert not (tmp_path / "res").exists()
 
 
+@pytest.mark.slow
 def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp_path):
     pytest.importorskip("distributed")
     common = ["sweep", str(scenario), "-c", "osc", "simulation.duration_s=0.05", "payload.mass_kg=0,2", "-q"]

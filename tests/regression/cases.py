@@ -82,3 +82,21 @@ def rollout(case: str, controller: str) -> Rollout:
 @cache
 def metrics(case: str, controller: str) -> dict:
     return compute_metrics(rollout(case, controller))
+
+
+def perturbed_metrics(case: str, offset_rad: float = 0.0) -> dict[str, dict]:
+    """Every controller of ``case`` simulated afresh with joint 1's initial position moved by
+    ``offset_rad``; the guarded figures of each (for the spread study and the portability test)."""
+    from tests.regression.test_tracking_regression import FIGURES
+
+    path, overrides, controllers = CASES[case]
+    config = load_scenario(path or xarm_scenario(), overrides)
+    if offset_rad:
+        q0 = list(config.robot.initial_q_rad or [])
+        if not q0:
+            raise ValueError(f"{case}: the perturbation needs robot.initial_q_rad in the scenario")
+        q0[0] += offset_rad
+        config = load_scenario(path or xarm_scenario(), [*overrides, f"robot.initial_q_rad={q0!r}"])
+    return {
+        c: {k: float(v) for k, v in compute_metrics(simulate(config, c)).items() if k in FIGURES} for c in controllers
+    }

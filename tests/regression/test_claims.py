@@ -20,6 +20,8 @@ import pytest
 
 from tests.regression.cases import CASES, metrics, rollout
 
+pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
+
 CHATTER = 0.005
 
 

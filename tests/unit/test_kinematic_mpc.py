@@ -53,6 +53,7 @@ def test_without_damping_a_moving_nominal_inside_the_limits_is_returned():
     np.testing.assert_allclose(mpc.plan, mpc.q_nom[1:], atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tick", [600, 2450])
 def test_solution_is_the_optimum_and_satisfies_every_constraint(tick):
     mpc, state, _, _ = make_mpc()
@@ -73,6 +74,7 @@ def test_solution_is_the_optimum_and_satisfies_every_constraint(tick):
         np.testing.assert_allclose(C[active].T @ lam, -grad, atol=1e-5 * max(1.0, np.abs(grad).max()))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["daqp", "quadprog", "osqp", "piqp"])
 def test_clarabel_matches_the_other_solvers(solver):
     if solver not in available_solvers():
@@ -127,6 +129,7 @@ def test_horizon_longer_than_the_remaining_trajectory_works_and_boxes_the_end():
     assert m["max_position_error_m"] < 0.05
 
 
+@pytest.mark.slow
 def test_terminal_box_is_active_at_the_end():
     mpc, state, _, end_index = make_mpc()
     tick = end_index - 5
