@@ -7,6 +7,7 @@ matplotlib) are imported inside the commands so that ``hmpc --help`` stays fast.
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -396,6 +397,11 @@ def _print_summary(console, rows: list[dict]) -> None:
 
 
 def main() -> None:
+    handler = logging.StreamHandler(sys.stderr)  # warnings of the library modules (a URDF's missing meshes)
+    handler.setFormatter(logging.Formatter("hmpc: warning: %(message)s"))
+    logger = logging.getLogger("hmpc")
+    logger.addHandler(handler)
+    logger.propagate = False
     try:
         app()
     except KeyboardInterrupt:  # pragma: no cover - interrupted outside a command

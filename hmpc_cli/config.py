@@ -45,6 +45,11 @@ class RobotConfig(_Strict):
 
     model: Literal["rs007n", "rs020n"] | None = Field(None, description="built-in robot")
     urdf: str | None = Field(None, description="path to a URDF, relative to the scenario file")
+    package_dirs: list[str] = Field(
+        [],
+        description="folders where package:// meshes are looked up (a package's own folder or one holding it), "
+        "relative to the scenario file; ROS_PACKAGE_PATH and the URDF's parent folders are searched too",
+    )
     ee_frame: str = Field("link6", description="link or frame of the end effector")
     tool_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="task point, in the ee_frame")
     initial_q_rad: list[float] | None = None
@@ -484,6 +489,13 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         raise ConfigError(f"{path}: {_format_errors(exc, data)}") from None
     if config.robot.urdf is not None and not Path(config.robot.urdf).is_absolute():
         robot = config.robot.model_copy(update={"urdf": str((path.parent / config.robot.urdf).resolve())})
+        config = config.model_copy(update={"robot": robot})
+    if config.robot.package_dirs:
+        dirs = [str((path.parent / d).resolve()) for d in config.robot.package_dirs]
+        missing = [d for d, full in zip(config.robot.package_dirs, dirs) if not Path(full).is_dir()]
+        if missing:
+            raise ConfigError(f"{path}: robot.package_dirs: '{missing[0]}' is not a folder")
+        robot = config.robot.model_copy(update={"package_dirs": dirs})
         config = config.model_copy(update={"robot": robot})
     check_joint_counts(config, path)
     needs_impedance = [n for n, c in config.controllers.items() if c.kind == "dynamic_mpc"]

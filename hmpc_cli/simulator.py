@@ -10,8 +10,10 @@ torque control; limit checks are the project's own (metrics).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
+import sys
 import tempfile
 
 import numpy as np
@@ -20,10 +22,25 @@ from hmpc_cli.errors import SimulationError
 from hmpc_cli.robots.robot import RobotSetup
 
 
+@contextlib.contextmanager
+def stdout_to_stderr():
+    """Send what C code prints to stdout (PyBullet's b3Warning / b3Printf lines) to stderr while the
+    block runs, so that stdout carries only what the CLI prints (the run directory)."""
+    sys.stdout.flush()
+    libc = ctypes.CDLL(None)
+    libc.fflush(None)
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        libc.fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def import_pybullet():
     """pybullet, imported with its C-level 'build time' banner (on stderr) silenced."""
-    import sys
-
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
     sys.stderr.flush()
@@ -45,6 +62,11 @@ class Simulator:
         p = import_pybullet()
 
         self._p = p
+        with stdout_to_stderr():
+            self._load(setup, dt_s)
+
+    def _load(self, setup: RobotSetup, dt_s: float) -> None:
+        p = self._p
         self.client = p.connect(p.DIRECT)
         if self.client < 0:
             raise SimulationError("PyBullet could not start a DIRECT client")

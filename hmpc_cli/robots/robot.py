@@ -9,6 +9,8 @@ mismatch. Limits are resolved once here: the URDF's, then the scenario's overrid
 
 from __future__ import annotations
 
+import logging
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,16 +21,72 @@ from hmpc_cli.config import PayloadConfig, RobotConfig, ScenarioConfig
 from hmpc_cli.errors import ModelError
 from hmpc_cli.robots.catalog import BUILTIN, builtin_urdf_path
 
+log = logging.getLogger("hmpc")
+
 ACTUATED = ("revolute", "continuous", "prismatic")
 PAYLOAD_LINK = "hmpc_payload"
 TOOL_FRAME = "hmpc_tool"
 
 
-def urdf_text(robot: RobotConfig) -> str:
+def urdf_path(robot: RobotConfig) -> Path:
     path = builtin_urdf_path(robot.model) if robot.model is not None else Path(robot.urdf or "")
     if not path.is_file():
         raise ModelError(f"{path}: no such URDF file")
-    return path.read_text()
+    return path
+
+
+def urdf_text(robot: RobotConfig) -> str:
+    return urdf_path(robot).read_text()
+
+
+def package_roots(urdf_dir: Path, package_dirs: list[str]) -> list[Path]:
+    """Where ``package://name/...`` is looked up, in order: the scenario's ``robot.package_dirs``,
+    ROS_PACKAGE_PATH, ament's share folders (AMENT_PREFIX_PATH), and the URDF's own folder and its
+    parents (a description package usually holds its URDF and meshes side by side)."""
+    roots = [Path(d) for d in package_dirs]
+    roots += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
+    roots += [Path(d) / "share" for d in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if d]
+    roots += [urdf_dir, *urdf_dir.parents]
+    return roots
+
+
+def find_mesh(filename: str, urdf_dir: Path, roots: list[Path]) -> Path | None:
+    """The file a URDF mesh reference names, or None: ``package://pkg/rest`` under a root that is
+    the package folder itself or holds it; ``file://`` and absolute paths as they are; relative
+    paths against the URDF's folder."""
+    if filename.startswith("package://"):
+        package, _, rest = filename[len("package://") :].partition("/")
+        for root in roots:
+            for base in (root / package, root) if root.name == package else (root / package,):
+                if (base / rest).is_file():
+                    return (base / rest).resolve()
+        return None
+    path = Path(filename[len("file://") :] if filename.startswith("file://") else filename)
+    path = path if path.is_absolute() else urdf_dir / path
+    return path.resolve() if path.is_file() else None
+
+
+def resolve_meshes(root: ET.Element, urdf_dir: Path, package_dirs: list[str]) -> list[str]:
+    """Point every mesh of ``root`` at an absolute file, so the URDF text loads from anywhere.
+    A visual or collision element whose mesh is not found is dropped (meshes only draw the robot:
+    nothing here simulates contacts, and inertias come from ``<inertial>``); returns what was
+    dropped."""
+    roots = package_roots(urdf_dir, package_dirs)
+    missing = []
+    for link in root.iter("link"):
+        for element in list(link):
+            if element.tag not in ("visual", "collision"):
+                continue
+            mesh = element.find("geometry/mesh")
+            if mesh is None or not mesh.get("filename"):
+                continue
+            found = find_mesh(mesh.get("filename"), urdf_dir, roots)
+            if found is None:
+                missing.append(f"{link.get('name')}: {mesh.get('filename')}")
+                link.remove(element)
+            else:
+                mesh.set("filename", str(found))
+    return missing
 
 
 def _parse(xml: str) -> ET.Element:
@@ -115,8 +173,18 @@ class RobotSetup:
 
 def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
     rc = config.robot
-    base = urdf_text(rc)
-    root = _parse(base)
+    source = urdf_path(rc)
+    root = _parse(source.read_text())
+    dropped = resolve_meshes(root, source.parent.resolve(), rc.package_dirs)
+    if dropped:
+        log.warning(
+            "%s: %d mesh file(s) not found, the robot is simulated without them (first: %s; "
+            "set robot.package_dirs for package:// paths)",
+            source,
+            len(dropped),
+            dropped[0],
+        )
+    base = ET.tostring(root, encoding="unicode")
     joints = [j for j in root.iter("joint") if j.get("type") in ACTUATED]
     names = tuple(j.get("name") for j in joints)
     fraction = config.payload.known_fraction if config.payload is not None else 1.0

@@ -27,6 +27,8 @@ CASES = {
     "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
     # a robot nobody here described: UFACTORY's xArm6 as pybullet_data ships it, on a 2.9 s path
     "xarm6": (None, [], ALL),
+    # Universal Robots' UR5 loaded in place from example-robot-data (package:// meshes), on a 3.6 s path
+    "ur5": (None, [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
@@ -73,10 +75,57 @@ def xarm_scenario() -> Path:
     return folder / "xarm6.yaml"
 
 
+UR5_SCENARIO = {
+    "name": "ur5",
+    "robot": {"ee_frame": "tool0", "initial_q_rad": [0.3, -1.3, 1.6, -1.9, -1.57, 0.2]},
+    "tasks": XARM_SCENARIO["tasks"],
+    "joint_impedance": {"kp": [200, 200, 100, 50, 50, 20], "kd": [10, 10, 5, 1, 1, 0.5]},
+    "simulation": {"dt_s": 0.001},
+    "trajectory": {
+        "start_dwell_s": 0.2,
+        "waypoints": [
+            {
+                "position_m": [0.627, 0.427, 0.203],
+                "rpy_rad": [-2.813, -0.193, -1.071],
+                "duration_s": 1.5,
+                "dwell_s": 0.2,
+            },
+            {
+                "position_m": [0.427, 0.177, 0.403],
+                "rpy_rad": [-3.313, 0.207, -1.771],
+                "duration_s": 1.5,
+                "dwell_s": 0.2,
+            },
+        ],
+    },
+    "controllers": XARM_SCENARIO["controllers"],
+}
+
+
+@cache
+def ur5_scenario() -> Path:
+    """A scenario on example-robot-data's UR5, its URDF read where the package installed it."""
+    from example_robot_data.robots_loader import getModelPath
+
+    urdf = Path(getModelPath("ur_description/urdf/ur5_robot.urdf")).resolve() / "ur_description/urdf/ur5_robot.urdf"
+    data = {**UR5_SCENARIO, "robot": {**UR5_SCENARIO["robot"], "urdf": str(urdf)}}
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-ur5-"))
+    (folder / "ur5.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / "ur5.yaml"
+
+
+GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario}
+
+
+def scenario_path(case: str) -> Path:
+    path = CASES[case][0]
+    return path if path is not None else GENERATED[case]()
+
+
 @cache
 def rollout(case: str, controller: str) -> Rollout:
-    path, overrides, _ = CASES[case]
-    return simulate(load_scenario(path or xarm_scenario(), overrides), controller)
+    _, overrides, _ = CASES[case]
+    return simulate(load_scenario(scenario_path(case), overrides), controller)
 
 
 @cache
@@ -89,14 +138,15 @@ def perturbed_metrics(case: str, offset_rad: float = 0.0) -> dict[str, dict]:
     ``offset_rad``; the guarded figures of each (for the spread study and the portability test)."""
     from tests.regression.test_tracking_regression import FIGURES
 
-    path, overrides, controllers = CASES[case]
-    config = load_scenario(path or xarm_scenario(), overrides)
+    _, overrides, controllers = CASES[case]
+    path = scenario_path(case)
+    config = load_scenario(path, overrides)
     if offset_rad:
         q0 = list(config.robot.initial_q_rad or [])
         if not q0:
             raise ValueError(f"{case}: the perturbation needs robot.initial_q_rad in the scenario")
         q0[0] += offset_rad
-        config = load_scenario(path or xarm_scenario(), [*overrides, f"robot.initial_q_rad={q0!r}"])
+        config = load_scenario(path, [*overrides, f"robot.initial_q_rad={q0!r}"])
     return {
         c: {k: float(v) for k, v in compute_metrics(simulate(config, c)).items() if k in FIGURES} for c in controllers
     }
