@@ -52,6 +52,11 @@ class RobotConfig(_Strict):
     )
     ee_frame: str = Field("link6", description="link or frame of the end effector")
     tool_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="task point, in the ee_frame")
+    locked_joints: dict[str, float] = Field(
+        {},
+        description="joints held fixed at the given position (rad or m) in plant and model, e.g. a gripper's "
+        "fingers; mimic joints are locked too, at their parent's locked position (or 0) x multiplier + offset",
+    )
     initial_q_rad: list[float] | None = None
     torque_limits_nm: PosList | None = Field(None, description="default: the URDF's effort limits")
     velocity_limits_rad_s: PosList | None = Field(None, description="default: the URDF's limits")
@@ -510,7 +515,7 @@ def joint_count(config: ScenarioConfig) -> int:
     """The number of actuated joints of the scenario's robot, read from its URDF."""
     from hmpc_cli.robots.robot import count_actuated_joints, urdf_text
 
-    return count_actuated_joints(urdf_text(config.robot))
+    return count_actuated_joints(urdf_text(config.robot), config.robot.locked_joints)
 
 
 def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
@@ -518,7 +523,13 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
     try:
         n = joint_count(config)
     except Exception as exc:  # noqa: BLE001 - any failure to read the URDF is a config error here
-        raise ConfigError(f"{path}: robot.urdf: {exc}") from None
+        key = "" if str(exc).startswith("robot.") else "robot.urdf: "
+        raise ConfigError(f"{path}: {key}{exc}") from None
+    if n == 0:
+        raise ConfigError(
+            f"{path}: robot: no moving joint left (every revolute, continuous or prismatic joint of the URDF is "
+            "in robot.locked_joints or mimics another)"
+        )
     lists: dict[str, list | None] = {
         "robot.initial_q_rad": config.robot.initial_q_rad,
         "robot.torque_limits_nm": config.robot.torque_limits_nm,

@@ -99,8 +99,83 @@ def _parse(xml: str) -> ET.Element:
     return root
 
 
-def count_actuated_joints(xml: str) -> int:
-    return sum(1 for j in _parse(xml).iter("joint") if j.get("type") in ACTUATED)
+def _check_locked(actuated: list[str], locked: dict[str, float]) -> None:
+    unknown = [name for name in locked if name not in actuated]
+    if unknown:
+        raise ModelError(
+            f"robot.locked_joints: '{unknown[0]}' is not a moving joint of the URDF (joints: {', '.join(actuated)})"
+        )
+
+
+def count_actuated_joints(xml: str, locked: dict[str, float] | None = None) -> int:
+    """The joints the controllers move: actuated, neither locked nor mimicking another."""
+    locked = locked or {}
+    actuated = [j for j in _parse(xml).iter("joint") if j.get("type") in ACTUATED]
+    names = [j.get("name") for j in actuated]
+    _check_locked(names, locked)
+    return sum(1 for j in actuated if j.get("name") not in locked and j.find("mimic") is None)
+
+
+def _fix_joint(joint: ET.Element, position: float) -> None:
+    """Turn ``joint`` into a fixed joint whose origin is where the moving one put its child at
+    ``position`` (URDF: child frame = origin(xyz, rpy) · motion(axis, position))."""
+    from scipy.spatial.transform import Rotation
+
+    origin = joint.find("origin")
+    if origin is None:
+        origin = ET.SubElement(joint, "origin")
+    xyz = np.array([float(v) for v in (origin.get("xyz") or "0 0 0").split()])
+    R = Rotation.from_euler("xyz", [float(v) for v in (origin.get("rpy") or "0 0 0").split()])
+    axis_element = joint.find("axis")
+    axis = np.array([float(v) for v in (axis_element.get("xyz") if axis_element is not None else "1 0 0").split()])
+    axis = axis / np.linalg.norm(axis)
+    if joint.get("type") == "prismatic":
+        xyz = xyz + R.apply(axis * position)
+    else:
+        R = R * Rotation.from_rotvec(axis * position)
+    origin.set("xyz", " ".join(f"{v:.17g}" for v in xyz))
+    origin.set("rpy", " ".join(f"{v:.17g}" for v in R.as_euler("xyz")))
+    joint.set("type", "fixed")
+    for tag in ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration"):
+        for element in joint.findall(tag):
+            joint.remove(element)
+
+
+def prepare_joints(root: ET.Element, locked: dict[str, float]) -> list[str]:
+    """In place: locked joints and mimic joints become fixed joints at their positions; continuous
+    joints become revolute joints without position limits in practice (Pinocchio would give them
+    two coordinates, cos and sin; here every moving joint has one, unwrapped, in plant and model
+    alike). Returns the continuous joints' names."""
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    actuated = [name for name, j in joints.items() if j.get("type") in ACTUATED]
+    _check_locked(actuated, locked)
+    continuous = []
+    for name in actuated:
+        joint = joints[name]
+        mimic = joint.find("mimic")
+        if name in locked:
+            _fix_joint(joint, locked[name])
+        elif mimic is not None:
+            parent = mimic.get("joint")
+            position = float(mimic.get("multiplier", 1.0)) * locked.get(parent, 0.0) + float(mimic.get("offset", 0.0))
+            if parent not in locked:
+                log.warning(
+                    "joint %s mimics %s, which moves: %s is locked at %g (set robot.locked_joints to choose)",
+                    name,
+                    parent,
+                    name,
+                    position,
+                )
+            _fix_joint(joint, position)
+        elif joint.get("type") == "continuous":
+            continuous.append(name)
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", "-1e6")
+            limit.set("upper", "1e6")
+    return continuous
 
 
 def box_inertia(mass: float, size: list[float]) -> np.ndarray:
@@ -184,6 +259,7 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
             len(dropped),
             dropped[0],
         )
+    continuous = prepare_joints(root, rc.locked_joints)
     base = ET.tostring(root, encoding="unicode")
     joints = [j for j in root.iter("joint") if j.get("type") in ACTUATED]
     names = tuple(j.get("name") for j in joints)
@@ -200,7 +276,7 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
 
     lower, upper = urdf_limit("lower", -np.inf), urdf_limit("upper", np.inf)
     for j, (lo, hi) in zip(joints, zip(lower, upper)):
-        if j.get("type") == "continuous" or lo >= hi:
+        if j.get("name") in continuous or lo >= hi:
             lower[names.index(j.get("name"))], upper[names.index(j.get("name"))] = -np.inf, np.inf
     if rc.position_limits_rad is not None:
         lower, upper = np.array(rc.position_limits_rad.lower), np.array(rc.position_limits_rad.upper)

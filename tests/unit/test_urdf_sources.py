@@ -51,7 +51,8 @@ def scenario_for(folder: Path, urdf: str, **robot) -> Path:
     data = small_scenario()
     data["robot"] = {"urdf": urdf, "ee_frame": "l2", "initial_q_rad": [0.3, 0.5], **robot}
     data["tasks"] = [data["tasks"][0]]
-    data["trajectory"] = {"start_dwell_s": 0.1, "waypoints": [{"q_rad": [0.4, 0.6], "duration_s": 0.2}]}
+    goal = [q + 0.1 for q in data["robot"]["initial_q_rad"]] or [0.0]
+    data["trajectory"] = {"start_dwell_s": 0.1, "waypoints": [{"q_rad": goal, "duration_s": 0.2}]}
     path = folder / "scenario.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
@@ -124,3 +125,92 @@ def test_pybullets_prints_stay_off_stdout(tmp_path, capfd):
     out, err = capfd.readouterr()
     assert out == ""
     assert "inertia" in err  # PyBullet's own line, on stderr
+
+
+def test_a_locked_joint_is_fixed_where_it_was_locked(tmp_path):
+    """Plant and model lose the joint; the arm's kinematics and dynamics are the full arm's with
+    that joint held at its position."""
+    from hmpc_cli.robots.model import RobotModel
+
+    (tmp_path / "two.urdf").write_text(two_link_urdf("meshes/none.stl"))
+    full = build_robot_setup(load_scenario(scenario_for(tmp_path, "two.urdf")))
+    path = scenario_for(tmp_path, "two.urdf", locked_joints={"j2": 0.7}, initial_q_rad=[0.3])
+    locked = build_robot_setup(load_scenario(path))
+    assert locked.joint_names == ("j1",)
+    m_full, m_locked = RobotModel.plant_model(full), RobotModel.plant_model(locked)
+    for q1 in (-0.4, 0.3, 1.2):
+        p_full, R_full = m_full.pose(np.array([q1, 0.7]))
+        p_locked, R_locked = m_locked.pose(np.array([q1]))
+        np.testing.assert_allclose(p_locked, p_full, atol=1e-12)
+        np.testing.assert_allclose(R_locked, R_full, atol=1e-12)
+        g_full = m_full.gravity(np.array([q1, 0.7]))
+        np.testing.assert_allclose(m_locked.gravity(np.array([q1])), g_full[:1], atol=1e-12)
+    with Simulator(locked, 1e-3) as sim:
+        assert sim.n == 1
+        q = np.array([0.9])
+        np.testing.assert_allclose(sim.inverse_dynamics(q, np.zeros(1), np.zeros(1)), m_locked.gravity(q), rtol=1e-9)
+
+
+def test_mimic_joints_are_locked_with_a_warning_and_unknown_locks_are_refused(tmp_path, caplog):
+    text = two_link_urdf("meshes/none.stl").replace(
+        '<limit lower="-3" upper="3" effort="50" velocity="3"/></joint>\n</robot>',
+        '<limit lower="-3" upper="3" effort="50" velocity="3"/><mimic joint="j1" multiplier="2" offset="0.1"/>'
+        "</joint>\n</robot>",
+    )
+    assert "<mimic" in text
+    (tmp_path / "mimic.urdf").write_text(text)
+    with caplog.at_level(logging.WARNING, logger="hmpc"):
+        setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "mimic.urdf", initial_q_rad=[0.3])))
+    assert setup.joint_names == ("j1",)
+    assert "joint j2 mimics j1, which moves: j2 is locked at 0.1" in caplog.text
+    caplog.clear()
+    path = scenario_for(tmp_path, "mimic.urdf", initial_q_rad=[], locked_joints={"j1": 0.2})
+    with pytest.raises(ConfigError, match="robot: no moving joint left"):
+        load_scenario(path)
+    (tmp_path / "two.urdf").write_text(two_link_urdf("meshes/none.stl"))
+    path = scenario_for(tmp_path, "two.urdf", locked_joints={"elbow": 0.2}, initial_q_rad=[0.3])
+    with pytest.raises(
+        ConfigError,
+        match=r"scenario.yaml: robot.locked_joints: 'elbow' is not a moving joint of the URDF \(joints: j1, j2\)",
+    ):
+        load_scenario(path)
+
+
+def test_continuous_joints_are_one_unbounded_coordinate_in_plant_and_model(tmp_path):
+    from hmpc_cli.robots.model import RobotModel
+
+    text = two_link_urdf("meshes/none.stl").replace(
+        '<joint name="j1" type="revolute">', '<joint name="j1" type="continuous">'
+    )
+    (tmp_path / "cont.urdf").write_text(text)
+    setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "cont.urdf")))
+    assert setup.limits.lower_rad[0] == -np.inf and setup.limits.upper_rad[0] == np.inf
+    model = RobotModel.plant_model(setup)
+    assert model.n == 2
+    q = np.array([7.0, 0.4])  # past 2 pi: unwrapped
+    with Simulator(setup, 1e-3) as sim:
+        sim.reset(q, np.zeros(2))
+        np.testing.assert_allclose(sim.state()[0], q)
+        np.testing.assert_allclose(sim.inverse_dynamics(q, np.zeros(2), np.zeros(2)), model.gravity(q), rtol=1e-9)
+
+
+def test_pandas_fingers_locked_it_loads_in_place_as_a_seven_joint_arm(tmp_path):
+    from example_robot_data.robots_loader import getModelPath
+
+    from hmpc_cli.robots.model import RobotModel
+
+    urdf = Path(getModelPath("panda_description/urdf/panda.urdf")).resolve() / "panda_description/urdf/panda.urdf"
+    path = scenario_for(
+        tmp_path,
+        str(urdf),
+        ee_frame="panda_hand",
+        locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02},
+        initial_q_rad=[0.0, -0.5, 0.0, -2.0, 0.0, 1.6, 0.8],
+    )
+    setup = build_robot_setup(load_scenario(path))
+    assert setup.n == 7 and "panda_finger_joint1" not in setup.joint_names
+    model = RobotModel.plant_model(setup)
+    with Simulator(setup, 1e-3) as sim:
+        assert sim.n == 7
+        q = setup.initial_q
+        np.testing.assert_allclose(sim.mass_matrix(q), model.mass_matrix(q), atol=1e-8)
