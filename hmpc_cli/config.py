@@ -52,6 +52,11 @@ class RobotConfig(_Strict):
     )
     ee_frame: str = Field("link6", description="link or frame of the end effector")
     tool_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="task point, in the ee_frame")
+    joint_dynamics: Literal["urdf", "none"] = Field(
+        "urdf",
+        description="urdf: the URDF's joint damping (<dynamics damping>) acts in the plant and the controllers' "
+        "model knows it; none: removed from both. Coulomb friction (<dynamics friction>) is simulated in neither",
+    )
     locked_joints: dict[str, float] = Field(
         {},
         description="joints held fixed at the given position (rad or m) in plant and model, e.g. a gripper's "

@@ -2,8 +2,10 @@
 
 This is the only module that imports pybullet. The robot is loaded from the same URDF text as the
 controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``; PyBullet's
-default link/joint damping is zeroed and its default velocity motors are switched off, so the
-dynamics are the rigid-body dynamics Pinocchio computes. The actuators saturate: ``step`` clips the
+default link damping is zeroed and its default velocity motors are switched off, so the dynamics are
+the rigid-body dynamics Pinocchio computes plus the URDF's viscous joint damping, which PyBullet
+applies as τ = −d q̇ and the model adds (``robot.joint_dynamics``; ``changeDynamics(jointDamping=0)``
+does not remove a URDF's damping, measured). The actuators saturate: ``step`` clips the
 demanded torque at the limits and returns what was applied. PyBullet enforces no joint limits under
 torque control; limit checks are the project's own (metrics).
 """

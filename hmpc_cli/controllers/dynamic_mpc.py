@@ -37,7 +37,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pinocchio as pin
 from scipy import sparse
 
 from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
@@ -220,7 +219,7 @@ class DynamicMpc:
         lin.residual[s] = self.osc.stack.error  # the tasks' errors, stacked
         self._stage_task_terms(s)
         t0 = time.perf_counter()
-        ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model.model, self.model.data, q, dq, u)
+        ddq_dq, ddq_dv, M_inv = self.model.forward_dynamics_derivatives(q, dq, u)
         ddq = self.model.data.ddq
         A = lin.A[s]
         A[:] = self._A_const  # I + dt [[0, I], [0, 0]]

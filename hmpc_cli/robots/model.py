@@ -53,6 +53,10 @@ class RobotModel:
         self.M = np.zeros((self.n, self.n))
         self._lower = np.tril_indices(self.n, -1)  # crba fills the upper triangle only
         self.b = np.zeros(self.n)
+        # the URDF's viscous joint damping (τ_damping = −d q̇), as the plant applies it; zero without
+        self.damping = np.array(self.model.damping, dtype=float)
+        self.damped = bool(np.any(self.damping != 0.0))
+        self.model.friction[:] = 0.0  # Coulomb friction: simulated in neither (robot.joint_dynamics)
 
     @classmethod
     def controller_model(cls, setup: RobotSetup) -> RobotModel:
@@ -84,11 +88,13 @@ class RobotModel:
             self.dJdq[3:] = acc.angular
 
     def update(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Kinematics plus M(q) and b(q, dq)."""
+        """Kinematics plus M(q) and b(q, dq) (joint damping d q̇ included)."""
         self.update_kinematics(q, dq)
         self.M[:] = pin.crba(self.model, self.data, q)  # upper triangle
         self.M[self._lower] = self.M.T[self._lower]
         self.b[:] = pin.nonLinearEffects(self.model, self.data, q, dq)
+        if self.damped:
+            self.b += self.damping * dq
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position, rotation matrix) of the task frame at q; copies."""
@@ -113,10 +119,21 @@ class RobotModel:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
     def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        return pin.nonLinearEffects(self.model, self.data, q, dq).copy()
+        """C q̇ + g + d q̇."""
+        return pin.nonLinearEffects(self.model, self.data, q, dq) + self.damping * dq
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        return pin.rnea(self.model, self.data, q, dq, ddq).copy()
+        return pin.rnea(self.model, self.data, q, dq, ddq) + self.damping * dq
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return pin.aba(self.model, self.data, q, dq, tau).copy()
+        return pin.aba(self.model, self.data, q, dq, tau - self.damping * dq).copy()
+
+    def forward_dynamics_derivatives(
+        self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """∂q̈/∂q, ∂q̈/∂q̇, M⁻¹ of ``forward_dynamics`` (Pinocchio's analytical ABA derivatives, the
+        damping's −M⁻¹ d added); q̈ itself is left in ``self.data.ddq``."""
+        if not self.damped:
+            return pin.computeABADerivatives(self.model, self.data, q, dq, tau)
+        ddq_dq, ddq_dv, M_inv = pin.computeABADerivatives(self.model, self.data, q, dq, tau - self.damping * dq)
+        return ddq_dq, ddq_dv - M_inv * self.damping[None, :], M_inv

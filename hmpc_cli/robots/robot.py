@@ -141,6 +141,78 @@ def _fix_joint(joint: ET.Element, position: float) -> None:
             joint.remove(element)
 
 
+INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def check_inertias(root: ET.Element, source: Path) -> None:
+    """Make both engines see the same masses. A link without ``<inertial>`` is massless to
+    Pinocchio but 1 kg with unit inertia to PyBullet: it gets an explicit zero inertial (a warning
+    names it when it has geometry, as a body part rather than a frame would). An inertia tensor whose
+    principal moments break the triangle inequality is not a rigid body's; PyBullet zeroes it (keeping
+    the mass), so it is zeroed for the model too, with a warning naming the link."""
+    children = {joint.find("child").get("link") for joint in root.iter("joint") if joint.find("child") is not None}
+    without, unphysical = [], []
+    for link in root.iter("link"):
+        name = link.get("name")
+        inertial = link.find("inertial")
+        if inertial is None:
+            if name not in children:
+                continue  # the fixed base: its mass does not move
+            if link.find("visual") is not None or link.find("collision") is not None:
+                without.append(name)
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "mass", value="0")
+            ET.SubElement(inertial, "inertia", **{key: "0" for key in INERTIA_KEYS})
+            continue
+        tensor = inertial.find("inertia")
+        if tensor is None:
+            continue
+        v = {key: float(tensor.get(key, 0.0) or 0.0) for key in INERTIA_KEYS}
+        matrix = np.array(
+            [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+        )
+        moments = np.linalg.eigvalsh(matrix)
+        if np.any(moments < 0) or np.any(moments > moments.sum() - moments):
+            unphysical.append(f"{name} ({', '.join(f'{m:.3g}' for m in moments)})")
+            for key in INERTIA_KEYS:
+                tensor.set(key, "0")
+    if without:
+        log.warning("%s: links with geometry but no <inertial>, simulated as massless: %s", source, ", ".join(without))
+    if unphysical:
+        log.warning(
+            "%s: inertia tensors whose principal moments break the triangle inequality, zeroed in plant and "
+            "model as PyBullet does: %s",
+            source,
+            ", ".join(unphysical),
+        )
+
+
+def joint_dynamics(root: ET.Element, mode: str, source: Path) -> None:
+    """One joint dynamics for plant and model. PyBullet applies a URDF's viscous damping
+    (τ = −d q̇, measured: exact in one step) but not its Coulomb friction once the velocity motors are
+    off; Pinocchio reads both and applies neither. So ``urdf`` keeps the damping (the model adds it,
+    RobotModel.damping) and ``none`` strips it; friction is dropped in both with a warning naming it."""
+    rubbing = []
+    for joint in root.iter("joint"):
+        dynamics = joint.find("dynamics")
+        if dynamics is None:
+            continue
+        if float(dynamics.get("friction", 0.0) or 0.0) != 0.0:
+            rubbing.append(f"{joint.get('name')} ({dynamics.get('friction')})")
+        if mode == "none" or float(dynamics.get("damping", 0.0) or 0.0) == 0.0:
+            joint.remove(dynamics)
+        else:
+            joint.remove(dynamics)
+            ET.SubElement(joint, "dynamics", damping=dynamics.get("damping"))
+    if rubbing:
+        log.warning(
+            "%s: the URDF's Coulomb friction is not simulated (%s); its viscous damping %s",
+            source,
+            ", ".join(rubbing),
+            "acts in plant and model" if mode == "urdf" else "is removed too (robot.joint_dynamics: none)",
+        )
+
+
 def prepare_joints(root: ET.Element, locked: dict[str, float]) -> list[str]:
     """In place: locked joints and mimic joints become fixed joints at their positions; continuous
     joints become revolute joints without position limits in practice (Pinocchio would give them
@@ -260,6 +332,8 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
             dropped[0],
         )
     continuous = prepare_joints(root, rc.locked_joints)
+    joint_dynamics(root, rc.joint_dynamics, source)
+    check_inertias(root, source)
     base = ET.tostring(root, encoding="unicode")
     joints = [j for j in root.iter("joint") if j.get("type") in ACTUATED]
     names = tuple(j.get("name") for j in joints)

@@ -111,20 +111,15 @@ def test_a_missing_mesh_is_dropped_with_one_warning_and_changes_no_dynamics(tmp_
 
 
 def test_pybullets_prints_stay_off_stdout(tmp_path, capfd):
-    """PyBullet writes b3Warning lines with printf; a link whose inertia breaks the triangle
-    inequality makes it print one while loading."""
-    text = two_link_urdf("meshes/none.stl").replace(
-        'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"',
-        'ixx="0.01" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.02"',
-    )
-    (tmp_path / "two.urdf").write_text(text)
+    """PyBullet writes b3Warning lines with printf (here: the URDF's base link has no inertial)."""
+    (tmp_path / "two.urdf").write_text(two_link_urdf("meshes/none.stl"))
     setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "two.urdf")))
     capfd.readouterr()
     with Simulator(setup, 1e-3):
         pass
     out, err = capfd.readouterr()
     assert out == ""
-    assert "inertia" in err  # PyBullet's own line, on stderr
+    assert "b3Warning" in err  # PyBullet's own line, on stderr
 
 
 def test_a_locked_joint_is_fixed_where_it_was_locked(tmp_path):
@@ -214,3 +209,106 @@ def test_pandas_fingers_locked_it_loads_in_place_as_a_seven_joint_arm(tmp_path):
         assert sim.n == 7
         q = setup.initial_q
         np.testing.assert_allclose(sim.mass_matrix(q), model.mass_matrix(q), atol=1e-8)
+
+
+def _robots_from_other_packages() -> dict[str, dict]:
+    """URDFs nobody here wrote, loaded in place: (robot keys of a scenario) by name."""
+    import pybullet_data
+    from example_robot_data.robots_loader import getModelPath
+
+    def erd(sub: str) -> str:
+        return str(Path(getModelPath(sub)).resolve() / sub)
+
+    return {
+        "ur5": {"urdf": erd("ur_description/urdf/ur5_robot.urdf"), "ee_frame": "tool0"},
+        "panda": {
+            "urdf": erd("panda_description/urdf/panda.urdf"),
+            "ee_frame": "panda_hand",
+            "locked_joints": {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02},
+            "initial_q_rad": [0.0, -0.5, 0.0, -2.0, 0.0, 1.6, 0.8],
+        },
+        "iiwa": {  # joint damping 0.5 N m s/rad on every joint
+            "urdf": str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf"),
+            "ee_frame": "lbr_iiwa_link_7",
+            "torque_limits_nm": [320, 320, 176, 176, 110, 40, 40],
+        },
+    }
+
+
+@pytest.mark.parametrize("joint_dynamics", ["urdf", "none"])
+@pytest.mark.parametrize("robot", ["ur5", "panda", "iiwa"])
+def test_one_simulator_step_is_the_models_forward_dynamics(tmp_path, robot, joint_dynamics):
+    """A whole stepSimulation (with a 2 kg payload, joint damping, locked joints) against
+    semi-implicit Euler on the model's forward dynamics, at random states and torques."""
+    import yaml
+
+    from hmpc_cli.robots.model import RobotModel
+
+    spec = _robots_from_other_packages()[robot]
+    path = scenario_for(tmp_path, spec["urdf"], ee_frame=spec["ee_frame"], joint_dynamics=joint_dynamics)
+    data = yaml.safe_load(path.read_text())
+    n = 7 if robot != "ur5" else 6
+    data["robot"]["initial_q_rad"] = [0.1] * n
+    data["robot"].update({k: v for k, v in spec.items() if k not in ("urdf", "ee_frame")})
+    data["trajectory"]["waypoints"][0]["q_rad"] = [q + 0.1 for q in data["robot"]["initial_q_rad"]]
+    data["payload"] = {"mass_kg": 2.0, "com_offset_m": [0.0, 0.02, 0.08], "size_m": [0.1, 0.1, 0.1]}
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    setup = build_robot_setup(load_scenario(path))
+    model = RobotModel.plant_model(setup)
+    assert model.damped == (joint_dynamics == "urdf" and robot in ("panda", "iiwa"))
+    rng = np.random.default_rng(3)
+    lo = np.maximum(setup.limits.lower_rad, -np.pi)
+    hi = np.minimum(setup.limits.upper_rad, np.pi)
+    dt = 1e-3
+    with Simulator(setup, dt) as sim:
+        for _ in range(5):
+            q, dq = rng.uniform(lo, hi), rng.uniform(-2, 2, setup.n)
+            tau = rng.uniform(-0.3, 0.3, setup.n) * setup.limits.torque_nm
+            sim.reset(q, dq)
+            sim.step(tau)
+            q_sim, dq_sim = sim.state()
+            dq_model = dq + dt * model.forward_dynamics(q, dq, tau)
+            q_model = q + dt * dq_model
+            scale = np.abs(dq_model - dq).max()
+            assert np.abs(dq_sim - dq_model).max() <= 1e-8 * scale, f"{robot}: velocity step differs"
+            np.testing.assert_allclose(q_sim, q_model, rtol=0, atol=1e-10)
+
+
+def test_a_link_without_inertial_is_massless_in_both_engines(tmp_path, caplog):
+    """PyBullet would give it 1 kg; with an explicit zero inertial both agree (one step, exactly)."""
+    from hmpc_cli.robots.model import RobotModel
+
+    text = two_link_urdf("meshes/none.stl").replace(
+        "</robot>",
+        '<link name="tip"><visual><geometry><box size="0.1 0.1 0.1"/></geometry></visual></link>'
+        '<joint name="tipj" type="fixed"><parent link="l2"/><child link="tip"/><origin xyz="0 0 0.2"/></joint></robot>',
+    )
+    (tmp_path / "tip.urdf").write_text(text)
+    with caplog.at_level(logging.WARNING, logger="hmpc"):
+        setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "tip.urdf")))
+    assert "links with geometry but no <inertial>, simulated as massless: tip" in caplog.text
+    model = RobotModel.plant_model(setup)
+    q, dq, tau = np.array([0.4, 0.7]), np.array([0.5, -1.0]), np.array([3.0, 1.0])
+    with Simulator(setup, 1e-3) as sim:
+        sim.reset(q, dq)
+        sim.step(tau)
+        np.testing.assert_allclose(sim.state()[1], dq + 1e-3 * model.forward_dynamics(q, dq, tau), rtol=0, atol=1e-12)
+
+
+def test_an_unphysical_inertia_is_zeroed_in_both_engines_with_a_warning(tmp_path, caplog):
+    from hmpc_cli.robots.model import RobotModel
+
+    text = two_link_urdf("meshes/none.stl").replace(
+        'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"',
+        'ixx="0.01" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.02"',
+    )
+    (tmp_path / "bad.urdf").write_text(text)
+    with caplog.at_level(logging.WARNING, logger="hmpc"):
+        setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "bad.urdf")))
+    assert "break the triangle inequality" in caplog.text and "l2 (0.001, 0.01, 0.02)" in caplog.text
+    model = RobotModel.plant_model(setup)
+    q, dq, tau = np.array([0.4, 0.7]), np.array([0.5, -1.0]), np.array([3.0, 1.0])
+    with Simulator(setup, 1e-3) as sim:
+        sim.reset(q, dq)
+        sim.step(tau)
+        np.testing.assert_allclose(sim.state()[1], dq + 1e-3 * model.forward_dynamics(q, dq, tau), rtol=0, atol=1e-12)
