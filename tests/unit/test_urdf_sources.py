@@ -274,9 +274,20 @@ def test_one_simulator_step_is_the_models_forward_dynamics(tmp_path, robot, join
             np.testing.assert_allclose(q_sim, q_model, rtol=0, atol=1e-10)
 
 
+def assert_one_step_agrees(setup) -> None:
+    """One simulator step from a moving state equals semi-implicit Euler on the plant model."""
+    from hmpc_cli.robots.model import RobotModel
+
+    model = RobotModel.plant_model(setup)
+    q, dq, tau = np.array([0.4, 0.7]), np.array([0.5, -1.0]), np.array([3.0, 1.0])
+    with Simulator(setup, 1e-3) as sim:
+        sim.reset(q, dq)
+        sim.step(tau)
+        np.testing.assert_allclose(sim.state()[1], dq + 1e-3 * model.forward_dynamics(q, dq, tau), rtol=0, atol=1e-12)
+
+
 def test_a_link_without_inertial_is_massless_in_both_engines(tmp_path, caplog):
     """PyBullet would give it 1 kg; with an explicit zero inertial both agree (one step, exactly)."""
-    from hmpc_cli.robots.model import RobotModel
 
     text = two_link_urdf("meshes/none.stl").replace(
         "</robot>",
@@ -287,16 +298,10 @@ def test_a_link_without_inertial_is_massless_in_both_engines(tmp_path, caplog):
     with caplog.at_level(logging.WARNING, logger="hmpc"):
         setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "tip.urdf")))
     assert "links with geometry but no <inertial>, simulated as massless: tip" in caplog.text
-    model = RobotModel.plant_model(setup)
-    q, dq, tau = np.array([0.4, 0.7]), np.array([0.5, -1.0]), np.array([3.0, 1.0])
-    with Simulator(setup, 1e-3) as sim:
-        sim.reset(q, dq)
-        sim.step(tau)
-        np.testing.assert_allclose(sim.state()[1], dq + 1e-3 * model.forward_dynamics(q, dq, tau), rtol=0, atol=1e-12)
+    assert_one_step_agrees(setup)
 
 
 def test_an_unphysical_inertia_is_zeroed_in_both_engines_with_a_warning(tmp_path, caplog):
-    from hmpc_cli.robots.model import RobotModel
 
     text = two_link_urdf("meshes/none.stl").replace(
         'ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"',
@@ -306,9 +311,4 @@ def test_an_unphysical_inertia_is_zeroed_in_both_engines_with_a_warning(tmp_path
     with caplog.at_level(logging.WARNING, logger="hmpc"):
         setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "bad.urdf")))
     assert "break the triangle inequality" in caplog.text and "l2 (0.001, 0.01, 0.02)" in caplog.text
-    model = RobotModel.plant_model(setup)
-    q, dq, tau = np.array([0.4, 0.7]), np.array([0.5, -1.0]), np.array([3.0, 1.0])
-    with Simulator(setup, 1e-3) as sim:
-        sim.reset(q, dq)
-        sim.step(tau)
-        np.testing.assert_allclose(sim.state()[1], dq + 1e-3 * model.forward_dynamics(q, dq, tau), rtol=0, atol=1e-12)
+    assert_one_step_agrees(setup)
