@@ -44,7 +44,9 @@ class RobotConfig(_Strict):
     """The robot: a built-in model or a URDF, its end-effector frame, limits and initial state."""
 
     model: Literal["rs007n", "rs020n"] | None = Field(None, description="built-in robot")
-    urdf: str | None = Field(None, description="path to a URDF, relative to the scenario file")
+    urdf: str | None = Field(
+        None, description="path to a URDF, relative to the scenario file, or package://pkg/path (see package_dirs)"
+    )
     package_dirs: list[str] = Field(
         [],
         description="folders where package:// meshes are looked up (a package's own folder or one holding it), "
@@ -143,7 +145,12 @@ class TrajectoryConfig(_Strict):
 class OscConfig(_Strict):
     kind: Literal["osc"] = "osc"
     svd_threshold: float = Field(1e-4, gt=0, description="singular values below are truncated")
-    null_space_damping: float = Field(0.0, ge=0, description="joint damping in the remaining null space")
+    null_space_damping: float = Field(
+        10.0,
+        ge=0,
+        description="rate [1/s] of the joint-space deceleration k q̇ applied (through M) in the remaining null "
+        "space, so a redundant arm's null space comes to rest; no effect on a 6-joint arm with a full pose task",
+    )
 
 
 class HierarchicalIkConfig(_Strict):
@@ -295,8 +302,8 @@ class DynamicMpcConfig(_MpcConfig):
     null_space_damping: float = Field(
         0.0,
         ge=0,
-        description="joint damping in the nominal OSC's remaining null space (redundant arms: without it the "
-        "nominal drifts there; no effect on a 6-joint arm with a full pose task)",
+        description="the nominal OSC's null_space_damping [1/s] (0 here: on 7-joint arms the MPC's own damping "
+        "weight keeps the null space near rest, and 10 tracked 3-5 % worse; no effect on a 6-joint arm)",
     )
     torque_limit_margin: float = Field(
         1.0,
@@ -497,7 +504,8 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         config = ScenarioConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(f"{path}: {_format_errors(exc, data)}") from None
-    if config.robot.urdf is not None and not Path(config.robot.urdf).is_absolute():
+    urdf = config.robot.urdf
+    if urdf is not None and not urdf.startswith("package://") and not Path(urdf).is_absolute():
         robot = config.robot.model_copy(update={"urdf": str((path.parent / config.robot.urdf).resolve())})
         config = config.model_copy(update={"robot": robot})
     if config.robot.package_dirs:

@@ -3,7 +3,8 @@
 Position task above orientation task, each a PD law on the reference with feed-forward
 acceleration, resolved with dynamically consistent inverses through the truncated SVD
 (``tasks.hierarchical_acceleration``), plus gravity/Coriolis compensation from the model:
-tau = M ddq_cmd + b (+ optional joint damping in the remaining null space). It knows nothing of the
+tau = M ddq_cmd + b − Nᵀ M k q̇ (a deceleration at rate k = ``null_space_damping`` in the remaining
+null space, so a redundant arm's null space comes to rest). It knows nothing of the
 torque limits; the actuators clip what it demands, which is how it loses its hierarchy under a
 heavy payload.
 """
@@ -66,7 +67,7 @@ class Osc:
             null_space=damping,
         )
         tau = model.M @ ddq + model.b
-        if damping:
-            tau -= N.T @ (self.config.null_space_damping * dq)
+        if damping:  # a joint-space deceleration k q̇, as torque through the inertia, in the null space
+            tau -= N.T @ (model.M @ (self.config.null_space_damping * dq))
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

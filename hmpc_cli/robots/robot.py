@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,18 @@ TOOL_FRAME = "hmpc_tool"
 
 
 def urdf_path(robot: RobotConfig) -> Path:
-    path = builtin_urdf_path(robot.model) if robot.model is not None else Path(robot.urdf or "")
+    """The URDF file: a built-in model's, a path, or ``package://pkg/...`` looked up as meshes are
+    (robot.package_dirs, ROS_PACKAGE_PATH, AMENT_PREFIX_PATH, the share folder of packages installed
+    from PyPI with cmeel such as example-robot-data)."""
+    if robot.model is not None:
+        return builtin_urdf_path(robot.model)
+    name = robot.urdf or ""
+    if name.startswith("package://"):
+        found = find_mesh(name, Path.cwd(), package_roots(None, robot.package_dirs))
+        if found is None:
+            raise ModelError(f"robot.urdf: {name} is in none of the package folders searched (set robot.package_dirs)")
+        return found
+    path = Path(name)
     if not path.is_file():
         raise ModelError(f"{path}: no such URDF file")
     return path
@@ -39,14 +51,18 @@ def urdf_text(robot: RobotConfig) -> str:
     return urdf_path(robot).read_text()
 
 
-def package_roots(urdf_dir: Path, package_dirs: list[str]) -> list[Path]:
+def package_roots(urdf_dir: Path | None, package_dirs: list[str]) -> list[Path]:
     """Where ``package://name/...`` is looked up, in order: the scenario's ``robot.package_dirs``,
-    ROS_PACKAGE_PATH, ament's share folders (AMENT_PREFIX_PATH), and the URDF's own folder and its
-    parents (a description package usually holds its URDF and meshes side by side)."""
+    ROS_PACKAGE_PATH, ament's share folders (AMENT_PREFIX_PATH), the URDF's own folder and its
+    parents (a description package usually holds its URDF and meshes side by side), and the share
+    folders of packages installed from PyPI with cmeel (example-robot-data: ``cmeel.prefix/share``)."""
     roots = [Path(d) for d in package_dirs]
     roots += [Path(d) for d in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if d]
     roots += [Path(d) / "share" for d in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if d]
-    roots += [urdf_dir, *urdf_dir.parents]
+    if urdf_dir is not None:
+        roots += [urdf_dir, *urdf_dir.parents]
+    cmeel = [Path(p) / "cmeel.prefix" / "share" for p in sys.path if p]
+    roots += [share for share in cmeel if share.is_dir()]
     return roots
 
 

@@ -2,11 +2,13 @@
 with the shipped settings (issue 11). A controller that tracks well only because its torque rings
 at the sampling rate, or an MPC worse than its own nominal where nothing binds, fails here.
 
-- every controller: ``chatter_share`` ≤ 0.5 % (a bang-bang torque is 1.0);
+- every controller: ``chatter_share`` ≤ 0.5 % (a bang-bang torque is 1.0), no failed QP, no
+  divergence, no velocity fault (but the IK's through the singularity);
 - 12 kg parcel (OSC saturates and loses its hierarchy): the dynamic MPC halves OSC's Σ‖e_pos‖, cuts
   its Σ‖e_ori‖ ten-fold, with torque steps ≤ 3 × OSC's on average, no failed QP, demanded torque
   within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
-- 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes; nothing saturates): the dynamic MPC
+- 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, the redundant
+  Panda with its fingers locked: the kinematic MPC only, see the README; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
 - singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass (outside
   ±0.5 s of the IK's closest approach to q5 = 0) it tracks within 2 × of the IK in position and
@@ -28,10 +30,13 @@ CHATTER = 0.005
 @pytest.mark.parametrize(
     "case, controller", [(case, c) for case, (_, _, controllers) in CASES.items() for c in controllers]
 )
-def test_no_controller_chatters(case, controller):
+def test_no_controller_chatters_faults_or_fails(case, controller):
     m = metrics(case, controller)
     assert m["chatter_share"] <= CHATTER, f"{case}/{controller}: chatter on {m['chatter_share']:.1%} of ticks"
     assert np.isnan(m["diverged_at_s"])
+    if case != "singularity":  # where the IK's velocity fault is the point
+        assert not m["velocity_fault"], f"{case}/{controller}: velocity fault"
+    assert m["solver_failures"] == 0, f"{case}/{controller}: {m['solver_failures']} failed QPs"
 
 
 def _errors(case, controller):
@@ -48,7 +53,7 @@ def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
     assert mpc["solver_failures"] == 0 and mpc["max_torque_ratio"] <= 1.0 + 1e-12
 
 
-@pytest.mark.parametrize("case", ["payload_short", "easy_short", "xarm6", "ur5"])
+@pytest.mark.parametrize("case", ["payload_short", "easy_short", "xarm6", "ur5", "panda"])
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik

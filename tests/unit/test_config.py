@@ -5,10 +5,13 @@ from hmpc_cli.errors import ConfigError
 from tests.conftest import CONFIGS, small_scenario
 
 
-@pytest.mark.parametrize("name", ["payload.yaml", "singularity.yaml"])
+@pytest.mark.parametrize("name", ["payload.yaml", "singularity.yaml", "ci/payload_short.yaml", "examples/panda.yaml"])
 def test_shipped_scenarios_validate(name):
+    from hmpc_cli.robots.robot import build_robot_setup
+
     config = load_scenario(CONFIGS / name)
     assert config.controllers
+    assert build_robot_setup(config).n == len(config.robot.initial_q_rad)  # the URDF found, its joints counted
 
 
 def test_overrides_apply_and_parse_values(write_scenario):

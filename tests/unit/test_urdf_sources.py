@@ -312,3 +312,14 @@ def test_an_unphysical_inertia_is_zeroed_in_both_engines_with_a_warning(tmp_path
         setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "bad.urdf")))
     assert "break the triangle inequality" in caplog.text and "l2 (0.001, 0.01, 0.02)" in caplog.text
     assert_one_step_agrees(setup)
+
+
+def test_a_urdf_named_by_package_is_found_or_refused_with_its_name(tmp_path):
+    share = tmp_path / "share" / "two_description"
+    (share / "urdf").mkdir(parents=True)
+    (share / "urdf" / "two.urdf").write_text(two_link_urdf("package://two_description/meshes/none.stl"))
+    path = scenario_for(tmp_path, "package://two_description/urdf/two.urdf", package_dirs=["share"])
+    assert build_robot_setup(load_scenario(path)).joint_names == ("j1", "j2")
+    path = scenario_for(tmp_path, "package://nobody/urdf/two.urdf")
+    with pytest.raises(ConfigError, match=r"robot.urdf: package://nobody/urdf/two.urdf is in none of the package"):
+        load_scenario(path)
