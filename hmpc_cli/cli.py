@@ -62,7 +62,7 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
-    results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.csv, metrics.csv, plots."""
+    results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
     _guarded(
         lambda: _run(config_path, overrides or [], controller, results_dir, quiet),
         "interrupted: no result was written",

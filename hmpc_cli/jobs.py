@@ -43,7 +43,7 @@ def write_run(
         rollout = simulate(config, name, progress(name) if progress else None, setup=setup)
         rollouts.append(rollout)
         rows.append(compute_metrics(rollout))
-        results.write_timeseries(directory / f"timeseries_{name}.csv", rollout)
+        results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     results.write_plots(directory, rollouts)
     results.write_meta(

@@ -1,5 +1,5 @@
 """Writing a run: ``results/<scenario>/<run_id>/`` with the resolved config, meta.json, one
-timeseries CSV per controller, metrics.csv and the plots.
+timeseries Parquet file per controller, metrics.csv and the plots.
 
 A run is written into a hidden temporary directory beside its final place and renamed into place
 only when everything is written, so an error or Ctrl-C leaves nothing behind and an earlier run is
@@ -24,7 +24,7 @@ from hmpc_cli import yamlio
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, step_ratios
 from hmpc_cli.runner import Rollout
 
-PACKAGES = ("hmpc_cli", "pin", "pybullet", "clarabel", "numpy", "scipy", "pydantic", "pandas", "matplotlib")
+PACKAGES = ("hmpc_cli", "pin", "pybullet", "clarabel", "numpy", "scipy", "pydantic", "pandas", "matplotlib", "pyarrow")
 
 
 class RunDirectory:
@@ -147,7 +147,8 @@ def timeseries_frame(r: Rollout):
 
 
 def write_timeseries(path: Path, r: Rollout) -> None:
-    timeseries_frame(r).to_csv(path, index=False, float_format="%.9g")
+    """The time series as Parquet (zstd; full float64 precision; ``pandas.read_parquet`` reads it)."""
+    timeseries_frame(r).to_parquet(path, index=False, compression="zstd")
 
 
 def write_metrics(path: Path, rows: list[dict]) -> None:

@@ -29,8 +29,8 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
         "config.yaml",
         "meta.json",
         "metrics.csv",
-        "timeseries_osc.csv",
-        "timeseries_hierarchical_ik.csv",
+        "timeseries_osc.parquet",
+        "timeseries_hierarchical_ik.parquet",
         "tracking.png",
         "accumulated_errors.png",
         "joints.png",
@@ -41,7 +41,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
     assert list(metrics.columns) == METRIC_COLUMNS
     assert list(metrics.controller) == ["osc", "hierarchical_ik"]
     assert (metrics.steps == 300).all()
-    ts = pd.read_csv(run_dir / "timeseries_osc.csv")
+    ts = pd.read_parquet(run_dir / "timeseries_osc.parquet")
     assert len(ts) == 300
     for column in (
         "t_s",
@@ -72,8 +72,8 @@ def test_controller_selection_and_no_overwrite(tmp_path, write_scenario):
     runs = sorted((tmp_path / "small").iterdir())
     assert len(runs) == 2  # the second run of the same second did not replace the first
     for run_dir in runs:
-        assert not (run_dir / "timeseries_osc.csv").exists()
-        assert (run_dir / "timeseries_hierarchical_ik.csv").exists()
+        assert not (run_dir / "timeseries_osc.parquet").exists()
+        assert (run_dir / "timeseries_hierarchical_ik.parquet").exists()
 
 
 BAD = [
