@@ -147,8 +147,19 @@ def timeseries_frame(r: Rollout):
 
 
 def write_timeseries(path: Path, r: Rollout) -> None:
-    """The time series as Parquet (zstd; full float64 precision; ``pandas.read_parquet`` reads it)."""
-    timeseries_frame(r).to_parquet(path, index=False, compression="zstd")
+    """The time series as Parquet, for plots and analysis (``pandas.read_parquet`` reads it): the
+    signals as float32 (7 significant digits: 30 nm on a metre, 1e-6 N m on 10 N m) with the byte-
+    stream-split encoding and zstd, ``t_s`` as float64; the metrics are computed from the float64
+    rollout, not from this file. The main job's three 30 s series: 43 MB of float64 zstd, 28 MB
+    with the byte-stream split, ~12 MB as float32 (2026-12-16)."""
+    frame = timeseries_frame(r)
+    signals = [c for c in frame.columns if frame[c].dtype == np.float64 and c != "t_s"]
+    frame[signals] = frame[signals].astype(np.float32)
+    floats = [c for c in frame.columns if frame[c].dtype.kind == "f"]
+    others = [c for c in frame.columns if c not in floats]
+    frame.to_parquet(
+        path, index=False, compression="zstd", use_byte_stream_split=floats, use_dictionary=others or False
+    )
 
 
 def write_metrics(path: Path, rows: list[dict]) -> None:
