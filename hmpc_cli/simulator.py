@@ -25,37 +25,34 @@ from hmpc_cli.robots.robot import RobotSetup
 
 
 @contextlib.contextmanager
-def stdout_to_stderr():
-    """Send what C code prints to stdout (PyBullet's b3Warning / b3Printf lines) to stderr while the
-    block runs, so that stdout carries only what the CLI prints (the run directory)."""
-    sys.stdout.flush()
+def _redirected(fd: int, target: int):
+    """Point file descriptor ``fd`` at ``target`` while the block runs (C code's prints included:
+    C stdio is flushed on both ends)."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
     libc = ctypes.CDLL(None)
     libc.fflush(None)
-    saved = os.dup(1)
+    saved = os.dup(fd)
     try:
-        os.dup2(2, 1)
+        os.dup2(target, fd)
         yield
     finally:
         libc.fflush(None)
-        os.dup2(saved, 1)
+        os.dup2(saved, fd)
         os.close(saved)
+
+
+def stdout_to_stderr():
+    """Send what C code prints to stdout (PyBullet's b3Warning / b3Printf lines) to stderr while the
+    block runs, so that stdout carries only what the CLI prints (the run directory)."""
+    return _redirected(1, 2)
 
 
 def import_pybullet():
     """pybullet, imported with its C-level 'build time' banner (on stderr) silenced."""
     if "pybullet" in sys.modules:
         return sys.modules["pybullet"]
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as devnull:
-            os.dup2(devnull.fileno(), 2)
-            import pybullet
-
-            ctypes.CDLL(None).fflush(None)
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+    with open(os.devnull, "w") as devnull, _redirected(2, devnull.fileno()):
+        import pybullet
     return pybullet
 
 

@@ -120,13 +120,19 @@ class RobotModel:
 
     def nonlinear_effects(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """C q̇ + g + d q̇."""
-        return pin.nonLinearEffects(self.model, self.data, q, dq) + self.damping * dq
+        b = pin.nonLinearEffects(self.model, self.data, q, dq).copy()
+        if self.damped:
+            b += self.damping * dq
+        return b
 
     def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        return pin.rnea(self.model, self.data, q, dq, ddq) + self.damping * dq
+        tau = pin.rnea(self.model, self.data, q, dq, ddq).copy()
+        if self.damped:  # (the joint loop calls this every tick: no extra arrays on an undamped arm)
+            tau += self.damping * dq
+        return tau
 
     def forward_dynamics(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        return pin.aba(self.model, self.data, q, dq, tau - self.damping * dq).copy()
+        return pin.aba(self.model, self.data, q, dq, tau - self.damping * dq if self.damped else tau).copy()
 
     def forward_dynamics_derivatives(
         self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray
