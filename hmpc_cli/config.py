@@ -246,6 +246,13 @@ class DynamicMpcConfig(_MpcConfig):
     kind: Literal["dynamic_mpc"] = "dynamic_mpc"
     horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
     damping_weight: PerJoint = Field(1e-4, description="Q_d on the joint velocity")
+    nominal_position_weight: PerJoint = Field(
+        1e-3,
+        description="Q_p on the joint-position deviation q_s - q^_s from the nominal, per rad^2 (the task "
+        "weights are per m^2 and rad^2 of task error): it holds the plan's null space to the nominal's, which "
+        "the nominal OSC damps; without it a redundant arm's plan drifts from its nominal where no task sees it "
+        "(Panda: sum|e_pos| 1.9 % above OSC's). 0: none",
+    )
     normalized_time: bool = Field(
         True,
         description="read Q_d as the paper's, on the velocity in the horizon's normalised time (eq. 14: "
@@ -300,10 +307,11 @@ class DynamicMpcConfig(_MpcConfig):
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
     null_space_damping: float = Field(
-        0.0,
+        10.0,
         ge=0,
-        description="the nominal OSC's null_space_damping [1/s] (0 here: on 7-joint arms the MPC's own damping "
-        "weight keeps the null space near rest, and 10 tracked 3-5 % worse; no effect on a 6-joint arm)",
+        description="the nominal OSC's null_space_damping [1/s]: with nominal_position_weight the plan follows "
+        "the nominal's null space, so this brings a redundant arm's null space to rest; no effect on a "
+        "6-joint arm with a full pose task",
     )
     torque_limit_margin: float = Field(
         1.0,

@@ -10,11 +10,15 @@ feedback MPC re-planning from the measured state rang at the sampling rate). Eit
 r_k = x̂_{k+1} − A_k x̂_k − B_k û_k, so the model is exact on the nominal. A shifted nominal needs
 fresh derivatives for its new last stage only.
 
-Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + Σ_{s=0..N−1} u_sᵀ Q_u u_s
+Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
++ Σ_{s=0..N−1} u_sᵀ Q_u u_s
 + (u_s − û_s)ᵀ Q_n (u_s − û_s) + (u_s − u_{s−1})ᵀ Q_r (u_s − u_{s−1}), with Ĵ_s the stacked task
 Jacobians at the nominal (each task's own by default; the projected J^(j|pre) of the nominal OSC
 with ``task_jacobians: projected``), ρ_s the nominal's task residual (kept only with
 ``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick.
+Q_p (``nominal_position_weight``, small) is not the paper's: the task rows see only the task space,
+so on a redundant arm nothing else holds the plan's null space to the nominal's, and the plan's
+self-motion, unstable under gravity, drifted away from the nominal's (which the nominal OSC damps).
 Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14, σ = N dt): taken
 on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan slows the motion
 by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it literally).
@@ -146,6 +150,8 @@ class DynamicMpc:
         self.nominal_step = 0
         sigma = N * dt_s if config.normalized_time else 1.0
         self.Q_d = per_joint(config.damping_weight, n) * sigma**2
+        self.Q_p = per_joint(config.nominal_position_weight, n)  # on q_s − q̂_s
+        self._posture_weighted = bool(np.any(self.Q_p))
         self.Q_u = per_joint(config.torque_weight, n)
         self.Q_r = per_joint(config.torque_rate_weight, n)  # on u_k − u_{k−1}
         self.Q_n = per_joint(config.nominal_torque_weight, n)  # on u_k − û_k
@@ -354,8 +360,11 @@ class DynamicMpc:
         self._T = SlidingWindow(N, 2 * n, 2 * n, mirrored=True)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
         self.x_free = np.zeros((N, 2 * n))
         self.task_rows = m = self.w.size
-        self._F = np.zeros((N, m + n, 2 * n))
-        self._F[:, m:, n:] = np.diag(self.sqrt_qd2 * np.sqrt(self.cost_scale))
+        rows = m + n + (n if self._posture_weighted else 0)
+        self._F = np.zeros((N, rows, 2 * n))
+        self._F[:, m : m + n, n:] = np.diag(self.sqrt_qd2 * np.sqrt(self.cost_scale))
+        if self._posture_weighted:
+            self._F[:, m + n :, :n] = np.diag(np.sqrt(2.0 * self.Q_p * self.cost_scale))
         self._outer = np.zeros((nu, nu))
         self._condensed_at: np.ndarray | None = None
         self._G_valid = False
@@ -500,10 +509,14 @@ class DynamicMpc:
         J = lin.J[s]
         WJ = J * self.w[:, None]
         lin.P_q[s] = 2.0 * (J.T @ WJ)
-        target = J @ lin.x[s, : self.n]
+        q_hat = lin.x[s, : self.n]
+        target = J @ q_hat
         if self.config.keep_residual:
             target = target + lin.residual[s]
         lin.lin_q[s] = -2.0 * (WJ.T @ target)
+        if self._posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
+            lin.P_q[s][np.diag_indices(self.n)] += 2.0 * self.Q_p
+            lin.lin_q[s] -= 2.0 * self.Q_p * q_hat
 
     def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """Per stage s = 1..N: the q-block of P and the q part of the linear term."""

@@ -59,15 +59,25 @@ def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
 
 
-@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5"])
+@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda"])
 def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     assert metrics(case, "osc")["saturated_steps"] == 0
     (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")
     # where nothing binds the MPC's plan is its OSC nominal up to its small Q_d and torque terms, so
-    # "as good" holds to 0.1 % (UR5: orientation 0.37701 against 0.37699 rad)
+    # "as good" holds to 0.1 % (UR5: orientation 0.37701 against 0.37699 rad); on the 7-joint Panda
+    # only with nominal_position_weight (without it 1.9 % above OSC's position error)
     assert pos <= 1.001 * pos_osc and ori <= 1.001 * ori_osc, (
         f"{case}: {pos:.5g} / {ori:.5g} against OSC's {pos_osc:.5g} / {ori_osc:.5g}"
     )
+
+
+@pytest.mark.parametrize("controller", ["osc", "dynamic_mpc"])
+def test_a_redundant_arms_null_space_comes_to_rest(controller):
+    """The Panda's hand rests for the last 0.3 s: its joints must too (with no null-space damping
+    they drift on at ~0.1 rad/s)."""
+    r = rollout("panda", controller)
+    last = r.t >= r.t[-1] - 0.1
+    assert np.abs(r.dq[last]).max() < 0.01
 
 
 def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():

@@ -79,10 +79,11 @@ def test_a_small_perturbation_propagates_to_first_order():
 
 TORQUE_TERMS = [
     [],  # the defaults (the torque-rate weight only)
-    [  # every torque term at once, large enough to shape the plan
+    [  # every torque term and the nominal-position term at once, large enough to shape the plan
         "controllers.dynamic_mpc.torque_rate_weight=1e-6",
         "controllers.dynamic_mpc.nominal_torque_weight=1e-7",
         "controllers.dynamic_mpc.torque_weight=1e-9",
+        "controllers.dynamic_mpc.nominal_position_weight=10",
     ],
     ["controllers.dynamic_mpc.torque_rate_weight=0", "controllers.dynamic_mpc.discretization=explicit"],
 ]
