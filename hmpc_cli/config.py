@@ -186,6 +186,15 @@ class _MpcConfig(_Strict):
         "quadprog: regularisation); each is tried on a small QP when the file is read",
     )
 
+    @model_validator(mode="before")
+    @classmethod
+    def _resolve_auto_solver(cls, data: Any) -> Any:
+        """``solver: auto`` (the default) becomes the solver it picks, so the config shows (and the run's
+        config.yaml records) the one used."""
+        if isinstance(data, dict) and data.get("solver", "auto") == "auto":
+            data = {**data, "solver": cls._auto_solver(data)}
+        return data
+
     @model_validator(mode="after")
     def _solver_takes_the_settings(self) -> _MpcConfig:
         from hmpc_cli.qp import check_solver_settings
@@ -195,6 +204,21 @@ class _MpcConfig(_Strict):
         except SolverError as exc:
             raise ValueError(f"solver_settings: {exc}") from None
         return self
+
+    @classmethod
+    def _auto_solver(cls, data: dict) -> str:
+        raise NotImplementedError
+
+
+# ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, README
+# "Real-time performance"): daqp, the dual active set method, where the QP is dense and small (the
+# kinematic MPC, the condensed dynamic MPC: 4-19x faster than Clarabel there); Clarabel's sparse
+# interior point where the structure is banded (the sparse dynamic MPC, whose time grows linearly in N)
+Solver = Literal["auto", "clarabel", "daqp", "quadprog", "osqp", "piqp"]
+_SOLVER_HELP = (
+    "QP solver; auto: daqp for the dense QPs (kinematic MPC, condensed dynamic MPC), clarabel for the sparse "
+    "dynamic MPC (the choice is written to the run's config.yaml)"
+)
 
 
 class KinematicMpcConfig(_MpcConfig):
@@ -211,7 +235,7 @@ class KinematicMpcConfig(_MpcConfig):
         "(it then outweighs Q_e on millimetre errors and drags every plan: 1 kg payload sum|e_pos| 9.8 m vs 0.18)",
     )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
-    solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
+    solver: Solver = Field("auto", description=_SOLVER_HELP)
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
         description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
@@ -237,6 +261,10 @@ class KinematicMpcConfig(_MpcConfig):
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
+
+    @classmethod
+    def _auto_solver(cls, data: dict) -> str:
+        return "daqp"
 
 
 class DynamicMpcConfig(_MpcConfig):
@@ -279,14 +307,14 @@ class DynamicMpcConfig(_MpcConfig):
         description="Euler step of the model and its linearisation: semi_implicit (q_k+1 = q_k + dt dq_k+1, as the "
         "simulator integrates: the torque reaches the position in the same step) or explicit (the paper's eq. 19)",
     )
-    solver: Literal["clarabel", "daqp", "quadprog", "osqp", "piqp"] = "clarabel"
+    solver: Solver = Field("auto", description=_SOLVER_HELP)
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
     )
     formulation: Literal["sparse", "condensed"] = Field(
-        "sparse",
-        description="sparse: dynamics as stage-wise equalities (banded, linear in N); condensed: the "
-        "paper's eq. (20)-(23), states eliminated (dense)",
+        "condensed",
+        description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; with daqp "
+        "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N)",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(
@@ -324,6 +352,11 @@ class DynamicMpcConfig(_MpcConfig):
     velocity_limit_margin: float = Field(0.95, gt=0, le=1)
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
+
+    @classmethod
+    def _auto_solver(cls, data: dict) -> str:
+        condensed = data.get("formulation", cls.model_fields["formulation"].default) == "condensed"
+        return "daqp" if condensed else "clarabel"
 
 
 ControllerConfig = Annotated[

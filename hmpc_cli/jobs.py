@@ -7,6 +7,7 @@ The caller owns the directory's life cycle (``results.RunDirectory``: temporary,
 from __future__ import annotations
 
 import datetime as dt
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,16 +37,24 @@ def write_run(
         setup = build_robot_setup(config)
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
+    from hmpc_cli.bench import calibration
+
     started = dt.datetime.now()
+    t_start = time.perf_counter()
     results.write_config(directory / "config.yaml", to_plain(config))
-    rollouts, rows = [], []
+    machine = calibration(1000)  # how fast this machine was: step times elsewhere are only comparable with it
+    rollouts, rows, wall = [], [], {}
     for name in names:
+        t0 = time.perf_counter()
         rollout = simulate(config, name, progress(name) if progress else None, setup=setup)
+        wall[name] = round(time.perf_counter() - t0, 3)
         rollouts.append(rollout)
         rows.append(compute_metrics(rollout))
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     results.write_plots(directory, rollouts)
+    simulated = float(sum(r.t[-1] + r.dt for r in rollouts if len(r.t)))
+    total = time.perf_counter() - t_start
     results.write_meta(
         directory / "meta.json",
         scenario=config.name,
@@ -55,6 +64,11 @@ def write_run(
         started=started.isoformat(),
         finished=dt.datetime.now().isoformat(),
         status="completed",
+        simulated_s=round(simulated, 6),
+        wall_s=round(total, 3),
+        real_time_factor=round(simulated / total, 3) if total > 0 else None,
+        simulation_wall_s=wall,
+        calibration_ms={"median": round(machine["median_ms"], 4), "p99": round(machine["p99_ms"], 4)},
         **meta,
     )
     return rows

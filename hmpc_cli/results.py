@@ -24,7 +24,7 @@ from hmpc_cli import yamlio
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, step_ratios
 from hmpc_cli.runner import Rollout
 
-PACKAGES = ("hmpc_cli", "pin", "pybullet", "clarabel", "numpy", "scipy", "pydantic", "pandas", "matplotlib", "pyarrow")
+PACKAGES = ("hmpc_cli", "pin", "pybullet", "clarabel", "daqp", "numpy", "scipy", "pydantic", "pandas", "matplotlib", "pyarrow")
 
 
 class RunDirectory:

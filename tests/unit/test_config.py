@@ -1,6 +1,6 @@
 import pytest
 
-from hmpc_cli.config import load_scenario
+from hmpc_cli.config import load_scenario, to_plain
 from hmpc_cli.errors import ConfigError
 from tests.conftest import CONFIGS, small_scenario
 
@@ -126,16 +126,34 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
     from hmpc_cli.qp import available_solvers
 
     path = CONFIGS / "payload.yaml"
-    config = load_scenario(path, ["controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
+    clarabel = "controllers.dynamic_mpc.solver=clarabel"
+    config = load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     assert config.controllers["dynamic_mpc"].solver_settings == {"iterative_refinement_enable": True}
+    # solver: auto (daqp for this condensed form) checks the settings against the solver it picks
+    with pytest.raises(ConfigError, match="daqp rejects these settings"):
+        load_scenario(path, ["controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     with pytest.raises(ConfigError) as err:
-        load_scenario(path, ["controllers.dynamic_mpc.solver_settings.refinement=true"])
+        load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.refinement=true"])
     msg = str(err.value)
     assert "payload.yaml" in msg and "controllers.dynamic_mpc: solver_settings" in msg and "refinement" in msg
     with pytest.raises(ConfigError, match="max_iter"):
-        load_scenario(path, ["controllers.kinematic_mpc.solver_settings.max_iter=many"])
+        load_scenario(path, ["controllers.kinematic_mpc.solver=clarabel", "controllers.kinematic_mpc.solver_settings.max_iter=many"])
     if "quadprog" in available_solvers():
         with pytest.raises(ConfigError, match="quadprog has no setting eps"):
             load_scenario(
                 path, ["controllers.kinematic_mpc.solver=quadprog", "controllers.kinematic_mpc.solver_settings.eps=1"]
             )
+
+
+def test_solver_auto_picks_by_formulation_and_records_the_choice():
+    path = CONFIGS / "payload.yaml"
+    config = load_scenario(path, [])
+    assert config.controllers["dynamic_mpc"].formulation == "condensed"
+    assert config.controllers["dynamic_mpc"].solver == "daqp"
+    assert config.controllers["kinematic_mpc"].solver == "daqp"
+    sparse = load_scenario(path, ["controllers.dynamic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=auto"])
+    assert sparse.controllers["dynamic_mpc"].solver == "clarabel"
+    assert sparse.controllers["kinematic_mpc"].solver == "daqp"
+    chosen = load_scenario(path, ["controllers.dynamic_mpc.solver=clarabel"])
+    assert chosen.controllers["dynamic_mpc"].solver == "clarabel"
+    assert to_plain(config)["controllers"]["dynamic_mpc"]["solver"] == "daqp"  # what config.yaml records

@@ -14,8 +14,12 @@ from tests.conftest import CONFIGS, build_from_scenario
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
 
 
+# the tests below name the form and solver they test against these (the defaults are condensed + daqp)
+SPARSE_CLARABEL = ["controllers.dynamic_mpc.formulation=sparse", "controllers.dynamic_mpc.solver=clarabel"]
+
+
 def make_mpc(overrides=()):
-    built = build_from_scenario(SCENARIO, "dynamic_mpc", overrides)
+    built = build_from_scenario(SCENARIO, "dynamic_mpc", [*SPARSE_CLARABEL, *overrides])
     return built.controller, built.state, built.model
 
 
