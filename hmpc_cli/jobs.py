@@ -11,6 +11,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from hmpc_cli import results
 from hmpc_cli.config import ScenarioConfig, to_plain
 from hmpc_cli.errors import HmpcError
@@ -20,6 +22,22 @@ from hmpc_cli.runner import simulate
 
 # name -> progress callback (done, total) for that controller's rollout, or None
 ProgressFactory = Callable[[str], Callable[[int, int], None] | None]
+
+
+def resolved_plain(config: ScenarioConfig, setup) -> dict:
+    """The scenario as plain data with the values the run used where the file left them to the robot
+    (its joint limits from the URDF or the built-in facts), so config.yaml alone reproduces the run."""
+    plain = to_plain(config)
+    robot, limits = plain["robot"], setup.limits
+    robot["torque_limits_nm"] = limits.torque_nm.tolist()
+    robot["velocity_limits_rad_s"] = limits.velocity_rad_s.tolist()
+    if limits.acceleration_rad_s2 is not None:
+        robot["acceleration_limits_rad_s2"] = limits.acceleration_rad_s2.tolist()
+    if np.isfinite(limits.lower_rad).all() and np.isfinite(limits.upper_rad).all():
+        robot["position_limits_rad"] = {"lower": limits.lower_rad.tolist(), "upper": limits.upper_rad.tolist()}
+    if robot.get("initial_q_rad") is None:
+        robot["initial_q_rad"] = np.asarray(setup.initial_q, float).tolist()
+    return plain
 
 
 def write_run(
@@ -41,7 +59,7 @@ def write_run(
 
     started = dt.datetime.now()
     t_start = time.perf_counter()
-    results.write_config(directory / "config.yaml", to_plain(config))
+    results.write_config(directory / "config.yaml", resolved_plain(config, setup))
     machine = calibration(1000)  # how fast this machine was: step times elsewhere are only comparable with it
     rollouts, rows, wall = [], [], {}
     for name in names:

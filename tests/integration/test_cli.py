@@ -4,6 +4,7 @@ import json
 
 import pandas as pd
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from hmpc_cli.cli import app
@@ -61,6 +62,17 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
     assert meta["status"] == "completed" and meta["controllers"] == ["osc", "hierarchical_ik"]
     assert meta["packages"]["pin"] and meta["overrides"] == ["simulation.duration_s=0.3"]
     assert "duration_s: 0.3" in (run_dir / "config.yaml").read_text()
+    assert meta["simulated_s"] == pytest.approx(0.6) and meta["wall_s"] > 0 and meta["real_time_factor"] > 0
+    assert set(meta["simulation_wall_s"]) == {"osc", "hierarchical_ik"} and meta["calibration_ms"]["median"] > 0
+    # config.yaml records the limits the run used (the file left them to the URDF), and reproduces it
+    resolved = yaml.safe_load((run_dir / "config.yaml").read_text())
+    for key in ("torque_limits_nm", "velocity_limits_rad_s", "position_limits_rad", "initial_q_rad"):
+        assert resolved["robot"][key] is not None, key
+    again = _run(run_dir / "config.yaml", "--results-dir", tmp_path / "again", "-q")
+    assert again.exit_code == 0, again.output
+    (rerun,) = (tmp_path / "again" / "small").iterdir()
+    columns = ["accumulated_position_error_m", "accumulated_orientation_error_rad", "max_torque_ratio"]
+    pd.testing.assert_frame_equal(pd.read_csv(rerun / "metrics.csv")[columns], metrics[columns], rtol=1e-9)
 
 
 @pytest.mark.slow

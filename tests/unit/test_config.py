@@ -137,7 +137,10 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
     msg = str(err.value)
     assert "payload.yaml" in msg and "controllers.dynamic_mpc: solver_settings" in msg and "refinement" in msg
     with pytest.raises(ConfigError, match="max_iter"):
-        load_scenario(path, ["controllers.kinematic_mpc.solver=clarabel", "controllers.kinematic_mpc.solver_settings.max_iter=many"])
+        load_scenario(
+            path,
+            ["controllers.kinematic_mpc.solver=clarabel", "controllers.kinematic_mpc.solver_settings.max_iter=many"],
+        )
     if "quadprog" in available_solvers():
         with pytest.raises(ConfigError, match="quadprog has no setting eps"):
             load_scenario(
@@ -151,7 +154,9 @@ def test_solver_auto_picks_by_formulation_and_records_the_choice():
     assert config.controllers["dynamic_mpc"].formulation == "condensed"
     assert config.controllers["dynamic_mpc"].solver == "daqp"
     assert config.controllers["kinematic_mpc"].solver == "daqp"
-    sparse = load_scenario(path, ["controllers.dynamic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=auto"])
+    sparse = load_scenario(
+        path, ["controllers.dynamic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=auto"]
+    )
     assert sparse.controllers["dynamic_mpc"].solver == "clarabel"
     assert sparse.controllers["kinematic_mpc"].solver == "daqp"
     chosen = load_scenario(path, ["controllers.dynamic_mpc.solver=clarabel"])
