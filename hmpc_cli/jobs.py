@@ -19,6 +19,7 @@ from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import simulate
+from hmpc_cli.snapshots import write_snapshots
 
 # name -> progress callback (done, total) for that controller's rollout, or None
 ProgressFactory = Callable[[str], Callable[[int, int], None] | None]
@@ -71,6 +72,13 @@ def write_run(
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     results.write_plots(directory, rollouts)
+    write_snapshots(
+        directory / "snapshots.png",
+        rollouts,
+        setup,
+        config.payload.size_m if config.payload else None,
+        config.payload.com_offset_m if config.payload else None,
+    )
     simulated = float(sum(r.t[-1] + r.dt for r in rollouts if len(r.t)))
     total = time.perf_counter() - t_start
     results.write_meta(

@@ -37,6 +37,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
         "joints.png",
         "torques.png",
         "compute_time.png",
+        "snapshots.png",
     } <= names
     metrics = pd.read_csv(run_dir / "metrics.csv")
     assert list(metrics.columns) == METRIC_COLUMNS
