@@ -7,7 +7,9 @@
 # - robot.locked_joints: the two fingers (prismatic, the second a mimic of the first) held 2 cm open
 #   in plant and model, so the arm is the Panda's seven joints.
 # - a redundant arm: one joint more than the 6-D pose task; OSC's null_space_damping (default 10 1/s)
-#   brings the null space to rest (0 leaves the joints drifting at ~0.1 rad/s once the hand is still).
+#   brings the null space to rest (0 leaves the joints drifting at ~0.1 rad/s once the hand is still);
+#   the dynamic MPC follows its nominal OSC's null space through nominal_position_weight (default 1e-3;
+#   0 tracked 1.9 % worse than OSC here).
 # - robot.joint_dynamics: urdf (default): the URDF's joint damping (0.003 N m s/rad) acts in PyBullet
 #   and the controllers' model knows it.
 name: panda
@@ -35,4 +37,4 @@ controllers:
   osc: {}
   hierarchical_ik: {}
   kinematic_mpc: {horizon: 10, damping_weight: 1e-4, acceleration_weight: 1e-10}
-  dynamic_mpc: {horizon: 10, damping_weight: 1e-4, solver: daqp, formulation: condensed}
+  dynamic_mpc: {horizon: 10, damping_weight: 1e-4}   # defaults: condensed, solver auto (daqp), Q_p 1e-3

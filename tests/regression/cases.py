@@ -30,7 +30,7 @@ CASES = {
     # Universal Robots' UR5 loaded in place from example-robot-data (package:// meshes), on a 3.6 s path
     "ur5": (None, [], ALL),
     # a redundant arm: Franka's Panda (example-robot-data, fingers locked), the shipped example
-    "panda": (CONFIGS / "examples" / "panda.yaml", ["controllers.kinematic_mpc.solver=daqp"], ALL),
+    "panda": (CONFIGS / "examples" / "panda.yaml", [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
