@@ -7,6 +7,7 @@ The caller owns the directory's life cycle (``results.RunDirectory``: temporary,
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -72,13 +73,16 @@ def write_run(
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     results.write_plots(directory, rollouts)
-    write_snapshots(
-        directory / "snapshots.png",
-        rollouts,
-        setup,
-        config.payload.size_m if config.payload else None,
-        config.payload.com_offset_m if config.payload else None,
-    )
+    try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
+        write_snapshots(
+            directory / "snapshots.png",
+            rollouts,
+            setup,
+            config.payload.size_m if config.payload else None,
+            config.payload.com_offset_m if config.payload else None,
+        )
+    except Exception as exc:  # noqa: BLE001
+        logging.getLogger("hmpc").warning("snapshots.png not written: %s", exc)
     simulated = float(sum(r.t[-1] + r.dt for r in rollouts if len(r.t)))
     total = time.perf_counter() - t_start
     results.write_meta(
