@@ -403,7 +403,7 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     fig.suptitle(
         "Applied (solid) and demanded (dotted) joint torque; red dashed: limits", y=1 - 0.1 / fig.get_figheight()
     )
-    axes[0, 1].set_title(f"zoom {t0:.3f}–{t1:.3f} s (most torque motion)")
+    axes[0, 1].set_title(f"zoom {t0:.3f}–{t1:.3f} s\n(where the torques move most)", fontsize=9)
     axes[-1, 0].set_xlabel("t [s]")
     axes[-1, 1].set_xlabel("t [s]")
     _figure_legend(fig, axes[0, 0])

@@ -515,7 +515,7 @@ class DynamicMpc:
             target = target + lin.residual[s]
         lin.lin_q[s] = -2.0 * (WJ.T @ target)
         if self._posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
-            lin.P_q[s][np.diag_indices(self.n)] += 2.0 * self.Q_p
+            lin.P_q[s].flat[:: self.n + 1] += 2.0 * self.Q_p  # its diagonal
             lin.lin_q[s] -= 2.0 * self.Q_p * q_hat
 
     def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
