@@ -218,7 +218,7 @@ def thinned(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS) -> tuple[np
     b = -(-K // points)  # bucket length
     m = (K // b) * b
     ty, yy = t[:m].reshape(-1, b), y[:m].reshape(-1, b)
-    lo, hi = np.nanargmin(_nan_to(yy, np.inf), axis=1), np.nanargmax(_nan_to(yy, -np.inf), axis=1)
+    lo, hi = np.argmin(_nan_to(yy, np.inf), axis=1), np.argmax(_nan_to(yy, -np.inf), axis=1)
     first, second = np.minimum(lo, hi), np.maximum(lo, hi)
     rows = np.arange(len(yy))
     t_out = np.column_stack([ty[rows, first], ty[rows, second]]).ravel()
