@@ -19,7 +19,7 @@ from hmpc_cli.config import ScenarioConfig, to_plain
 from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.robots.robot import build_robot_setup
-from hmpc_cli.runner import simulate
+from hmpc_cli.runner import Rollout, simulate
 from hmpc_cli.snapshots import write_snapshots
 
 # name -> progress callback (done, total) for that controller's rollout, or None
@@ -49,25 +49,31 @@ def write_run(
     config_path: Path,
     overrides: list[str],
     progress: ProgressFactory | None = None,
+    done: dict[str, tuple[Rollout, float]] | None = None,
     **meta,
 ) -> list[dict]:
     """Simulate ``names`` and write config.yaml, timeseries, metrics.csv, plots and meta.json into
-    ``directory``; returns the metrics rows."""
+    ``directory``; returns the metrics rows. ``done``: rollouts already simulated (a sweep's reused
+    runs), name -> (rollout, its wall seconds); those are written, not simulated again."""
     try:
         setup = build_robot_setup(config)
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
     from hmpc_cli.bench import calibration
 
+    done = done or {}
     started = dt.datetime.now()
     t_start = time.perf_counter()
     results.write_config(directory / "config.yaml", resolved_plain(config, setup))
     machine = calibration(1000)  # how fast this machine was: step times elsewhere are only comparable with it
     rollouts, rows, wall = [], [], {}
     for name in names:
-        t0 = time.perf_counter()
-        rollout = simulate(config, name, progress(name) if progress else None, setup=setup)
-        wall[name] = round(time.perf_counter() - t0, 3)
+        if name in done:
+            rollout, wall[name] = done[name]
+        else:
+            t0 = time.perf_counter()
+            rollout = simulate(config, name, progress(name) if progress else None, setup=setup)
+            wall[name] = round(time.perf_counter() - t0, 3)
         rollouts.append(rollout)
         rows.append(compute_metrics(rollout))
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
@@ -84,7 +90,8 @@ def write_run(
     except Exception as exc:  # noqa: BLE001
         logging.getLogger("hmpc").warning("snapshots.png not written: %s", exc)
     simulated = float(sum(r.t[-1] + r.dt for r in rollouts if len(r.t)))
-    total = time.perf_counter() - t_start
+    # the reused simulations at their own wall time: the run's cost, wherever it was paid
+    total = time.perf_counter() - t_start + sum(wall[name] for name in done if name in wall)
     results.write_meta(
         directory / "meta.json",
         scenario=config.name,

@@ -95,15 +95,20 @@ def steps_of(config: ScenarioConfig, path: PosePath) -> int:
     return max(1, int(round(duration / config.simulation.dt_s)))
 
 
-def build_reference(config: ScenarioConfig, setup: RobotSetup) -> tuple[Reference, int, int]:
+def build_reference(
+    config: ScenarioConfig, setup: RobotSetup, names: list[str] | None = None
+) -> tuple[Reference, int, int]:
     """The reference sampled on the simulation grid, the number of ticks K to simulate, and the
     tick at which the trajectory ends (its last waypoint and dwell). The reference is sampled far
-    enough past K for any MPC horizon of the scenario (it holds its final pose there)."""
+    enough past K for the horizon of any of the controllers ``names`` (default: all of the
+    scenario's; it holds its final pose there), so a controller's run depends on its own section
+    of the scenario alone (a sweep reuses a run its point does not change)."""
     model = RobotModel.controller_model(setup)
     path = build_path(config, model, setup.initial_q)
     K = steps_of(config, path)
     dt = config.simulation.dt_s
-    margin = max((getattr(c, "horizon", 0) for c in config.controllers.values()), default=0)
+    chosen = [config.controllers[n] for n in names] if names is not None else config.controllers.values()
+    margin = max((getattr(c, "horizon", 0) for c in chosen), default=0)
     end_index = int(round(path.duration / dt))
     return path.sample(np.arange(K + 1 + margin) * dt), K, end_index
 
@@ -122,7 +127,7 @@ def simulate(
     does not let a collection land in a control step); it runs again when the rollout ends."""
 
     setup = setup or build_robot_setup(config)
-    reference, K, end_index = build_reference(config, setup)
+    reference, K, end_index = build_reference(config, setup, [name])
     dt = config.simulation.dt_s
     n = setup.n
     ctrl_model = RobotModel.controller_model(setup)

@@ -14,11 +14,14 @@ the axis values and the metrics.csv columns) and plots of the metrics against ea
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import itertools
 import math
 import os
+import pickle
 import re
 import shutil
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -151,6 +154,21 @@ class Job:
     name: str
     point: dict[str, Any]
     overrides: list[str]
+    units: dict[str, str] = field(default_factory=dict)  # controller -> the key of its simulation
+
+
+def unit_key(config, name: str) -> str:
+    """What controller ``name``'s run depends on: its own section of the resolved scenario and
+    everything outside ``controllers`` (a run reads no other controller's settings), with the
+    package version. Points that agree on it share one simulation (e.g. OSC in a horizon sweep)."""
+    from hmpc_cli import __version__
+    from hmpc_cli.config import to_plain
+
+    plain = to_plain(config)
+    plain["controllers"] = {name: plain["controllers"][name]}
+    plain.pop("name", None)
+    text = yamlio.dumps({"hmpc_cli": __version__, "config": plain})
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
 def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
@@ -165,15 +183,48 @@ def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
     jobs = []
     for point in definition.points():
         overrides = point_overrides(definition, point, with_horizon)
-        load_scenario(definition.config, overrides)  # refuse a bad point before anything runs
-        jobs.append(Job(run_name(point), point, overrides))
+        config = load_scenario(definition.config, overrides)  # refuse a bad point before anything runs
+        jobs.append(Job(run_name(point), point, overrides, {name: unit_key(config, name) for name in names}))
     if len({j.name for j in jobs}) != len(jobs):
         raise ConfigError("the sweep has repeated points")
     return base, names, jobs
 
 
-def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) -> tuple[str, list[dict]]:
-    """Run one point into ``sweep_dir/<job.name>`` (temporary directory renamed into place)."""
+CACHE = ".cache"  # in a sweep directory: the simulations shared by several points, until all are written
+
+
+def cache_file(sweep_dir: str | Path, key: str) -> Path:
+    return Path(sweep_dir) / CACHE / f"{key}.pkl"
+
+
+def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: str, key: str) -> str:
+    """Simulate one controller of one point into the sweep's cache (written atomically)."""
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.runner import simulate
+
+    config = load_scenario(config_path, overrides)
+    t0 = time.perf_counter()
+    rollout = simulate(config, name)
+    wall = round(time.perf_counter() - t0, 3)
+    target = cache_file(sweep_dir, key)
+    target.parent.mkdir(exist_ok=True)
+    tmp = target.with_name(f"{target.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            pickle.dump((rollout, wall), f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return key
+
+
+def execute_job(
+    config_path: str, names: list[str], job: Job, sweep_dir: str, sources: dict[str, str] | None = None
+) -> tuple[str, list[dict]]:
+    """Write one point into ``sweep_dir/<job.name>`` (temporary directory renamed into place): the
+    controllers whose simulation is in the sweep's cache are read from there (``sources``: the point
+    each was first simulated for, recorded in meta.json), the others simulated here."""
     from hmpc_cli.config import load_scenario
     from hmpc_cli.jobs import write_run
 
@@ -183,7 +234,16 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
     tmp.mkdir(parents=True)
     try:
         config = load_scenario(config_path, job.overrides)
-        rows = write_run(config, names, tmp, Path(config_path), job.overrides, sweep_point=job.point)
+        done = {}
+        for name in names:
+            cached = cache_file(sweep_dir, job.units[name]) if name in job.units else None
+            if cached is not None and cached.is_file():
+                with open(cached, "rb") as f:
+                    done[name] = pickle.load(f)
+        reused = {n: (sources or {}).get(n, "?") for n in done if (sources or {}).get(n) != job.name}
+        rows = write_run(
+            config, names, tmp, Path(config_path), job.overrides, done=done, sweep_point=job.point, reused_runs=reused
+        )
         tmp.rename(final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -198,6 +258,49 @@ def completed(sweep_dir: Path, jobs: list[Job]) -> set[str]:
 def clean_partials(sweep_dir: Path) -> None:
     for leftover in sweep_dir.glob(".partial-*"):
         shutil.rmtree(leftover, ignore_errors=True)
+    for leftover in (sweep_dir / CACHE).glob("*.tmp-*"):
+        leftover.unlink(missing_ok=True)
+
+
+@dataclass
+class Schedule:
+    """The order of a sweep's work: each distinct simulation once (``units``: key -> the first job
+    needing it and the controller), then each point written as soon as all its simulations are in
+    the cache. Simulations already cached (an interrupted sweep) are not run again."""
+
+    jobs: list[Job]
+    sweep_dir: Path
+    names: list[str]
+    units: dict[str, tuple[Job, str]] = field(default_factory=dict)
+    consumers: dict[str, set[str]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for job in self.jobs:
+            for name in self.names:
+                key = job.units[name]
+                self.units.setdefault(key, (job, name))
+                self.consumers.setdefault(key, set()).add(job.name)
+        stale = set(p.stem for p in (self.sweep_dir / CACHE).glob("*.pkl")) - set(self.units)
+        for key in stale:  # from an interrupted sweep, for points now done or changed
+            cache_file(self.sweep_dir, key).unlink(missing_ok=True)
+
+    def sources(self, job: Job) -> dict[str, str]:
+        return {name: self.units[job.units[name]][0].name for name in self.names}
+
+    def pending_units(self) -> list[str]:
+        return [key for key in self.units if not cache_file(self.sweep_dir, key).is_file()]
+
+    def consumed(self, job: Job) -> None:
+        """``job`` is written: drop the cached simulations no other point still needs."""
+        for name in self.names:
+            key = job.units[name]
+            self.consumers[key].discard(job.name)
+            if not self.consumers[key]:
+                cache_file(self.sweep_dir, key).unlink(missing_ok=True)
+        try:
+            (self.sweep_dir / CACHE).rmdir()
+        except OSError:
+            pass
 
 
 def run_jobs(
@@ -208,22 +311,52 @@ def run_jobs(
     workers: int,
     on_done: Callable[[str], None] | None = None,
 ) -> None:
-    """Execute ``jobs`` in ``workers`` processes (spawned: one PyBullet client each, created there)."""
+    """Execute ``jobs`` in ``workers`` processes (spawned: one PyBullet client each, created there):
+    the distinct simulations (``Schedule``) and the points' run directories, at most ``workers``
+    tasks at a time, a point that can be written before the next simulation."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    schedule = Schedule(jobs, sweep_dir, names)
+    units = schedule.pending_units()
+    ready = set(schedule.units) - set(units)
+    waiting = list(jobs)
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
-    pending = {pool.submit(execute_job, config_path, names, job, str(sweep_dir)) for job in jobs}
+    running: dict = {}
+
+    def submit_next() -> bool:
+        for job in waiting:
+            if all(job.units[n] in ready for n in names):
+                waiting.remove(job)
+                future = pool.submit(execute_job, config_path, names, job, str(sweep_dir), schedule.sources(job))
+                running[future] = ("job", job)
+                return True
+        if units:
+            key = units.pop(0)
+            job, name = schedule.units[key]
+            running[pool.submit(simulate_unit, config_path, job.overrides, name, str(sweep_dir), key)] = ("unit", key)
+            return True
+        return False
+
     try:
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        while len(running) < workers and submit_next():
+            pass
+        while running:
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for future in done:
-                name, _ = future.result()
-                if on_done is not None:
-                    on_done(name)
+                kind, item = running.pop(future)
+                future.result()
+                if kind == "unit":
+                    ready.add(item)
+                else:
+                    schedule.consumed(item)
+                    if on_done is not None:
+                        on_done(item.name)
+            while len(running) < workers and submit_next():
+                pass
     except BaseException:
-        for future in pending:
+        for future in running:
             future.cancel()
         for process in list(getattr(pool, "_processes", {}).values()):
             process.terminate()
@@ -262,23 +395,39 @@ def run_jobs_dask(
             silence_logs=40,
         )
     client = Client(cluster if cluster is not None else scheduler)
-    futures = [
-        client.submit(execute_job, config_path, names, job, str(sweep_dir), key=f"hmpc-{job.name}", pure=False)
-        for job in jobs
-    ]
+    schedule = Schedule(jobs, sweep_dir, names)
+    unit_futures = {}
+    for key in schedule.pending_units():
+        job, name = schedule.units[key]
+        unit_futures[key] = client.submit(
+            simulate_unit, config_path, job.overrides, name, str(sweep_dir), key, key=f"hmpc-sim-{key}", pure=False
+        )
+    futures = {}
+    for job in jobs:  # each point after its simulations (passed as arguments, so Dask orders them)
+        after = [unit_futures[job.units[n]] for n in names if job.units[n] in unit_futures]
+        future = client.submit(
+            _execute_after, config_path, names, job, str(sweep_dir), schedule.sources(job), *after,
+            key=f"hmpc-{job.name}", pure=False,
+        )
+        futures[future] = job
     try:
-        for future in as_completed(futures):
+        for future in as_completed(list(futures)):
             name, _ = future.result()
+            schedule.consumed(futures[future])
             if on_done is not None:
                 on_done(name)
     except BaseException:
-        client.cancel(futures)
+        client.cancel([*futures, *unit_futures.values()])
         clean_partials(sweep_dir)
         raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _execute_after(config_path, names, job, sweep_dir, sources, *_simulated):
+    return execute_job(config_path, names, job, sweep_dir, sources)
 
 
 def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):

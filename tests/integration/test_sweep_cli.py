@@ -116,3 +116,59 @@ def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp
     a, b = read(tmp_path / "local"), read(tmp_path / "dask")
     timing = [c for c in a.columns if "time" in c or c == "deadline_misses"]
     pd.testing.assert_frame_equal(a.drop(columns=timing), b.drop(columns=timing))
+
+
+@pytest.mark.slow
+def test_a_run_the_axis_does_not_change_is_simulated_once_and_is_what_a_fresh_run_gives(scenario, tmp_path):
+    """OSC has no horizon: a horizon sweep simulates it once and writes that rollout into every point
+    (meta.json says where from); it equals a fresh simulation of a later point's own config."""
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.runner import simulate
+
+    definition = sw.SweepDefinition(str(scenario), ["simulation.duration_s=0.05"], {"horizon": [2, 4]}, False, [])
+    _, names, jobs = sw.plan_jobs(definition)
+    assert jobs[0].units["osc"] == jobs[1].units["osc"]
+    assert jobs[0].units["kinematic_mpc"] != jobs[1].units["kinematic_mpc"]
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    simulated = []
+    original = sw.simulate_unit
+
+    def counting(config_path, overrides, name, directory, key):
+        simulated.append(name)
+        return original(config_path, overrides, name, directory, key)
+
+    sw.simulate_unit = counting  # the local pool spawns: count in this process instead
+    try:
+        schedule = sw.Schedule(jobs, sweep_dir, names)
+        for key in schedule.pending_units():
+            job, name = schedule.units[key]
+            counting(definition.config, job.overrides, name, str(sweep_dir), key)
+        for job in jobs:
+            sw.execute_job(definition.config, names, job, str(sweep_dir), schedule.sources(job))
+            schedule.consumed(job)
+    finally:
+        sw.simulate_unit = original
+    assert sorted(simulated) == ["kinematic_mpc", "kinematic_mpc", "osc"]
+    assert not (sweep_dir / sw.CACHE).exists()  # every cached simulation dropped once written
+    meta = json.loads((sweep_dir / "horizon-4" / "meta.json").read_text())
+    assert meta["reused_runs"] == {"osc": "horizon-2"}
+    fresh = simulate(load_scenario(definition.config, jobs[1].overrides), "osc")
+    written = pd.read_parquet(sweep_dir / "horizon-4" / "timeseries_osc.parquet")
+    q_columns = [f"q_{j + 1}_rad" for j in range(fresh.q.shape[1])]
+    assert (written[q_columns].to_numpy() == fresh.q.astype(written[q_columns[0]].dtype)).all()
+
+
+@pytest.mark.slow
+def test_the_pool_shares_simulations_and_writes_every_point(scenario, tmp_path):
+    definition = sw.SweepDefinition(str(scenario), ["simulation.duration_s=0.04"], {"horizon": [2, 3, 4]}, False, [])
+    _, names, jobs = sw.plan_jobs(definition)
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    done = []
+    sw.run_jobs(definition.config, names, jobs, sweep_dir, 2, done.append)
+    assert sorted(done) == ["horizon-2", "horizon-3", "horizon-4"]
+    assert sw.completed(sweep_dir, jobs) == set(done)
+    assert not (sweep_dir / sw.CACHE).exists() and not list(sweep_dir.glob(".partial-*"))
+    reused = [json.loads((sweep_dir / n / "meta.json").read_text())["reused_runs"] for n in done]
+    assert sum(r == {} for r in reused) == 1  # OSC simulated for one point, reused by the two others
