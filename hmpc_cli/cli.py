@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from hmpc_cli.errors import ConfigError, HmpcError
+from hmpc_cli.errors import ConfigError, HmpcError, Interrupted
 
 app = typer.Typer(
     add_completion=False,
@@ -33,15 +33,35 @@ def _fail(message: str, code: int = 1) -> None:
     raise typer.Exit(code)
 
 
-def _guarded(action, interrupted: str) -> None:
-    """Run a command's work: print the path it returns; one-line errors (exit 1); Ctrl-C exits 130."""
+def _raise_interrupted(signum: int, _frame) -> None:
+    raise Interrupted(signum)
+
+
+def _guarded(action, interrupted: str, describe=None) -> None:
+    """Run a command's work: print the path it returns; one-line errors (exit 1); Ctrl-C exits 130,
+    SIGTERM and SIGHUP the same way (128 + the signal), after the same clean-up. An OS error (a
+    folder removed mid-run, a full disk) is one line naming the path, never a traceback."""
+    import signal
+
+    previous = {}
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            previous[signum] = signal.signal(signum, _raise_interrupted)
+        except (ValueError, OSError):  # not the main thread (an embedding program): leave its handlers
+            pass
     try:
         path = action()
     except HmpcError as exc:
         _fail(str(exc))
-    except KeyboardInterrupt:
-        typer.echo(interrupted, err=True)
-        raise typer.Exit(130) from None
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        _fail(f"{where}{exc.strerror or exc}")
+    except KeyboardInterrupt as exc:
+        typer.echo(describe() if describe is not None else interrupted, err=True)
+        raise typer.Exit(128 + getattr(exc, "signum", signal.SIGINT)) from None
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     typer.echo(str(path))
 
 
@@ -58,7 +78,7 @@ def run(
         list[str] | None,
         typer.Option("--controller", "-c", help="run only this controller of the file (repeatable)"),
     ] = None,
-    results_dir: Annotated[Path, typer.Option("--results-dir", help="results root")] = Path("results"),
+    results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
@@ -78,11 +98,14 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from hmpc_cli import results
+    from hmpc_cli.config import joint_count, simulated_duration
     from hmpc_cli.jobs import write_run
 
+    steps = int(round(simulated_duration(config) / config.simulation.dt_s))
+    needed = results.estimated_bytes(steps, len(names), joint_count(config))
     console = _console(quiet)
     with (
-        results.RunDirectory(results_dir, config.name) as run_dir,
+        results.RunDirectory(results.results_root(results_dir), config.name, needed_bytes=needed) as run_dir,
         Progress(
             TextColumn("{task.description:<18}"),
             BarColumn(),
@@ -132,11 +155,12 @@ def sweep(
         str | None,
         typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)"),
     ] = None,
-    results_dir: Annotated[Path, typer.Option("--results-dir", help="results root")] = Path("results"),
+    results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Run CONFIG over a grid of overrides, in parallel worker processes, into
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
+    state: dict = {}
     _guarded(
         lambda: _sweep(
             config_path,
@@ -151,72 +175,131 @@ def sweep(
             quiet,
             backend,
             scheduler,
+            state,
         ),
-        "interrupted: the completed runs are kept; resume with hmpc sweep --resume <sweep dir>",
+        "interrupted",
+        lambda: _sweep_interrupted(state),
+    )
+
+
+def _sweep_interrupted(state: dict) -> str:
+    """What an interrupted sweep says: where it is and the command that finishes it."""
+    import shlex
+
+    sweep_dir = state.get("sweep_dir")
+    if sweep_dir is None:
+        return "interrupted: nothing was written"
+    if not sweep_dir.exists():
+        return "interrupted before any run completed: nothing was kept"
+    done, total = state.get("done", 0), state.get("total", 0)
+    return (
+        f"interrupted: {done} of {total} runs complete in {sweep_dir}\n"
+        f"resume with: hmpc sweep --resume {shlex.quote(str(sweep_dir))}"
     )
 
 
 def _sweep(
-    config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler
+    config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler, state
 ) -> Path:
     import os
+    import shutil
     import sys
 
+    from hmpc_cli import results
     from hmpc_cli import sweep as sw
 
     if backend not in ("local", "dask"):
         raise ConfigError(f"hmpc sweep: --backend: '{backend}' is not one of local, dask")
+    if scheduler is not None and backend != "dask":
+        raise ConfigError("hmpc sweep: --scheduler needs --backend dask")
+    root = results.results_root(results_dir)
     if resume is not None:
+        given = [
+            label
+            for label, value in (
+                ("a scenario file", config_path),
+                ("axes or overrides", args),
+                ("--horizon", horizon),
+                ("--controller", chosen),
+                ("--zip", zip_axes),
+            )
+            if value
+        ]
+        if given:
+            raise ConfigError(
+                f"hmpc sweep --resume {resume}: {', '.join(given)} given too; a resumed sweep runs its own "
+                f"definition ({resume / 'sweep.yaml'}); start a new sweep to change it"
+            )
         definition = sw.SweepDefinition.load(resume / "sweep.yaml")
         sweep_dir = resume
     else:
         if config_path is None:
             raise ConfigError("hmpc sweep: give a scenario file (or --resume <sweep dir>)")
-        axes: dict = {}
-        overrides = []
-        if horizon is not None:
-            axes["horizon"] = sw.parse_values("--horizon", horizon)
-        for text in args:
-            if sw.is_axis(text):
-                key, spec = text.split("=", 1)
-                axes[key.strip()] = sw.parse_values(key.strip(), spec)
-            elif "=" in text:
-                overrides.append(text)
-            else:
-                raise ConfigError(f"hmpc sweep: '{text}' is neither an axis (key=a..b, key=a,b) nor an override")
-        if not axes:
-            raise ConfigError("hmpc sweep: no axis given (e.g. --horizon 1..20 or payload.mass_kg=4,8,12)")
-        definition = sw.SweepDefinition(str(config_path.resolve()), overrides, axes, zip_axes, list(chosen or []))
+        definition = sw.definition_from_args(config_path, args, horizon, zip_axes, chosen)
         sweep_dir = None
+    count = definition.count()
+    if count > sw.MAX_POINTS:
+        raise ConfigError(f"hmpc sweep: {count} runs; at most {sw.MAX_POINTS} in one sweep")
+    if count > sw.MAX_POINTS_WITHOUT_CONFIRMATION and not yes:  # before validating every point
+        if not sys.stdin.isatty():
+            raise ConfigError(f"hmpc sweep: {count} runs; confirm with --yes")
+        if not typer.confirm(f"run {count} simulations?"):
+            raise typer.Exit(1)
     base, names, all_jobs = sw.plan_jobs(definition)
+    fingerprint = sw.fingerprint(all_jobs)
+    if resume is not None and definition.fingerprint not in (None, fingerprint):
+        raise ConfigError(
+            f"{resume}: the scenario {definition.config} (or its robot's URDF) changed since this sweep started, "
+            "so its completed runs would not match the rest; restore the file or start a new sweep"
+        )
     console = _console(quiet)
     console.print(f"{len(all_jobs)} runs of {', '.join(names)}:")
     for job in all_jobs:
         console.print(f"  {job.name}")
-    if len(all_jobs) > sw.MAX_POINTS_WITHOUT_CONFIRMATION and not yes:
-        if not sys.stdin.isatty():
-            raise ConfigError(f"hmpc sweep: {len(all_jobs)} runs; confirm with --yes")
-        if not typer.confirm(f"run {len(all_jobs)} simulations?"):
-            raise typer.Exit(1)
+    if backend == "dask" and scheduler is not None:
+        sw.check_scheduler(scheduler)
+    created = sweep_dir is None
     if sweep_dir is None:
-        sweep_dir = sw.new_sweep_dir(results_dir, base.name)
-        sweep_dir.mkdir(parents=True)
+        sweep_dir = sw.new_sweep_dir(root, base.name)
+        made = results.make_folders(sweep_dir.parent)
+        results.check_writable(sweep_dir.parent)
+        sweep_dir.mkdir()
+        definition.fingerprint = fingerprint
         (sweep_dir / "sweep.yaml").write_text(definition.dump())
+    else:
+        made = []
+    state.update(sweep_dir=sweep_dir, total=len(all_jobs))
     sw.clean_partials(sweep_dir)
-    todo = [j for j in all_jobs if j.name not in sw.completed(sweep_dir, all_jobs)]
+    done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
+    for moved in damaged:
+        console.print(f"  damaged run moved aside and run again: {moved}")
+    todo = [j for j in all_jobs if j.name not in done_names]
+    state["done"] = len(all_jobs) - len(todo)
     workers = min(jobs or os.cpu_count() or 1, max(1, len(todo)))
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    with Progress(
-        TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
-    ) as progress:
-        task = progress.add_task("runs", total=len(all_jobs), completed=len(all_jobs) - len(todo))
-        if todo and backend == "dask":
-            sw.run_jobs_dask(
-                definition.config, names, todo, sweep_dir, scheduler, workers, lambda _: progress.advance(task)
-            )
-        elif todo:
-            sw.run_jobs(definition.config, names, todo, sweep_dir, workers, lambda _: progress.advance(task))
+    def advance(_name: str) -> None:
+        state["done"] += 1
+        progress.advance(task)
+
+    try:
+        with Progress(
+            TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+        ) as progress:
+            task = progress.add_task("runs", total=len(all_jobs), completed=state["done"])
+            if todo and backend == "dask":
+                sw.run_jobs_dask(definition.config, names, todo, sweep_dir, scheduler, workers, advance)
+            elif todo:
+                sw.run_jobs(definition.config, names, todo, sweep_dir, workers, advance)
+    except BaseException:
+        if created and state["done"] == 0:  # nothing to resume: leave nothing
+            shutil.rmtree(sweep_dir, ignore_errors=True)
+            for folder in made:
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
+        raise
     summary = sw.summarise(sweep_dir, definition, all_jobs)
     sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
     return sweep_dir

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
+import reprlib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -24,7 +26,17 @@ PosList = list[Annotated[float, Field(gt=0)]]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    """Strict types: a bool is not a number, "12" is not 12 and 10.0 is not a horizon (an int where a
+    float is expected is fine)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
+
+
+# a scenario's and a controller's name become folder and file names: no path separators, no leading
+# dot (".", "..", hidden files), a length every file system takes
+NAME_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+_NAME = re.compile(NAME_PATTERN)
+NAME_RULE = "letters, digits, '_', '.' and '-', at most 64, not starting with '.' or '-'"
 
 
 class PositionLimits(_Strict):
@@ -112,9 +124,15 @@ class PositionLoopConfig(_Strict):
     feedforward_acceleration: bool = Field(True, description="add the reference's acceleration")
 
 
+MAX_STEPS = 1_000_000  # ticks per rollout: ~0.6 GB of time series in memory for a 6-joint arm
+MAX_DURATION_S = 86_400.0
+
+
 class SimulationConfig(_Strict):
     dt_s: float = Field(0.001, gt=0, le=0.1)
-    duration_s: float | None = Field(None, gt=0, description="default: the trajectory's duration")
+    duration_s: float | None = Field(
+        None, gt=0, le=MAX_DURATION_S, description=f"default: the trajectory's duration (at most {MAX_STEPS} ticks)"
+    )
     gravity_m_s2: float = 9.81
 
 
@@ -372,7 +390,7 @@ CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)
 
 
 class ScenarioConfig(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9_.-]+$")
+    name: str = Field(pattern=NAME_PATTERN, description=f"folder name of its results ({NAME_RULE})")
     description: str = ""
     robot: RobotConfig
     payload: PayloadConfig | None = None
@@ -382,6 +400,15 @@ class ScenarioConfig(_Strict):
     simulation: SimulationConfig = SimulationConfig()
     trajectory: TrajectoryConfig
     controllers: Annotated[dict[str, ControllerConfig], Field(min_length=1)]
+
+    @field_validator("controllers")
+    @classmethod
+    def _file_safe_names(cls, controllers: dict[str, Any]) -> dict[str, Any]:
+        for name in controllers:
+            if not _NAME.fullmatch(name):
+                shown = name if len(name) <= 40 else name[:40] + "..."
+                raise ValueError(f"controller name {shown!r} cannot be a file name ({NAME_RULE})")
+        return controllers
 
     @field_validator("tasks")
     @classmethod
@@ -397,18 +424,23 @@ class ScenarioConfig(_Strict):
 # ---------------------------------------------------------------------------------------------
 
 
+def clip(text: str, limit: int = 80) -> str:
+    """Text as a message quotes it: the start of it, however long."""
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """``a.b.c=value`` -> (['a', 'b', 'c'], parsed value); the value is read as YAML."""
     if "=" not in text:
-        raise ConfigError(f"override '{text}': expected KEY=VALUE, e.g. simulation.duration_s=5")
+        raise ConfigError(f"override '{clip(text)}': expected KEY=VALUE, e.g. simulation.duration_s=5")
     key, raw = text.split("=", 1)
     path = key.strip().split(".")
     if not all(path):
-        raise ConfigError(f"override '{text}': the key '{key}' has an empty part")
+        raise ConfigError(f"override '{clip(text)}': the key '{key}' has an empty part")
     try:
         value = yamlio.loads(raw) if raw.strip() else None
     except ConfigError as exc:
-        raise ConfigError(f"override '{text}': {exc}") from None
+        raise ConfigError(f"override '{clip(text)}': {exc}") from None
     return path, value
 
 
@@ -421,13 +453,13 @@ def apply_override(data: dict, path: list[str], value: Any, text: str) -> None:
         if part not in node or node[part] is None:
             node[part] = {}
         elif not isinstance(node[part], (dict, list)):
-            raise ConfigError(f"override '{text}': '{'.'.join(path[: depth + 1])}' is a value, not a section")
+            raise ConfigError(f"override '{clip(text)}': '{'.'.join(path[: depth + 1])}' is a value, not a section")
         node = node[part]
     last = path[-1]
     if isinstance(node, list):
         index = int(last) if last.isdigit() else None
         if index is None or index >= len(node):
-            raise ConfigError(f"override '{text}': '{'.'.join(path)}' needs an index below {len(node)}")
+            raise ConfigError(f"override '{clip(text)}': '{'.'.join(path)}' needs an index below {len(node)}")
         node[index] = value
     else:
         node[last] = value
@@ -435,7 +467,7 @@ def apply_override(data: dict, path: list[str], value: Any, text: str) -> None:
 
 def _list_item(node: list, part: str, where: list[str], text: str) -> Any:
     if not part.isdigit() or int(part) >= len(node):
-        raise ConfigError(f"override '{text}': '{'.'.join(where)}' needs an index below {len(node)}")
+        raise ConfigError(f"override '{clip(text)}': '{'.'.join(where)}' needs an index below {len(node)}")
     return node[int(part)]
 
 
@@ -475,6 +507,16 @@ def _model_in(annotation: Any) -> Any:
     return None
 
 
+_SHORT = reprlib.Repr()  # (keyword arguments only from Python 3.12)
+_SHORT.maxlevel, _SHORT.maxdict, _SHORT.maxlist, _SHORT.maxtuple = 2, 4, 6, 6
+_SHORT.maxstring, _SHORT.maxother, _SHORT.maxlong = 60, 60, 40
+
+
+def short_repr(value: Any) -> str:
+    """A value as a message shows it: bounded however large the input (never the whole of it)."""
+    return _SHORT.repr(value)
+
+
 def _format_errors(exc: ValidationError, data: Any) -> str:
     msgs = []
     for err in exc.errors():
@@ -496,7 +538,7 @@ def _format_errors(exc: ValidationError, data: Any) -> str:
             msgs.append(f"{key}.kind: '{tag}' is not one of {', '.join(CONTROLLER_KINDS)}")
         else:
             value = err.get("input")
-            shown = f" (got {value!r})" if not isinstance(value, (dict, list)) or len(repr(value)) < 60 else ""
+            shown = f" (got {short_repr(value)})" if not isinstance(value, (dict, list)) or len(value) <= 6 else ""
             msg = err["msg"]
             msg = msg[0].lower() + msg[1:] if msg else msg
             msg = msg.replace("input should be", "must be").replace("value error, ", "")
@@ -522,6 +564,11 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
     if not path.is_file():
         raise ConfigError(f"{path}: not a file")
     try:
+        size = path.stat().st_size
+        if size > yamlio.MAX_TEXT_BYTES:
+            raise ConfigError(
+                f"{path}: {size / 1e6:.1f} MB; a scenario file is expected to be at most {yamlio.MAX_TEXT_BYTES / 1e6:g} MB"
+            )
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot be read ({exc})") from None
@@ -598,20 +645,41 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
     for i, wp in enumerate(config.trajectory.waypoints):
         lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
     for name, ctrl in config.controllers.items():
-        for key in ("damping_weight", "acceleration_weight", "torque_weight"):
-            value = getattr(ctrl, key, None)
-            if isinstance(value, list):
-                lists[f"controllers.{name}.{key}"] = value
-    for name, ctrl in config.controllers.items():
-        for key in ("damping_weight", "acceleration_weight", "torque_weight"):
-            value = getattr(ctrl, key, None)
-            if isinstance(value, list):
+        for key, value in ctrl:  # every per-joint weight given as a list
+            if isinstance(value, list) and key.endswith("_weight"):
                 lists[f"controllers.{name}.{key}"] = value
     for key, values in lists.items():
         if values is not None and len(values) != n:
             raise ConfigError(f"{path}: {key}: has {len(values)} values, the robot has {n} joints")
-    if config.simulation.duration_s is not None and not math.isfinite(config.simulation.duration_s):
-        raise ConfigError(f"{path}: simulation.duration_s: must be finite")
+    check_length(config, path)
+
+
+def simulated_duration(config: ScenarioConfig) -> float:
+    """Seconds one rollout simulates: ``simulation.duration_s``, else the trajectory's own."""
+    if config.simulation.duration_s is not None:
+        return config.simulation.duration_s
+    trajectory = config.trajectory
+    return trajectory.start_dwell_s + sum(w.duration_s + w.dwell_s for w in trajectory.waypoints)
+
+
+def check_length(config: ScenarioConfig, path: Path) -> None:
+    """At least one tick, at most ``MAX_STEPS``: the simulated time against the tick."""
+    dt = config.simulation.dt_s
+    duration = simulated_duration(config)
+    if config.simulation.duration_s is not None:
+        key = "simulation.duration_s"
+    else:
+        key = "trajectory (its waypoints' duration_s and dwell_s: simulation.duration_s is not set)"
+    if not math.isfinite(duration):
+        raise ConfigError(f"{path}: {key}: must be finite")
+    if duration < dt * (1 - 1e-9):
+        raise ConfigError(f"{path}: {key}: {duration:g} s is shorter than one tick (simulation.dt_s = {dt:g} s)")
+    steps = duration / dt
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"{path}: {key}: {duration:g} s at simulation.dt_s = {dt:g} s is {steps:.3g} ticks; "
+            f"expected at most {MAX_STEPS} (split the study, or a longer dt_s)"
+        )
 
 
 def to_plain(config: ScenarioConfig) -> dict:

@@ -19,3 +19,15 @@ class SolverError(HmpcError):
 
 class SimulationError(HmpcError):
     """The simulation cannot start or diverged (non-finite state)."""
+
+
+class OutputError(HmpcError):
+    """A results location that cannot be written (not a folder, no permission, no space)."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised in the main thread so that the Ctrl-C clean-up runs for them too."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_cli import yamlio
+from hmpc_cli.errors import OutputError
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, step_ratios
 from hmpc_cli.runner import Rollout
 
@@ -39,39 +40,127 @@ PACKAGES = (
 )
 
 
-class RunDirectory:
-    """Context manager: a temporary run directory, renamed into place on success, removed on failure."""
+def results_root(text: str | Path, option: str = "--results-dir") -> Path:
+    """The results root a user gave: never empty (that would be the current folder, unasked)."""
+    if not str(text).strip():
+        raise OutputError(f"{option}: empty; expected a folder (default: results)")
+    return Path(text)
 
-    def __init__(self, results_root: Path, scenario: str, now: dt.datetime | None = None) -> None:
+
+def _os_reason(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def clean_stale_partials(folder: Path) -> list[Path]:
+    """Remove ``.partial-<...>-<pid>`` folders whose process is gone (killed before it could clean
+    up); a live process's folder is left alone."""
+    removed = []
+    for leftover in folder.glob(".partial-*"):
+        pid = leftover.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _pid_alive(int(pid)) and leftover.is_dir():
+            shutil.rmtree(leftover, ignore_errors=True)
+            removed.append(leftover)
+    return removed
+
+
+def check_writable(folder: Path, needed_bytes: int = 0, option: str = "--results-dir") -> None:
+    """``folder`` exists and takes a file (created and removed) and ``needed_bytes`` more."""
+    probe = folder / f".probe-{os.getpid()}"
+    try:
+        probe.write_bytes(b"hmpc")
+        probe.unlink()
+        free = shutil.disk_usage(folder).free
+    except OSError as exc:
+        raise OutputError(f"{option}: cannot write in {folder} ({_os_reason(exc)})") from None
+    if needed_bytes and free < needed_bytes:
+        raise OutputError(
+            f"{option}: {folder} has {free / 1e6:.1f} MB free; this run needs about {needed_bytes / 1e6:.0f} MB"
+        )
+
+
+def make_folders(folder: Path, option: str = "--results-dir") -> list[Path]:
+    """mkdir -p with one clear error; returns the folders it created, innermost first."""
+    missing = [p for p in (folder, *folder.parents) if not p.exists()]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        reason = f"{blocker} is not a folder" if blocker is not None else _os_reason(exc)
+        raise OutputError(f"{option}: cannot create {folder} ({reason})") from None
+    return missing
+
+
+class RunDirectory:
+    """Context manager: a temporary run directory, renamed into place on success, removed on failure.
+
+    Entering checks the location first (it can be created and written, with ``needed_bytes`` free),
+    so a run that cannot be kept is refused before it simulates; it also removes the temporary
+    folders of runs whose process was killed (SIGKILL leaves no chance to clean up)."""
+
+    def __init__(
+        self, results_root: Path, scenario: str, now: dt.datetime | None = None, needed_bytes: int = 0
+    ) -> None:
         self.parent = Path(results_root) / scenario
         self.stamp = (now or dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
         self.run_id = self.stamp
         self.final: Path = self.parent / self.stamp
         self.tmp: Path = self.parent / f".partial-{self.stamp}-{os.getpid()}"
+        self.needed_bytes = needed_bytes
         self._created: list[Path] = []  # folders this run made, innermost first
 
     def __enter__(self) -> RunDirectory:
-        missing = [p for p in (self.parent, *self.parent.parents) if not p.exists()]
-        self.parent.mkdir(parents=True, exist_ok=True)
-        self._created = missing
-        self.tmp.mkdir()
+        self._created = make_folders(self.parent)
+        try:
+            check_writable(self.parent, self.needed_bytes)
+            clean_stale_partials(self.parent)
+            try:
+                self.tmp.mkdir()
+            except OSError as exc:
+                raise OutputError(f"--results-dir: cannot create {self.tmp} ({_os_reason(exc)})") from None
+        except BaseException:
+            self._remove_created()
+            raise
         return self
+
+    def _remove_created(self) -> None:
+        for folder in self._created:  # leave no empty results tree behind either
+            try:
+                folder.rmdir()
+            except OSError:
+                break
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
-            for folder in self._created:  # leave no empty results tree behind either
-                try:
-                    folder.rmdir()
-                except OSError:
-                    break
+            self._remove_created()
             return
         suffix = 1
         while self.final.exists():  # never replace an earlier run
             suffix += 1
             self.run_id = f"{self.stamp}_{suffix}"
             self.final = self.parent / self.run_id
-        self.tmp.rename(self.final)
+        try:
+            self.tmp.rename(self.final)
+        except OSError as exc:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self._remove_created()
+            raise OutputError(f"cannot move the run into {self.final} ({_os_reason(exc)})") from None
+
+
+def estimated_bytes(steps: int, controllers: int, joints: int) -> int:
+    """A generous estimate of a run's files: compressed float32 time series (~6 bytes per value) of
+    ~(30 + 10 n) columns, and ~3 MB of plots and metadata."""
+    return int(steps * controllers * (30 + 10 * joints) * 6 + 3e6)
 
 
 def git_commit() -> str | None:

@@ -31,6 +31,8 @@ from hmpc_cli import yamlio
 from hmpc_cli.errors import ConfigError
 
 MAX_POINTS_WITHOUT_CONFIRMATION = 100
+MAX_POINTS = 100_000
+MAX_RUN_NAME = 100  # characters of a point's folder name (then shortened, with a hash of the rest)
 MAX_AXIS_VALUES = 10_000
 _RANGE = re.compile(r"^\s*(?P<a>[-+0-9.eE]+)\s*\.\.\s*(?P<b>[-+0-9.eE]+)\s*(?::\s*(?P<step>[-+0-9.eE]+)\s*)?$")
 
@@ -88,6 +90,16 @@ class SweepDefinition:
     axes: dict[str, list[Any]]  # in order
     zip: bool = False
     controllers: list[str] = field(default_factory=list)
+    fingerprint: str | None = None  # of every point's resolved runs (``fingerprint``): a resume checks it
+
+    def count(self) -> int:
+        """The number of points, without listing them."""
+        lengths = [len(v) for v in self.axes.values()]
+        if not lengths:
+            return 1
+        if self.zip:
+            return lengths[0] if len(set(lengths)) == 1 else 0
+        return math.prod(lengths)
 
     def points(self) -> list[dict[str, Any]]:
         keys = list(self.axes)
@@ -108,6 +120,7 @@ class SweepDefinition:
                 "axes": self.axes,
                 "zip": self.zip,
                 "controllers": self.controllers,
+                "fingerprint": self.fingerprint,
             }
         )
 
@@ -123,16 +136,58 @@ class SweepDefinition:
                 dict(data["axes"]),
                 bool(data["zip"]),
                 list(data["controllers"]),
+                data.get("fingerprint"),
             )
-        except (KeyError, TypeError) as exc:
+        except (KeyError, TypeError, AttributeError) as exc:
             raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
 
 
+def definition_from_args(config_path: Path, args: list[str], horizon: str | None, zip_axes: bool, chosen) -> SweepDefinition:
+    """The sweep the command line asks for. Refused: no axis, an axis given twice, a key that is
+    both an axis and a fixed override, and an MPC's horizon set both by ``--horizon`` and by key."""
+    axes: dict[str, list[Any]] = {}
+    overrides: list[str] = []
+    fixed: set[str] = set()
+    if horizon is not None:
+        axes["horizon"] = parse_values("--horizon", horizon)
+    for text in args:
+        if is_axis(text):
+            key, spec = (part.strip() for part in text.split("=", 1))
+            if key in axes:
+                raise ConfigError(f"hmpc sweep: the axis '{key}' is given twice (one axis per key: a,b,c lists them all)")
+            axes[key] = parse_values(key, spec)
+        elif "=" in text:
+            key = text.split("=", 1)[0].strip()
+            if key in fixed:
+                raise ConfigError(f"hmpc sweep: the override '{key}' is given twice")
+            fixed.add(key)
+            overrides.append(text)
+        else:
+            raise ConfigError(f"hmpc sweep: '{text}' is neither an axis (key=a..b, key=a,b) nor an override")
+    if not axes:
+        raise ConfigError("hmpc sweep: no axis given (e.g. --horizon 1..20 or payload.mass_kg=4,8,12)")
+    for key in fixed & set(axes):
+        raise ConfigError(f"hmpc sweep: '{key}' is both an axis and a fixed override; give one or the other")
+    if "horizon" in axes:
+        for key in [*axes, *fixed]:
+            if re.fullmatch(r"controllers\.[^.]+\.horizon", key):
+                raise ConfigError(f"hmpc sweep: '{key}' and --horizon both set that horizon; give one or the other")
+    if zip_axes and len({len(v) for v in axes.values()}) > 1:
+        lengths = ", ".join(f"{k}: {len(v)}" for k, v in axes.items())
+        raise ConfigError(f"hmpc sweep: --zip needs axes of one length (got {lengths})")
+    return SweepDefinition(str(Path(config_path).resolve()), overrides, axes, zip_axes, list(chosen or []))
+
+
 def run_name(point: dict[str, Any]) -> str:
+    """A point's folder name: its axis values, file-safe; a long one shortened with a hash."""
     if not point:
         return "base"
     parts = [f"{key}-{value}" for key, value in point.items()]
-    return re.sub(r"[^A-Za-z0-9_.,-]+", "", "_".join(parts))
+    name = re.sub(r"[^A-Za-z0-9_.,-]+", "", "_".join(parts)).lstrip(".-") or "point"
+    if len(name) > MAX_RUN_NAME:
+        digest = hashlib.sha256(yamlio.dumps(point).encode()).hexdigest()[:12]
+        name = f"{name[: MAX_RUN_NAME - 13]}_{digest}"
+    return name
 
 
 def point_overrides(definition: SweepDefinition, point: dict[str, Any], horizon_controllers: list[str]) -> list[str]:
@@ -157,17 +212,19 @@ class Job:
     units: dict[str, str] = field(default_factory=dict)  # controller -> the key of its simulation
 
 
-def unit_key(config, name: str) -> str:
+def unit_key(config, name: str, robot_text: str = "") -> str:
     """What controller ``name``'s run depends on: its own section of the resolved scenario and
     everything outside ``controllers`` (a run reads no other controller's settings), with the
-    package version. Points that agree on it share one simulation (e.g. OSC in a horizon sweep)."""
+    package version and the robot's description (``robot_text``). Points that agree on it share one
+    simulation (e.g. OSC in a horizon sweep)."""
     from hmpc_cli import __version__
     from hmpc_cli.config import to_plain
 
     plain = to_plain(config)
     plain["controllers"] = {name: plain["controllers"][name]}
     plain.pop("name", None)
-    text = yamlio.dumps({"hmpc_cli": __version__, "config": plain})
+    robot = hashlib.sha256(robot_text.encode()).hexdigest()
+    text = yamlio.dumps({"hmpc_cli": __version__, "robot": robot, "config": plain})
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
@@ -181,10 +238,16 @@ def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
     if "horizon" in definition.axes and not with_horizon:
         raise ConfigError(f"{definition.config}: --horizon: none of {', '.join(names)} has a horizon")
     jobs = []
+    robot_texts: dict = {}
     for point in definition.points():
         overrides = point_overrides(definition, point, with_horizon)
         config = load_scenario(definition.config, overrides)  # refuse a bad point before anything runs
-        jobs.append(Job(run_name(point), point, overrides, {name: unit_key(config, name) for name in names}))
+        robot_key = config.robot.model_dump_json()
+        if robot_key not in robot_texts:
+            robot_texts[robot_key] = _robot_text(config)
+        robot_text = robot_texts[robot_key]
+        units = {name: unit_key(config, name, robot_text) for name in names}
+        jobs.append(Job(run_name(point), point, overrides, units))
     if len({j.name for j in jobs}) != len(jobs):
         raise ConfigError("the sweep has repeated points")
     return base, names, jobs
@@ -217,6 +280,58 @@ def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: 
         tmp.unlink(missing_ok=True)
         raise
     return key
+
+
+def _robot_text(config) -> str:
+    from hmpc_cli.robots.robot import urdf_text
+
+    try:
+        return urdf_text(config.robot)
+    except Exception:  # noqa: BLE001 - load_scenario has read it already; a key without it is still a key
+        return ""
+
+
+def fingerprint(jobs: list[Job]) -> str:
+    """One hash of every point and the resolved runs it holds: a changed scenario or URDF changes it."""
+    text = yamlio.dumps([[job.name, job.units] for job in jobs])
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
+    """A Dask scheduler answers at ``address`` (before the sweep creates anything)."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ConfigError(
+            "--backend dask needs Dask distributed: pip install -c constraints.txt -e '.[distributed]'"
+        ) from None
+    try:
+        Client(address, timeout=f"{timeout_s}s").close()
+    except (OSError, TimeoutError, ValueError) as exc:
+        reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        raise ConfigError(f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s ({reason})") from None
+
+
+def _watch_parent(parent: int) -> None:
+    """In a worker: exit as soon as the sweep's main process is gone (a SIGKILL gives it no chance to
+    stop its pool); on Linux the kernel is asked to signal us too."""
+    import threading
+
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True, name="hmpc-parent-watch").start()
 
 
 def execute_job(
@@ -253,6 +368,35 @@ def execute_job(
 
 def completed(sweep_dir: Path, jobs: list[Job]) -> set[str]:
     return {j.name for j in jobs if (sweep_dir / j.name / "metrics.csv").is_file()}
+
+
+def _intact(run_dir: Path, names: list[str]) -> bool:
+    """A point's folder holds a readable metrics.csv with one row per controller of the sweep."""
+    import pandas as pd
+
+    try:
+        metrics = pd.read_csv(run_dir / "metrics.csv")
+        return sorted(metrics["controller"].astype(str)) == sorted(names)
+    except Exception:  # noqa: BLE001 - empty, truncated, not CSV, no such column: damaged
+        return False
+
+
+def triage(sweep_dir: Path, jobs: list[Job], names: list[str]) -> tuple[set[str], list[Path]]:
+    """The points already done, and the damaged ones (a folder without an intact metrics.csv) moved
+    aside to ``.damaged-<point>-<time>`` (kept, never deleted) so that they run again."""
+    done, moved = set(), []
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    for job in jobs:
+        folder = sweep_dir / job.name
+        if not folder.exists():
+            continue
+        if folder.is_dir() and _intact(folder, names):
+            done.add(job.name)
+            continue
+        target = sweep_dir / f".damaged-{job.name}-{stamp}"
+        folder.rename(target)
+        moved.append(target)
+    return done, moved
 
 
 def clean_partials(sweep_dir: Path) -> None:
@@ -322,7 +466,9 @@ def run_jobs(
     ready = set(schedule.units) - set(units)
     waiting = list(jobs)
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_watch_parent, initargs=(os.getpid(),)
+    )
     running: dict = {}
 
     def submit_next() -> bool:

@@ -2,7 +2,9 @@
 
 PyYAML follows YAML 1.1, where a float needs a dot (``1e-3`` would be the *string* "1e-3") and a
 repeated key silently overwrites the first. Both are traps in a scenario file, so this loader fixes
-them. ``dump`` writes the resolved configuration back in the same dialect.
+them. It also bounds what a text may cost: at most ``MAX_TEXT_BYTES``, ``MAX_ALIASES`` aliases, and
+``MAX_NODES`` values once aliases are expanded (an alias "bomb" of a few hundred bytes would expand
+to billions). ``dump`` writes the resolved configuration back in the same dialect.
 """
 
 from __future__ import annotations
@@ -24,8 +26,21 @@ _FLOAT = re.compile(
 )
 
 
+MAX_TEXT_BYTES = 1_000_000  # a scenario file is a few kB; the largest sensible one (long waypoint lists) ~100 kB
+MAX_ALIASES = 1_000
+MAX_NODES = 200_000
+
+
 class StrictLoader(yaml.SafeLoader):
-    """SafeLoader that rejects duplicate keys and reads scientific notation as float."""
+    """SafeLoader that rejects duplicate keys, reads scientific notation as float and counts aliases."""
+
+    def compose_node(self, parent, index):  # noqa: ANN001 - PyYAML's signature
+        if self.check_event(yaml.events.AliasEvent):
+            self.aliases_seen = getattr(self, "aliases_seen", 0) + 1
+            if self.aliases_seen > MAX_ALIASES:
+                mark = self.peek_event().start_mark
+                raise ConfigError(f"line {mark.line + 1}: more than {MAX_ALIASES} aliases (*name)")
+        return super().compose_node(parent, index)
 
 
 def _construct_mapping(loader: StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
@@ -49,10 +64,30 @@ StrictLoader.yaml_implicit_resolvers = {
 StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
+def expanded_size(data: Any, limit: int = MAX_NODES) -> int:
+    """The number of values in ``data`` with every shared (aliased) part counted each time it is
+    used, counted up to ``limit`` + 1 at most (so the count itself stays cheap)."""
+    count, stack = 0, [data]
+    while stack and count <= limit:
+        node = stack.pop()
+        count += 1
+        if isinstance(node, dict):
+            stack.extend(node.keys())
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return count
+
+
 def loads(text: str) -> Any:
     """Parse YAML text strictly; raises ConfigError (without a file name) on any problem."""
+    if len(text) > MAX_TEXT_BYTES:
+        raise ConfigError(f"{len(text)} characters; expected at most {MAX_TEXT_BYTES}")
     try:
-        return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - StrictLoader derives from SafeLoader
+        data = yaml.load(text, Loader=StrictLoader)  # noqa: S506 - StrictLoader derives from SafeLoader
+        if expanded_size(data) > MAX_NODES:
+            raise ConfigError(f"more than {MAX_NODES} values once its aliases are expanded")
+        return data
     except ConfigError:
         raise
     except yaml.YAMLError as exc:
