@@ -271,8 +271,8 @@ def _sweep(
     state.update(sweep_dir=sweep_dir, total=len(all_jobs))
     sw.clean_partials(sweep_dir)
     done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
-    for moved in damaged:
-        console.print(f"  damaged run moved aside and run again: {moved}")
+    for moved in damaged:  # said even with --quiet: a result of the folder was set aside
+        typer.echo(f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True)
     todo = [j for j in all_jobs if j.name not in done_names]
     state["done"] = len(all_jobs) - len(todo)
     workers = min(jobs or os.cpu_count() or 1, max(1, len(todo)))
@@ -357,10 +357,12 @@ def _bench(config_paths, controller, horizon, solver, formulation, duration_s, b
 
     from hmpc_cli import bench as b
 
-    if duration_s is not None and duration_s < 0:
-        raise ConfigError(f"--duration: must be ≥ 0 (got {duration_s})")
-    if budget_s <= 0:
-        raise ConfigError(f"--budget: must be positive (got {budget_s})")
+    import math
+
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
+        raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")
+    if not (math.isfinite(budget_s) and budget_s > 0):
+        raise ConfigError(f"--budget: expected positive seconds (got {budget_s})")
     paths = config_paths or [Path(p) for p in b.DEFAULT_CONFIGS]
     out = out or Path("results") / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
     b.check_outputs(out)

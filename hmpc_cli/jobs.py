@@ -18,6 +18,7 @@ from hmpc_cli import results
 from hmpc_cli.config import ScenarioConfig, to_plain
 from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
+from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import Rollout, simulate
 from hmpc_cli.snapshots import write_snapshots
@@ -57,6 +58,7 @@ def write_run(
     runs), name -> (rollout, its wall seconds); those are written, not simulated again."""
     try:
         setup = build_robot_setup(config)
+        RobotModel.controller_model(setup)  # the model every controller uses: refused here, not mid-run
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
     from hmpc_cli.bench import calibration

@@ -29,10 +29,21 @@ class RobotModel:
         except Exception as exc:  # noqa: BLE001 - Pinocchio raises plain RuntimeError/ValueError
             raise ModelError(f"Pinocchio cannot read the URDF ({exc})") from None
         names = tuple(self.model.names[1:])
-        if self.model.nq != self.model.nv or names != joint_names:
+        multi = [
+            f"'{name}' ({joint.shortname()})"
+            for name, joint in zip(names, self.model.joints[1:])
+            if joint.nq != 1 or joint.nv != 1
+        ]
+        if multi:
             raise ModelError(
-                f"the URDF's joints {names} (nq={self.model.nq}, nv={self.model.nv}) are not a chain of "
-                "revolute/prismatic joints in URDF order; continuous joints need limits"
+                f"robot.urdf: the joint{'s' if len(multi) > 1 else ''} {', '.join(multi)} "
+                f"{'move' if len(multi) > 1 else 'moves'} in more than one "
+                "degree of freedom (a floating or planar base, or a continuous joint without limits); expected a "
+                "fixed-base arm of revolute and prismatic joints (make the base joint fixed)"
+            )
+        if names != joint_names:
+            raise ModelError(
+                f"robot.urdf: the URDF's joints {names} are not a chain of revolute/prismatic joints in URDF order"
             )
         self.model.gravity.linear = np.array([0.0, 0.0, -gravity_m_s2])
         if not self.model.existFrame(ee_link):
