@@ -7,6 +7,7 @@ matplotlib) are imported inside the commands so that ``hmpc --help`` stays fast.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -45,10 +46,9 @@ def _guarded(action, interrupted: str, describe=None) -> None:
 
     previous = {}
     for signum in (signal.SIGTERM, signal.SIGHUP):
-        try:
+        # not in the main thread (an embedding program): its handlers are left alone
+        with contextlib.suppress(ValueError, OSError):
             previous[signum] = signal.signal(signum, _raise_interrupted)
-        except (ValueError, OSError):  # not the main thread (an embedding program): leave its handlers
-            pass
     try:
         path = action()
     except HmpcError as exc:
@@ -202,7 +202,6 @@ def _sweep(
     config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler, state
 ) -> Path:
     import os
-    import shutil
     import sys
 
     from hmpc_cli import results
@@ -272,7 +271,9 @@ def _sweep(
     sw.clean_partials(sweep_dir)
     done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
     for moved in damaged:  # said even with --quiet: a result of the folder was set aside
-        typer.echo(f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True)
+        typer.echo(
+            f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True
+        )
     todo = [j for j in all_jobs if j.name not in done_names]
     state["done"] = len(all_jobs) - len(todo)
     workers = min(jobs or os.cpu_count() or 1, max(1, len(todo)))
@@ -291,18 +292,35 @@ def _sweep(
                 sw.run_jobs_dask(definition.config, names, todo, sweep_dir, scheduler, workers, advance)
             elif todo:
                 sw.run_jobs(definition.config, names, todo, sweep_dir, workers, advance)
+    except HmpcError as exc:
+        _discard_if_empty(state, created, made)
+        if state["done"]:
+            import shlex
+
+            resume_command = f"hmpc sweep --resume {shlex.quote(str(sweep_dir))}"
+            raise type(exc)(
+                f"{exc} ({state['done']} of {state['total']} runs complete; resume with: {resume_command})"
+            ) from None
+        raise
     except BaseException:
-        if created and state["done"] == 0:  # nothing to resume: leave nothing
-            shutil.rmtree(sweep_dir, ignore_errors=True)
-            for folder in made:
-                try:
-                    folder.rmdir()
-                except OSError:
-                    break
+        _discard_if_empty(state, created, made)
         raise
     summary = sw.summarise(sweep_dir, definition, all_jobs)
     sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
     return sweep_dir
+
+
+def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
+    """A sweep this command created that completed no run: removed (nothing to resume)."""
+    import shutil
+
+    if created and state["done"] == 0:
+        shutil.rmtree(state["sweep_dir"], ignore_errors=True)
+        for folder in made:
+            try:
+                folder.rmdir()
+            except OSError:
+                break
 
 
 @app.command()
@@ -353,11 +371,10 @@ def bench(
 
 
 def _bench(config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides, quiet) -> Path:
+    import math
     import time as _time
 
     from hmpc_cli import bench as b
-
-    import math
 
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
         raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")

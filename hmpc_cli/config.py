@@ -567,7 +567,8 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         size = path.stat().st_size
         if size > yamlio.MAX_TEXT_BYTES:
             raise ConfigError(
-                f"{path}: {size / 1e6:.1f} MB; a scenario file is expected to be at most {yamlio.MAX_TEXT_BYTES / 1e6:g} MB"
+                f"{path}: {size / 1e6:.1f} MB; a scenario file is expected to be at most "
+                f"{yamlio.MAX_TEXT_BYTES / 1e6:g} MB"
             )
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:

@@ -8,6 +8,7 @@ never overwritten (run ids are unique; a clash gets a suffix). matplotlib is imp
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import os
@@ -90,11 +91,13 @@ def check_writable(folder: Path, needed_bytes: int = 0, option: str = "--results
 
 def make_folders(folder: Path, option: str = "--results-dir") -> list[Path]:
     """mkdir -p with one clear error; returns the folders it created, innermost first."""
-    missing = [p for p in (folder, *folder.parents) if not p.exists()]
     try:
+        missing = [p for p in (folder, *folder.parents) if not p.exists()]
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        blocker = next((p for p in (folder, *folder.parents) if p.exists() and not p.is_dir()), None)
+        blocker = None
+        with contextlib.suppress(OSError):
+            blocker = next((p for p in folder.parents if p.is_file()), None)
         reason = f"{blocker} is not a folder" if blocker is not None else _os_reason(exc)
         raise OutputError(f"{option}: cannot create {folder} ({reason})") from None
     return missing

@@ -13,6 +13,7 @@ the axis values and the metrics.csv columns) and plots of the metrics against ea
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import hashlib
 import itertools
@@ -28,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from hmpc_cli import yamlio
-from hmpc_cli.errors import ConfigError
+from hmpc_cli.errors import ConfigError, SimulationError
 
 MAX_POINTS_WITHOUT_CONFIRMATION = 100
 MAX_POINTS = 100_000
@@ -142,7 +143,9 @@ class SweepDefinition:
             raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
 
 
-def definition_from_args(config_path: Path, args: list[str], horizon: str | None, zip_axes: bool, chosen) -> SweepDefinition:
+def definition_from_args(
+    config_path: Path, args: list[str], horizon: str | None, zip_axes: bool, chosen
+) -> SweepDefinition:
     """The sweep the command line asks for. Refused: no axis, an axis given twice, a key that is
     both an axis and a fixed override, and an MPC's horizon set both by ``--horizon`` and by key."""
     axes: dict[str, list[Any]] = {}
@@ -154,7 +157,9 @@ def definition_from_args(config_path: Path, args: list[str], horizon: str | None
         if is_axis(text):
             key, spec = (part.strip() for part in text.split("=", 1))
             if key in axes:
-                raise ConfigError(f"hmpc sweep: the axis '{key}' is given twice (one axis per key: a,b,c lists them all)")
+                raise ConfigError(
+                    f"hmpc sweep: the axis '{key}' is given twice (one axis per key: a,b,c lists them all)"
+                )
             axes[key] = parse_values(key, spec)
         elif "=" in text:
             key = text.split("=", 1)[0].strip()
@@ -309,17 +314,22 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
         Client(address, timeout=f"{timeout_s}s").close()
     except (OSError, TimeoutError, ValueError) as exc:
         reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
-        raise ConfigError(f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s ({reason})") from None
+        raise ConfigError(
+            f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s ({reason})"
+        ) from None
 
 
 def _watch_parent(parent: int) -> None:
     """In a worker: exit as soon as the sweep's main process is gone (a SIGKILL gives it no chance to
     stop its pool); on Linux the kernel is asked to signal us too."""
+    import signal
     import threading
 
+    # Ctrl-C in a terminal reaches the whole process group: the main process handles it (it stops
+    # the pool and cleans up); a worker's own KeyboardInterrupt would only print a traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import ctypes
-        import signal
 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
@@ -441,10 +451,8 @@ class Schedule:
             self.consumers[key].discard(job.name)
             if not self.consumers[key]:
                 cache_file(self.sweep_dir, key).unlink(missing_ok=True)
-        try:
+        with contextlib.suppress(OSError):  # empty once the last shared simulation is written
             (self.sweep_dir / CACHE).rmdir()
-        except OSError:
-            pass
 
 
 def run_jobs(
@@ -460,6 +468,7 @@ def run_jobs(
     tasks at a time, a point that can be written before the next simulation."""
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     schedule = Schedule(jobs, sweep_dir, names)
     units = schedule.pending_units()
@@ -492,7 +501,10 @@ def run_jobs(
             done, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for future in done:
                 kind, item = running.pop(future)
-                future.result()
+                try:
+                    future.result()
+                except BrokenProcessPool as exc:
+                    raise SimulationError(f"a sweep worker process died ({exc or 'killed'})") from None
                 if kind == "unit":
                     ready.add(item)
                 else:
@@ -552,8 +564,15 @@ def run_jobs_dask(
     for job in jobs:  # each point after its simulations (passed as arguments, so Dask orders them)
         after = [unit_futures[job.units[n]] for n in names if job.units[n] in unit_futures]
         future = client.submit(
-            _execute_after, config_path, names, job, str(sweep_dir), schedule.sources(job), *after,
-            key=f"hmpc-{job.name}", pure=False,
+            _execute_after,
+            config_path,
+            names,
+            job,
+            str(sweep_dir),
+            schedule.sources(job),
+            *after,
+            key=f"hmpc-{job.name}",
+            pure=False,
         )
         futures[future] = job
     try:

@@ -80,12 +80,20 @@ def test_a_long_axis_value_gives_a_short_folder_name():
 
 
 # -- the output location, checked before anything is simulated ----------------------------------------------
-def test_results_dir_that_is_a_file(scenario, tmp_path):
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_results_dir_that_is_a_file(scenario, tmp_path, command):
     blocker = tmp_path / "file"
     blocker.write_text("keep me")
-    result = _invoke("run", scenario, SHORT, "--results-dir", blocker / "sub", "-q")
+    extra = ["payload.mass_kg=0,1"] if command == "sweep" else []
+    result = _invoke(command, scenario, *extra, SHORT, "--results-dir", blocker / "sub", "-q")
     _refused(result, "--results-dir", str(blocker), "not a folder")
     assert blocker.read_text() == "keep me"
+    assert _files_under(tmp_path) == sorted([blocker, scenario])
+
+
+def test_a_results_dir_name_too_long_for_the_file_system(scenario, tmp_path):
+    result = _invoke("run", scenario, SHORT, "--results-dir", tmp_path / ("x" * 300), "-q")
+    _refused(result, "--results-dir", "too long")
 
 
 @pytest.mark.parametrize("command", ["run", "sweep"])
@@ -397,7 +405,7 @@ def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario,
         "--results-dir", tmp_path / "res", cwd=tmp_path,
     )  # fmt: skip
     _wait_for(lambda: list((tmp_path / "res").glob("small/sweeps/*/payload.mass_kg-*/metrics.csv")))
-    process.send_signal(signal.SIGINT)
+    os.killpg(process.pid, signal.SIGINT)  # as a terminal's Ctrl-C: to the whole group, workers too
     _, err = process.communicate(timeout=60)
     assert process.returncode == 130, err
     sweep_dir = next((tmp_path / "res" / "small" / "sweeps").iterdir())
@@ -406,6 +414,26 @@ def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario,
     assert not list(sweep_dir.glob(".partial-*"))
     result = _invoke("sweep", "--resume", sweep_dir, "-q")
     assert result.exit_code == 0 and len(pd.read_csv(sweep_dir / "summary.csv")) == 2
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_a_worker_killed_mid_sweep_is_one_line_and_leaves_nothing(scenario, tmp_path):
+    process = _hmpc(
+        "sweep", scenario, "payload.mass_kg=0,1", "simulation.duration_s=20", "--jobs", "1",
+        "--results-dir", tmp_path / "res", "-q", cwd=tmp_path,
+    )  # fmt: skip
+    _wait_for(lambda: _children(process.pid))
+    _wait_for(lambda: list((tmp_path / "res").rglob("sweep.yaml")), 60)
+    time.sleep(3)  # the worker is simulating by now
+    workers = [p for p in _children(process.pid) if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_text()]
+    assert workers
+    for pid in workers:
+        os.kill(pid, signal.SIGKILL)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 1, err
+    assert "error: " in err and "worker process died" in err and "Traceback" not in err
+    assert not (tmp_path / "res").exists() or not list((tmp_path / "res").rglob("*.parquet"))
 
 
 # -- smaller ------------------------------------------------------------------------------------------------------
