@@ -382,7 +382,17 @@ def _bench(config_paths, controller, horizon, solver, formulation, duration_s, b
         raise ConfigError(f"--budget: expected positive seconds (got {budget_s})")
     paths = config_paths or [Path(p) for p in b.DEFAULT_CONFIGS]
     out = out or Path("results") / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
-    b.check_outputs(out)
+    made = b.prepare_outputs(out)
+    try:
+        return _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet)
+    except BaseException:
+        b.remove_empty(made)
+        raise
+
+
+def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet) -> Path:
+    from hmpc_cli import bench as b
+
     jobs = b.plan_bench(
         paths,
         controller,

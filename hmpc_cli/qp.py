@@ -22,7 +22,10 @@ sparse solver asks. A ``QpSolver`` solves the current data:
   optional extra; it needs P positive definite, so a regularisation of 1e-9 is added to its diagonal.
   No warm start (as the paper's pipeline).
 - ``osqp``: ADMM (first order, sparse), optional extra; set up once, then values updated, warm-started
-  from the previous solution, polished; tolerances 1e-7 by default.
+  from the previous solution; tolerances 1e-7 by default. Not polished by default: OSQP 1.0 prints
+  "Polishing not needed" on stdout at every solve without an active constraint, whatever ``verbose``
+  says (osqp/osqp issue 785), and stdout is the run directory's line; ``{polishing: true}`` in
+  ``solver_settings`` turns it on.
 - ``piqp``: PIQP (proximal interior point, sparse, bounds native), optional extra; set up once,
   then values updated.
 
@@ -590,7 +593,7 @@ class _Quadprog:
 OSQP_DEFAULTS = {
     "eps_abs": 1e-7,
     "eps_rel": 1e-7,
-    "polishing": True,
+    "polishing": False,  # see the module docstring
     "warm_starting": True,
     "verbose": False,
     "max_iter": 20000,

@@ -97,7 +97,7 @@ def make_folders(folder: Path, option: str = "--results-dir") -> list[Path]:
     except OSError as exc:
         blocker = None
         with contextlib.suppress(OSError):
-            blocker = next((p for p in folder.parents if p.is_file()), None)
+            blocker = next((p for p in (folder, *folder.parents) if p.is_file()), None)
         reason = f"{blocker} is not a folder" if blocker is not None else _os_reason(exc)
         raise OutputError(f"{option}: cannot create {folder} ({reason})") from None
     return missing

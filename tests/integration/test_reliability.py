@@ -458,3 +458,15 @@ def test_a_floating_base_urdf_names_the_file_and_the_key(tmp_path):
     result = _invoke("run", path, SHORT, "--results-dir", tmp_path / "res", "-q")
     _refused(result, str(path), "robot.urdf", "world_joint")
     assert not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize("where", ["a file", "/proc"])
+def test_bench_refuses_an_output_it_cannot_write_before_timing_anything(tmp_path, where, monkeypatch):
+    from hmpc_cli import bench
+
+    monkeypatch.setattr(bench, "run_bench", lambda *a, **k: pytest.fail("timed although it cannot keep the table"))
+    blocker = tmp_path / "file"
+    blocker.write_text("keep me")
+    out = blocker / "b.csv" if where == "a file" else Path("/proc/hmpc-bench/b.csv")
+    _refused(_invoke("bench", "--out", out, "--duration", "0.01", "-q"), "--out")
+    assert blocker.read_text() == "keep me"
