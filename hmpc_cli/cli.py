@@ -211,6 +211,9 @@ def _sweep(
         raise ConfigError(f"hmpc sweep: --backend: '{backend}' is not one of local, dask")
     if scheduler is not None and backend != "dask":
         raise ConfigError("hmpc sweep: --scheduler needs --backend dask")
+    cores = os.cpu_count() or 1
+    if backend == "local" and jobs > 4 * cores:
+        raise ConfigError(f"hmpc sweep: --jobs {jobs}: at most {4 * cores} on this machine ({cores} cores, 4 each)")
     root = results.results_root(results_dir)
     if resume is not None:
         given = [
@@ -262,7 +265,7 @@ def _sweep(
         sweep_dir = sw.new_sweep_dir(root, base.name)
         made = results.make_folders(sweep_dir.parent)
         results.check_writable(sweep_dir.parent)
-        sweep_dir.mkdir()
+        sweep_dir = sw.make_sweep_dir(sweep_dir)
         definition.fingerprint = fingerprint
         (sweep_dir / "sweep.yaml").write_text(definition.dump())
     else:
@@ -276,7 +279,7 @@ def _sweep(
         )
     todo = [j for j in all_jobs if j.name not in done_names]
     state["done"] = len(all_jobs) - len(todo)
-    workers = min(jobs or os.cpu_count() or 1, max(1, len(todo)))
+    workers = min(jobs or cores, max(1, len(todo)))
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     def advance(_name: str) -> None:

@@ -653,6 +653,32 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         if values is not None and len(values) != n:
             raise ConfigError(f"{path}: {key}: has {len(values)} values, the robot has {n} joints")
     check_length(config, path)
+    check_problem_sizes(config, path, n)
+
+
+MAX_DENSE_QP_BYTES = 2e9
+DENSE_SOLVERS = ("daqp", "quadprog")
+
+
+def check_problem_sizes(config: ScenarioConfig, path: Path, n: int) -> None:
+    """The MPCs whose QP is held as dense matrices (the condensed dynamic MPC; the kinematic MPC
+    with a dense solver) need ~(nN)² doubles several times over: refused past 2 GB, with the remedy."""
+    for name, ctrl in config.controllers.items():
+        horizon = getattr(ctrl, "horizon", None)
+        if horizon is None:
+            continue
+        size = n * horizon
+        if ctrl.kind == "dynamic_mpc" and ctrl.formulation == "condensed":
+            needed, remedy = 8 * 11 * size**2, "formulation: sparse"
+        elif ctrl.kind == "kinematic_mpc" and ctrl.solver in DENSE_SOLVERS:
+            needed, remedy = 8 * 4 * size**2, "solver: clarabel"
+        else:
+            continue
+        if needed > MAX_DENSE_QP_BYTES:
+            raise ConfigError(
+                f"{path}: controllers.{name}.horizon: {horizon} on {n} joints needs ~{needed / 1e9:.1f} GB of dense "
+                f"QP data; at most {MAX_DENSE_QP_BYTES / 1e9:g} GB (a shorter horizon, or {remedy})"
+            )
 
 
 def simulated_duration(config: ScenarioConfig) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import errno
 import json
 import os
 import platform
@@ -148,16 +149,20 @@ class RunDirectory:
             self._remove_created()
             return
         suffix = 1
-        while self.final.exists():  # never replace an earlier run
-            suffix += 1
-            self.run_id = f"{self.stamp}_{suffix}"
-            self.final = self.parent / self.run_id
-        try:
-            self.tmp.rename(self.final)
-        except OSError as exc:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-            self._remove_created()
-            raise OutputError(f"cannot move the run into {self.final} ({_os_reason(exc)})") from None
+        while True:  # never replace an earlier run, nor one finishing at the same instant
+            while self.final.exists():
+                suffix += 1
+                self.run_id = f"{self.stamp}_{suffix}"
+                self.final = self.parent / self.run_id
+            try:
+                self.tmp.rename(self.final)
+                return
+            except OSError as exc:
+                if exc.errno in (errno.EEXIST, errno.ENOTEMPTY) and self.final.exists():
+                    continue  # taken between the check and the rename: the next suffix
+                shutil.rmtree(self.tmp, ignore_errors=True)
+                self._remove_created()
+                raise OutputError(f"cannot move the run into {self.final} ({_os_reason(exc)})") from None
 
 
 def estimated_bytes(steps: int, controllers: int, joints: int) -> int:

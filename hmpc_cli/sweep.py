@@ -129,7 +129,10 @@ class SweepDefinition:
     def load(cls, path: Path) -> SweepDefinition:
         if not path.is_file():
             raise ConfigError(f"{path}: no sweep definition here (expected a sweep directory from hmpc sweep)")
-        data = yamlio.loads(path.read_text())
+        try:
+            data = yamlio.loads(path.read_text())
+        except (ConfigError, OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
         try:
             return cls(
                 str(data["config"]),
@@ -669,6 +672,7 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
 
 
 def new_sweep_dir(results_root: Path, scenario: str) -> Path:
+    """The name of a new sweep's folder: its start time, with a suffix if taken."""
     parent = Path(results_root) / scenario / "sweeps"
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     candidate, k = parent / stamp, 1
@@ -676,3 +680,16 @@ def new_sweep_dir(results_root: Path, scenario: str) -> Path:
         k += 1
         candidate = parent / f"{stamp}_{k}"
     return candidate
+
+
+def make_sweep_dir(candidate: Path) -> Path:
+    """Create ``candidate`` (its parent exists), or the next free ``<stamp>_<k>`` if another sweep
+    took it meanwhile: two sweeps started in the same second never share a folder."""
+    stamp, k = candidate.name, 1
+    while True:
+        try:
+            candidate.mkdir()
+            return candidate
+        except FileExistsError:
+            k += 1
+            candidate = candidate.with_name(f"{stamp}_{k}")

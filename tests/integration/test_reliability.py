@@ -470,3 +470,46 @@ def test_bench_refuses_an_output_it_cannot_write_before_timing_anything(tmp_path
     out = blocker / "b.csv" if where == "a file" else Path("/proc/hmpc-bench/b.csv")
     _refused(_invoke("bench", "--out", out, "--duration", "0.01", "-q"), "--out")
     assert blocker.read_text() == "keep me"
+
+
+def test_a_horizon_whose_dense_qp_would_not_fit_is_refused(write_scenario, tmp_path):
+    data = small_scenario(joint_impedance={"kp": [100.0] * 6, "kd": [20.0] * 6})
+    data["controllers"] = {"dynamic_mpc": {"horizon": 1000}}
+    result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
+    _refused(result, "controllers.dynamic_mpc.horizon", "GB", "formulation: sparse")
+
+
+def test_more_workers_than_the_machine_can_take_are_refused(scenario, tmp_path):
+    result = _invoke("sweep", scenario, "payload.mass_kg=0,1", SHORT, "--jobs", "1000", "--results-dir", tmp_path / "r")
+    _refused(result, "--jobs 1000")
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("text", ["", "[1, 2]", "config: x\n", ": : :", "\x00\x01"])
+def test_resume_of_a_folder_with_a_damaged_sweep_yaml(tmp_path, text):
+    (tmp_path / "sweep.yaml").write_text(text)
+    _refused(_invoke("sweep", "--resume", tmp_path, "-q"), str(tmp_path / "sweep.yaml"))
+
+
+def test_two_runs_finishing_in_the_same_second_keep_both(tmp_path):
+    import datetime as dt
+
+    from hmpc_cli.results import RunDirectory
+
+    now = dt.datetime(2026, 12, 16, 12, 0, 0)
+    first, second = RunDirectory(tmp_path, "s", now), RunDirectory(tmp_path, "s", now)
+    second.tmp = second.parent / ".partial-other"  # another process's
+    with first:
+        (first.tmp / "metrics.csv").write_text("first")
+        with second:
+            (second.tmp / "metrics.csv").write_text("second")
+    assert {p.name for p in (tmp_path / "s").iterdir()} == {"20261216-120000", "20261216-120000_2"}
+    assert {(p / "metrics.csv").read_text() for p in (tmp_path / "s").iterdir()} == {"first", "second"}
+
+
+def test_two_sweeps_started_in_the_same_second_get_two_folders(tmp_path):
+    taken = tmp_path / "20261216-120000"
+    taken.mkdir()
+    (taken / "sweep.yaml").write_text("another sweep's")
+    made = sw.make_sweep_dir(taken)
+    assert made.name == "20261216-120000_2" and (taken / "sweep.yaml").read_text() == "another sweep's"
