@@ -79,17 +79,22 @@ def run(
         typer.Option("--controller", "-c", help="run only this controller of the file (repeatable)"),
     ] = None,
     results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
+    no_plots: Annotated[
+        bool, typer.Option("--no-plots", help="no PNGs or snapshots (data files only; faster)")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
     _guarded(
-        lambda: _run(config_path, overrides or [], controller, results_dir, quiet),
+        lambda: _run(config_path, overrides or [], controller, results_dir, quiet, not no_plots),
         "interrupted: no result was written",
     )
 
 
-def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: Path, quiet: bool) -> Path:
+def _run(
+    config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: str, quiet: bool, plots: bool = True
+) -> Path:
     from hmpc_cli.config import load_scenario, select_controllers
 
     config = load_scenario(config_path, overrides)
@@ -122,7 +127,7 @@ def _run(config_path: Path, overrides: list[str], chosen: list[str] | None, resu
             task = progress.add_task(name, total=1.0)
             return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
-        rows = write_run(config, names, run_dir.tmp, config_path, overrides, progress_for)
+        rows = write_run(config, names, run_dir.tmp, config_path, overrides, progress_for, plots=plots)
     _print_summary(console, rows)
     return run_dir.final
 
@@ -156,6 +161,9 @@ def sweep(
         typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)"),
     ] = None,
     results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
+    no_plots: Annotated[
+        bool, typer.Option("--no-plots", help="no PNGs or snapshots per point (summary and its plots still)")
+    ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Run CONFIG over a grid of overrides, in parallel worker processes, into
@@ -176,6 +184,7 @@ def sweep(
             backend,
             scheduler,
             state,
+            no_plots,
         ),
         "interrupted",
         lambda: _sweep_interrupted(state),
@@ -199,7 +208,20 @@ def _sweep_interrupted(state: dict) -> str:
 
 
 def _sweep(
-    config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler, state
+    config_path,
+    args,
+    horizon,
+    chosen,
+    zip_axes,
+    jobs,
+    yes,
+    resume,
+    results_dir,
+    quiet,
+    backend,
+    scheduler,
+    state,
+    no_plots=False,
 ) -> Path:
     import os
     import sys
@@ -224,6 +246,7 @@ def _sweep(
                 ("--horizon", horizon),
                 ("--controller", chosen),
                 ("--zip", zip_axes),
+                ("--no-plots", no_plots),
             )
             if value
         ]
@@ -238,6 +261,7 @@ def _sweep(
         if config_path is None:
             raise ConfigError("hmpc sweep: give a scenario file (or --resume <sweep dir>)")
         definition = sw.definition_from_args(config_path, args, horizon, zip_axes, chosen)
+        definition.plots = not no_plots
         sweep_dir = None
     count = definition.count()
     if count > sw.MAX_POINTS:

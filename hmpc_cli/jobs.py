@@ -51,11 +51,13 @@ def write_run(
     overrides: list[str],
     progress: ProgressFactory | None = None,
     done: dict[str, tuple[Rollout, float]] | None = None,
+    plots: bool = True,
     **meta,
 ) -> list[dict]:
     """Simulate ``names`` and write config.yaml, timeseries, metrics.csv, plots and meta.json into
     ``directory``; returns the metrics rows. ``done``: rollouts already simulated (a sweep's reused
-    runs), name -> (rollout, its wall seconds); those are written, not simulated again."""
+    runs), name -> (rollout, its wall seconds); those are written, not simulated again. ``plots``:
+    False skips the PNGs and snapshots (``--no-plots``; the data files are the same)."""
     try:
         setup = build_robot_setup(config)
         RobotModel.controller_model(setup)  # the model every controller uses: refused here, not mid-run
@@ -80,17 +82,18 @@ def write_run(
         rows.append(compute_metrics(rollout))
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
-    results.write_plots(directory, rollouts)
-    try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
-        write_snapshots(
-            directory / "snapshots.png",
-            rollouts,
-            setup,
-            config.payload.size_m if config.payload else None,
-            config.payload.com_offset_m if config.payload else None,
-        )
-    except Exception as exc:  # noqa: BLE001
-        logging.getLogger("hmpc").warning("snapshots.png not written: %s", exc)
+    if plots:
+        results.write_plots(directory, rollouts)
+        try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
+            write_snapshots(
+                directory / "snapshots.png",
+                rollouts,
+                setup,
+                config.payload.size_m if config.payload else None,
+                config.payload.com_offset_m if config.payload else None,
+            )
+        except Exception as exc:  # noqa: BLE001
+            logging.getLogger("hmpc").warning("snapshots.png not written: %s", exc)
     simulated = float(sum(r.t[-1] + r.dt for r in rollouts if len(r.t)))
     # the reused simulations at their own wall time: the run's cost, wherever it was paid
     total = time.perf_counter() - t_start + sum(wall[name] for name in done if name in wall)

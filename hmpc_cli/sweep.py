@@ -92,6 +92,7 @@ class SweepDefinition:
     zip: bool = False
     controllers: list[str] = field(default_factory=list)
     fingerprint: str | None = None  # of every point's resolved runs (``fingerprint``): a resume checks it
+    plots: bool = True  # each point's PNGs and snapshots (the sweep's own plots are always written)
 
     def count(self) -> int:
         """The number of points, without listing them."""
@@ -122,6 +123,7 @@ class SweepDefinition:
                 "zip": self.zip,
                 "controllers": self.controllers,
                 "fingerprint": self.fingerprint,
+                "plots": self.plots,
             }
         )
 
@@ -141,6 +143,7 @@ class SweepDefinition:
                 bool(data["zip"]),
                 list(data["controllers"]),
                 data.get("fingerprint"),
+                bool(data.get("plots", True)),
             )
         except (KeyError, TypeError, AttributeError) as exc:
             raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
@@ -218,6 +221,7 @@ class Job:
     point: dict[str, Any]
     overrides: list[str]
     units: dict[str, str] = field(default_factory=dict)  # controller -> the key of its simulation
+    plots: bool = True
 
 
 def unit_key(config, name: str, robot_text: str = "") -> str:
@@ -255,7 +259,7 @@ def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
             robot_texts[robot_key] = _robot_text(config)
         robot_text = robot_texts[robot_key]
         units = {name: unit_key(config, name, robot_text) for name in names}
-        jobs.append(Job(run_name(point), point, overrides, units))
+        jobs.append(Job(run_name(point), point, overrides, units, definition.plots))
     if len({j.name for j in jobs}) != len(jobs):
         raise ConfigError("the sweep has repeated points")
     return base, names, jobs
@@ -370,7 +374,15 @@ def execute_job(
                     done[name] = pickle.load(f)
         reused = {n: (sources or {}).get(n, "?") for n in done if (sources or {}).get(n) != job.name}
         rows = write_run(
-            config, names, tmp, Path(config_path), job.overrides, done=done, sweep_point=job.point, reused_runs=reused
+            config,
+            names,
+            tmp,
+            Path(config_path),
+            job.overrides,
+            done=done,
+            plots=job.plots,
+            sweep_point=job.point,
+            reused_runs=reused,
         )
         tmp.rename(final)
     except BaseException:

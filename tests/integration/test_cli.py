@@ -79,7 +79,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
 @pytest.mark.slow
 def test_controller_selection_and_no_overwrite(tmp_path, write_scenario):
     path = write_scenario(small_scenario())
-    args = [path, "simulation.duration_s=0.05", "-c", "hierarchical_ik", "--results-dir", tmp_path, "-q"]
+    args = [path, "simulation.duration_s=0.05", "-c", "hierarchical_ik", "--no-plots", "--results-dir", tmp_path, "-q"]
     first, second = _run(*args), _run(*args)
     assert first.exit_code == 0 and second.exit_code == 0
     runs = sorted((tmp_path / "small").iterdir())
@@ -153,3 +153,11 @@ def test_a_failure_mid_run_leaves_nothing_behind(tmp_path, write_scenario, monke
     result = _run(write_scenario(small_scenario()), "--results-dir", tmp_path / "res" / "deeper", "-q")
     assert result.exit_code == 130
     assert not (tmp_path / "res").exists()
+
+
+def test_no_plots_writes_the_data_files_only(tmp_path, write_scenario):
+    path = write_scenario(small_scenario(controllers={"osc": {}}))
+    result = _run(path, "simulation.duration_s=0.02", "--no-plots", "--results-dir", tmp_path / "res", "-q")
+    assert result.exit_code == 0, result.output
+    (run_dir,) = (tmp_path / "res" / "small").iterdir()
+    assert {p.name for p in run_dir.iterdir()} == {"config.yaml", "meta.json", "metrics.csv", "timeseries_osc.parquet"}

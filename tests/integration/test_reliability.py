@@ -256,7 +256,9 @@ def test_sweeps_that_would_run_something_else_are_refused(write_scenario, tmp_pa
 
 
 def _small_sweep(scenario: Path, tmp_path: Path) -> Path:
-    result = _invoke("sweep", scenario, "payload.mass_kg=0,1", SHORT, "--jobs", "1", "--results-dir", tmp_path, "-q")
+    result = _invoke(
+        "sweep", scenario, "payload.mass_kg=0,1", SHORT, "--jobs", "1", "--no-plots", "--results-dir", tmp_path, "-q"
+    )
     assert result.exit_code == 0, result.output
     return next((tmp_path / "small" / "sweeps").iterdir())
 
@@ -277,7 +279,9 @@ def test_resume_refuses_extra_arguments_and_an_edited_scenario(scenario, tmp_pat
 
 @pytest.mark.slow
 def test_resume_reruns_damaged_points_and_keeps_the_damaged_copies(scenario, tmp_path):
-    result = _invoke("sweep", scenario, "payload.mass_kg=0,1,2", SHORT, "--jobs", "1", "--results-dir", tmp_path, "-q")
+    result = _invoke(
+        "sweep", scenario, "payload.mass_kg=0,1,2", SHORT, "--jobs", "1", "--no-plots", "--results-dir", tmp_path, "-q"
+    )
     assert result.exit_code == 0, result.output
     sweep_dir = next((tmp_path / "small" / "sweeps").iterdir())
     summary = pd.read_csv(sweep_dir / "summary.csv")
@@ -341,7 +345,9 @@ def _wait_for(condition, timeout_s: float = 120.0) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
 def test_sigterm_and_sighup_clean_up_like_ctrl_c(scenario, tmp_path, signum):
-    process = _hmpc("run", scenario, "simulation.duration_s=20", "--results-dir", tmp_path / "res", "-q", cwd=tmp_path)
+    process = _hmpc(
+        "run", scenario, "simulation.duration_s=20", "--no-plots", "--results-dir", tmp_path / "res", "-q", cwd=tmp_path
+    )
     _wait_for(lambda: list((tmp_path / "res").glob("small/.partial-*/config.yaml")))
     process.send_signal(signum)
     _, err = process.communicate(timeout=60)
@@ -358,7 +364,7 @@ def test_a_killed_runs_partial_folder_is_removed_by_the_next_run(scenario, tmp_p
     (stale / "config.yaml").write_text("left by a SIGKILL")
     alive = tmp_path / "res" / "small" / f".partial-20260101-000000-{os.getpid()}"
     alive.mkdir()
-    result = _invoke("run", scenario, SHORT, "--results-dir", tmp_path / "res", "-q")
+    result = _invoke("run", scenario, SHORT, "--no-plots", "--results-dir", tmp_path / "res", "-q")
     assert result.exit_code == 0, result.output
     assert not stale.exists() and alive.exists()  # a running process's folder is left alone
 
@@ -391,7 +397,8 @@ def test_workers_exit_when_the_sweep_is_killed(scenario, tmp_path):
         "--results-dir", tmp_path / "res", "-q", cwd=tmp_path,
     )  # fmt: skip
     _wait_for(lambda: len(_children(process.pid)) >= 2)
-    _wait_for(lambda: list((tmp_path / "res").rglob(".cache")) or list((tmp_path / "res").rglob(".partial-*")), 60)
+    _wait_for(lambda: list((tmp_path / "res").rglob("sweep.yaml")), 60)
+    time.sleep(3)  # the workers are simulating by now
     workers = _children(process.pid)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
@@ -401,7 +408,7 @@ def test_workers_exit_when_the_sweep_is_killed(scenario, tmp_path):
 @pytest.mark.slow
 def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario, tmp_path):
     process = _hmpc(
-        "sweep", scenario, "payload.mass_kg=0,1", "simulation.duration_s=0.3", "--jobs", "1",
+        "sweep", scenario, "payload.mass_kg=0,1", "simulation.duration_s=0.3", "--jobs", "1", "--no-plots",
         "--results-dir", tmp_path / "res", cwd=tmp_path,
     )  # fmt: skip
     _wait_for(lambda: list((tmp_path / "res").glob("small/sweeps/*/payload.mass_kg-*/metrics.csv")))

@@ -62,7 +62,12 @@ def test_a_small_sweep_writes_runs_summary_and_plots(scenario, tmp_path):
 @pytest.mark.slow
 def test_interrupted_sweep_resumes_each_run_exactly_once(scenario, tmp_path, monkeypatch):
     definition = sw.SweepDefinition(
-        str(scenario), ["simulation.duration_s=0.04"], {"simulation.dt_s": [0.001, 0.002, 0.004]}, False, ["osc"]
+        str(scenario),
+        ["simulation.duration_s=0.04"],
+        {"simulation.dt_s": [0.001, 0.002, 0.004]},
+        False,
+        ["osc"],
+        plots=False,
     )
     _, names, jobs = sw.plan_jobs(definition)
     sweep_dir = tmp_path / "sweep"
@@ -81,6 +86,7 @@ def test_interrupted_sweep_resumes_each_run_exactly_once(scenario, tmp_path, mon
     result = runner.invoke(app, ["sweep", "--resume", str(sweep_dir), "-q"])
     assert result.exit_code == 0, result.output
     assert sw.completed(sweep_dir, jobs) == {j.name for j in jobs}
+    assert not list(sweep_dir.rglob("*/tracking.png"))  # the definition's --no-plots holds on resume
     for n, stamp in started.items():  # the runs done before were not run again
         assert json.loads((sweep_dir / n / "meta.json").read_text())["started"] == stamp
     assert len(pd.read_csv(sweep_dir / "summary.csv")) == 3
@@ -108,7 +114,16 @@ def test_bad_sweeps_are_refused_before_anything_runs(scenario, tmp_path, args, m
 @pytest.mark.slow
 def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp_path):
     pytest.importorskip("distributed")
-    common = ["sweep", str(scenario), "-c", "osc", "simulation.duration_s=0.05", "payload.mass_kg=0,2", "-q"]
+    common = [
+        "sweep",
+        str(scenario),
+        "-c",
+        "osc",
+        "simulation.duration_s=0.05",
+        "payload.mass_kg=0,2",
+        "--no-plots",
+        "-q",
+    ]
     local = runner.invoke(app, [*common, "--results-dir", str(tmp_path / "local")])
     dask = runner.invoke(app, [*common, "--backend", "dask", "--jobs", "2", "--results-dir", str(tmp_path / "dask")])
     assert local.exit_code == 0 and dask.exit_code == 0, dask.output
@@ -125,7 +140,9 @@ def test_a_run_the_axis_does_not_change_is_simulated_once_and_is_what_a_fresh_ru
     from hmpc_cli.config import load_scenario
     from hmpc_cli.runner import simulate
 
-    definition = sw.SweepDefinition(str(scenario), ["simulation.duration_s=0.05"], {"horizon": [2, 4]}, False, [])
+    definition = sw.SweepDefinition(
+        str(scenario), ["simulation.duration_s=0.05"], {"horizon": [2, 4]}, False, [], plots=False
+    )
     _, names, jobs = sw.plan_jobs(definition)
     assert jobs[0].units["osc"] == jobs[1].units["osc"]
     assert jobs[0].units["kinematic_mpc"] != jobs[1].units["kinematic_mpc"]
@@ -161,7 +178,9 @@ def test_a_run_the_axis_does_not_change_is_simulated_once_and_is_what_a_fresh_ru
 
 @pytest.mark.slow
 def test_the_pool_shares_simulations_and_writes_every_point(scenario, tmp_path):
-    definition = sw.SweepDefinition(str(scenario), ["simulation.duration_s=0.04"], {"horizon": [2, 3, 4]}, False, [])
+    definition = sw.SweepDefinition(
+        str(scenario), ["simulation.duration_s=0.04"], {"horizon": [2, 3, 4]}, False, [], plots=False
+    )
     _, names, jobs = sw.plan_jobs(definition)
     sweep_dir = tmp_path / "sweep"
     sweep_dir.mkdir()
