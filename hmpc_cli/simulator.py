@@ -6,8 +6,9 @@ default link damping is zeroed and its default velocity motors are switched off,
 the rigid-body dynamics Pinocchio computes plus the URDF's viscous joint damping, which PyBullet
 applies as τ = −d q̇ and the model adds (``robot.joint_dynamics``; ``changeDynamics(jointDamping=0)``
 does not remove a URDF's damping, measured). The actuators saturate: ``step`` clips the
-demanded torque at the limits and returns what was applied. PyBullet enforces no joint limits under
-torque control; limit checks are the project's own (metrics).
+demanded torque at the limits and returns what was applied. PyBullet keeps the URDF's joint position
+limits as hard stops, under torque control too (measured: a joint driven past its limit stops there);
+the limit checks in the metrics are the project's own.
 """
 
 from __future__ import annotations
