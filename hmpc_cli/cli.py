@@ -379,7 +379,12 @@ def bench(
     budget_s: Annotated[
         float, typer.Option("--budget", help="wall-clock seconds per combination (then timed on the steps done)")
     ] = 30.0,
-    out: Annotated[Path | None, typer.Option("--out", help="the table (CSV); default results/bench/<time>.csv")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="the table (CSV); default <results-dir>/bench/<time>.csv")
+    ] = None,
+    results_dir: Annotated[
+        str, typer.Option("--results-dir", help="results root (when --out is not given)")
+    ] = "results",
     overrides: Annotated[
         list[str] | None, typer.Option("--set", help="dotted override applied to every scenario (repeatable)")
     ] = None,
@@ -391,24 +396,37 @@ def bench(
     solve split per step), <out>_scaling.csv (the exponent of time against the horizon) and <out>.png."""
     _guarded(
         lambda: _bench(
-            config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides or [], quiet
+            config_paths,
+            controller,
+            horizon,
+            solver,
+            formulation,
+            duration_s,
+            budget_s,
+            out,
+            overrides or [],
+            quiet,
+            results_dir,
         ),
         "interrupted: no bench table was written",
     )
 
 
-def _bench(config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides, quiet) -> Path:
+def _bench(
+    config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides, quiet, results_dir
+) -> Path:
     import math
     import time as _time
 
     from hmpc_cli import bench as b
+    from hmpc_cli.results import results_root
 
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
         raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")
     if not (math.isfinite(budget_s) and budget_s > 0):
         raise ConfigError(f"--budget: expected positive seconds (got {budget_s})")
     paths = config_paths or [Path(p) for p in b.DEFAULT_CONFIGS]
-    out = out or Path("results") / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
+    out = out or results_root(results_dir) / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
     made = b.prepare_outputs(out)
     try:
         return _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet)

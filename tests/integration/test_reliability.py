@@ -520,3 +520,13 @@ def test_two_sweeps_started_in_the_same_second_get_two_folders(tmp_path):
     (taken / "sweep.yaml").write_text("another sweep's")
     made = sw.make_sweep_dir(taken)
     assert made.name == "20261216-120000_2" and (taken / "sweep.yaml").read_text() == "another sweep's"
+
+
+def test_bench_writes_under_its_results_dir_and_refuses_an_empty_one(tmp_path):
+    from tests.conftest import CONFIGS
+
+    _refused(_invoke("bench", "--results-dir", "", "-q"), "--results-dir", "empty")
+    args = ["-c", "kinematic_mpc", "--horizon", "2", "--solver", "daqp", "--duration", "0.02", "-q"]
+    result = _invoke("bench", CONFIGS / "ci" / "payload_short.yaml", *args, "--results-dir", tmp_path / "res")
+    assert result.exit_code == 0, result.output
+    assert len(list((tmp_path / "res" / "bench").glob("*.csv"))) == 2  # the table and its scaling
