@@ -71,7 +71,7 @@ def run(
     overrides: Annotated[
         list[str] | None,
         typer.Argument(
-            metavar="[KEY=VALUE]...", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"
+            metavar="KEY=VALUE", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"
         ),
     ] = None,
     controller: Annotated[
@@ -134,11 +134,11 @@ def _run(
 
 @app.command()
 def sweep(
-    config_path: Annotated[Path | None, typer.Argument(metavar="[CONFIG]", help="scenario file (YAML)")] = None,
+    config_path: Annotated[Path | None, typer.Argument(metavar="CONFIG", help="scenario file (YAML)")] = None,
     args: Annotated[
         list[str] | None,
         typer.Argument(
-            metavar="[KEY=SPEC | KEY=VALUE]...",
+            metavar="KEY=SPEC|KEY=VALUE",
             help="axes: key=a..b (integers, both ends included), key=a..b:step (ends included when the step "
             "lands on them), key=a,b,c; anything else is a plain override applied to every run",
         ),
@@ -355,7 +355,7 @@ def bench(
     config_paths: Annotated[
         list[Path] | None,
         typer.Argument(
-            metavar="[CONFIG]...",
+            metavar="CONFIG",
             help="scenario files (default: configs/payload.yaml, configs/singularity.yaml)",
         ),
     ] = None,
