@@ -8,6 +8,7 @@ matplotlib) are imported inside the commands so that ``hmpc --help`` stays fast.
 from __future__ import annotations
 
 import contextlib
+import enum
 import logging
 import sys
 from pathlib import Path
@@ -22,6 +23,13 @@ app = typer.Typer(
     no_args_is_help=True,
     help="Experiment runner for real-time MPC and hierarchical task control of industrial manipulators.",
 )
+
+
+class Backend(str, enum.Enum):
+    """Where a sweep's runs execute (``--help`` lists the choices)."""
+
+    local = "local"
+    dask = "dask"
 
 
 @app.callback()
@@ -154,8 +162,8 @@ def sweep(
     yes: Annotated[bool, typer.Option("--yes", "-y", help="run a large grid without asking")] = False,
     resume: Annotated[Path | None, typer.Option("--resume", help="a sweep directory: run what is missing")] = None,
     backend: Annotated[
-        str, typer.Option("--backend", help="local (process pool) or dask (Dask distributed; optional extra)")
-    ] = "local",
+        Backend, typer.Option("--backend", help="local (process pool) or dask (Dask distributed; optional extra)")
+    ] = Backend.local,
     scheduler: Annotated[
         str | None,
         typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)"),
@@ -181,7 +189,7 @@ def sweep(
             resume,
             results_dir,
             quiet,
-            backend,
+            backend.value,
             scheduler,
             state,
             no_plots,
