@@ -78,9 +78,7 @@ def run(
     config_path: Annotated[Path, typer.Argument(metavar="CONFIG", help="scenario file (YAML)")],
     overrides: Annotated[
         list[str] | None,
-        typer.Argument(
-            metavar="KEY=VALUE", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"
-        ),
+        typer.Argument(metavar="KEY=VALUE", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"),
     ] = None,
     controller: Annotated[
         list[str] | None,

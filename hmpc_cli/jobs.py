@@ -20,7 +20,8 @@ from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
-from hmpc_cli.runner import Rollout, simulate
+from hmpc_cli.rollout import Rollout
+from hmpc_cli.runner import simulate
 from hmpc_cli.snapshots import write_snapshots
 
 # name -> progress callback (done, total) for that controller's rollout, or None

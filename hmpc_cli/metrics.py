@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hmpc_cli.runner import Rollout
+from hmpc_cli.rollout import Rollout
 
 METRIC_COLUMNS = [
     "controller",

@@ -25,7 +25,7 @@ import numpy as np
 from hmpc_cli import yamlio
 from hmpc_cli.errors import OutputError
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, step_ratios
-from hmpc_cli.runner import Rollout
+from hmpc_cli.rollout import Rollout
 
 PACKAGES = (
     "hmpc_cli",

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_cli.robots.robot import PAYLOAD_LINK, RobotSetup
-from hmpc_cli.runner import Rollout
+from hmpc_cli.rollout import Rollout
 
 IMAGE_SIZE = (360, 300)  # width, height of each panel in pixels
 ORIENTATION_LENGTH_M = 0.1  # metres per radian when errors of both kinds are added

@@ -14,7 +14,8 @@ import yaml
 
 from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
-from hmpc_cli.runner import Rollout, simulate
+from hmpc_cli.rollout import Rollout
+from hmpc_cli.runner import simulate
 from tests.conftest import CONFIGS
 
 ALL = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]

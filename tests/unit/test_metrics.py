@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, compute_metrics
-from hmpc_cli.runner import Rollout
+from hmpc_cli.rollout import Rollout
 
 
 def _rollout(K=5, mode="torque"):
