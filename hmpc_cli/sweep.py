@@ -272,8 +272,9 @@ def cache_file(sweep_dir: str | Path, key: str) -> Path:
     return Path(sweep_dir) / CACHE / f"{key}.pkl"
 
 
-def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: str, key: str) -> str:
-    """Simulate one controller of one point into the sweep's cache (written atomically)."""
+def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: str, key: str, source: str) -> str:
+    """Simulate one controller of point ``source`` into the sweep's cache (written atomically, with
+    the point's name: the runs that reuse it say where it came from, after a resume too)."""
     from hmpc_cli.config import load_scenario
     from hmpc_cli.runner import simulate
 
@@ -286,7 +287,7 @@ def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: 
     tmp = target.with_name(f"{target.name}.tmp-{os.getpid()}")
     try:
         with open(tmp, "wb") as f:
-            pickle.dump((rollout, wall), f, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((rollout, wall, source), f, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -351,12 +352,10 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True, name="hmpc-parent-watch").start()
 
 
-def execute_job(
-    config_path: str, names: list[str], job: Job, sweep_dir: str, sources: dict[str, str] | None = None
-) -> tuple[str, list[dict]]:
+def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) -> tuple[str, list[dict]]:
     """Write one point into ``sweep_dir/<job.name>`` (temporary directory renamed into place): the
-    controllers whose simulation is in the sweep's cache are read from there (``sources``: the point
-    each was first simulated for, recorded in meta.json), the others simulated here."""
+    controllers whose simulation is in the sweep's cache are read from there (meta.json's
+    ``reused_runs`` names the point each was simulated for, when another), the others simulated here."""
     from hmpc_cli.config import load_scenario
     from hmpc_cli.jobs import write_run
 
@@ -366,13 +365,15 @@ def execute_job(
     tmp.mkdir(parents=True)
     try:
         config = load_scenario(config_path, job.overrides)
-        done = {}
+        done, reused = {}, {}
         for name in names:
             cached = cache_file(sweep_dir, job.units[name]) if name in job.units else None
             if cached is not None and cached.is_file():
                 with open(cached, "rb") as f:
-                    done[name] = pickle.load(f)
-        reused = {n: (sources or {}).get(n, "?") for n in done if (sources or {}).get(n) != job.name}
+                    rollout, wall, source = pickle.load(f)
+                done[name] = (rollout, wall)
+                if source != job.name:
+                    reused[name] = source
         rows = write_run(
             config,
             names,
@@ -453,9 +454,6 @@ class Schedule:
         for key in stale:  # from an interrupted sweep, for points now done or changed
             cache_file(self.sweep_dir, key).unlink(missing_ok=True)
 
-    def sources(self, job: Job) -> dict[str, str]:
-        return {name: self.units[job.units[name]][0].name for name in self.names}
-
     def pending_units(self) -> list[str]:
         return [key for key in self.units if not cache_file(self.sweep_dir, key).is_file()]
 
@@ -499,13 +497,14 @@ def run_jobs(
         for job in waiting:
             if all(job.units[n] in ready for n in names):
                 waiting.remove(job)
-                future = pool.submit(execute_job, config_path, names, job, str(sweep_dir), schedule.sources(job))
+                future = pool.submit(execute_job, config_path, names, job, str(sweep_dir))
                 running[future] = ("job", job)
                 return True
         if units:
             key = units.pop(0)
             job, name = schedule.units[key]
-            running[pool.submit(simulate_unit, config_path, job.overrides, name, str(sweep_dir), key)] = ("unit", key)
+            future = pool.submit(simulate_unit, config_path, job.overrides, name, str(sweep_dir), key, job.name)
+            running[future] = ("unit", key)
             return True
         return False
 
@@ -573,7 +572,15 @@ def run_jobs_dask(
     for key in schedule.pending_units():
         job, name = schedule.units[key]
         unit_futures[key] = client.submit(
-            simulate_unit, config_path, job.overrides, name, str(sweep_dir), key, key=f"hmpc-sim-{key}", pure=False
+            simulate_unit,
+            config_path,
+            job.overrides,
+            name,
+            str(sweep_dir),
+            key,
+            job.name,
+            key=f"hmpc-sim-{key}",
+            pure=False,
         )
     futures = {}
     for job in jobs:  # each point after its simulations (passed as arguments, so Dask orders them)
@@ -584,7 +591,6 @@ def run_jobs_dask(
             names,
             job,
             str(sweep_dir),
-            schedule.sources(job),
             *after,
             key=f"hmpc-{job.name}",
             pure=False,
@@ -606,8 +612,8 @@ def run_jobs_dask(
             cluster.close()
 
 
-def _execute_after(config_path, names, job, sweep_dir, sources, *_simulated):
-    return execute_job(config_path, names, job, sweep_dir, sources)
+def _execute_after(config_path, names, job, sweep_dir, *_simulated):
+    return execute_job(config_path, names, job, sweep_dir)
 
 
 def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):

@@ -151,18 +151,18 @@ def test_a_run_the_axis_does_not_change_is_simulated_once_and_is_what_a_fresh_ru
     simulated = []
     original = sw.simulate_unit
 
-    def counting(config_path, overrides, name, directory, key):
+    def counting(config_path, overrides, name, directory, key, source):
         simulated.append(name)
-        return original(config_path, overrides, name, directory, key)
+        return original(config_path, overrides, name, directory, key, source)
 
     sw.simulate_unit = counting  # the local pool spawns: count in this process instead
     try:
         schedule = sw.Schedule(jobs, sweep_dir, names)
         for key in schedule.pending_units():
             job, name = schedule.units[key]
-            counting(definition.config, job.overrides, name, str(sweep_dir), key)
+            counting(definition.config, job.overrides, name, str(sweep_dir), key, job.name)
         for job in jobs:
-            sw.execute_job(definition.config, names, job, str(sweep_dir), schedule.sources(job))
+            sw.execute_job(definition.config, names, job, str(sweep_dir))
             schedule.consumed(job)
     finally:
         sw.simulate_unit = original
@@ -191,3 +191,28 @@ def test_the_pool_shares_simulations_and_writes_every_point(scenario, tmp_path):
     assert not (sweep_dir / sw.CACHE).exists() and not list(sweep_dir.glob(".partial-*"))
     reused = [json.loads((sweep_dir / n / "meta.json").read_text())["reused_runs"] for n in done]
     assert sum(r == {} for r in reused) == 1  # OSC simulated for one point, reused by the two others
+    sources = {r["osc"] for r in reused if r}
+    assert len(sources) == 1 and sources <= set(done)
+
+
+@pytest.mark.slow
+def test_a_resumed_sweep_reuses_the_cached_simulation_and_names_where_it_came_from(scenario, tmp_path):
+    definition = sw.SweepDefinition(
+        str(scenario), ["simulation.duration_s=0.04"], {"horizon": [2, 3]}, False, [], plots=False
+    )
+    _, names, jobs = sw.plan_jobs(definition)
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    (sweep_dir / "sweep.yaml").write_text(definition.dump())
+    schedule = sw.Schedule(jobs, sweep_dir, names)
+    for key in schedule.pending_units():  # as if interrupted once every simulation was cached
+        job, name = schedule.units[key]
+        sw.simulate_unit(definition.config, job.overrides, name, str(sweep_dir), key, job.name)
+    first_written = sw.execute_job(definition.config, names, jobs[0], str(sweep_dir))
+    schedule.consumed(jobs[0])
+    assert first_written[0] == "horizon-2"
+    result = runner.invoke(app, ["sweep", "--resume", str(sweep_dir), "-q"])
+    assert result.exit_code == 0, result.output
+    meta = json.loads((sweep_dir / "horizon-3" / "meta.json").read_text())
+    assert meta["reused_runs"] == {"osc": "horizon-2"}  # simulated for horizon-2 before the interruption
+    assert not (sweep_dir / sw.CACHE).exists()
