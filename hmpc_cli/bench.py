@@ -335,7 +335,7 @@ def check_outputs(out: Path) -> None:
 def prepare_outputs(out: Path) -> list[Path]:
     """Check ``--out`` before anything is timed: a new .csv in a folder that is (made and) writable.
     Returns the folders it made (for the caller to remove if the bench does not complete)."""
-    from hmpc_cli.results import check_writable, make_folders
+    from hmpc_cli.results import check_writable, make_folders, remove_empty
 
     check_outputs(out)
     made = make_folders(out.parent, "--out")
@@ -345,14 +345,6 @@ def prepare_outputs(out: Path) -> list[Path]:
         remove_empty(made)
         raise
     return made
-
-
-def remove_empty(folders: list[Path]) -> None:
-    for folder in folders:  # innermost first
-        try:
-            folder.rmdir()
-        except OSError:
-            break
 
 
 def plot(path: Path, rows: list[dict]) -> None:

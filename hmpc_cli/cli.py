@@ -347,13 +347,11 @@ def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
     """A sweep this command created that completed no run: removed (nothing to resume)."""
     import shutil
 
+    from hmpc_cli.results import remove_empty
+
     if created and state["done"] == 0:
         shutil.rmtree(state["sweep_dir"], ignore_errors=True)
-        for folder in made:
-            try:
-                folder.rmdir()
-            except OSError:
-                break
+        remove_empty(made)
 
 
 @app.command()
@@ -425,7 +423,7 @@ def _bench(
     import time as _time
 
     from hmpc_cli import bench as b
-    from hmpc_cli.results import results_root
+    from hmpc_cli.results import remove_empty, results_root
 
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
         raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")
@@ -437,7 +435,7 @@ def _bench(
     try:
         return _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet)
     except BaseException:
-        b.remove_empty(made)
+        remove_empty(made)
         raise
 
 

@@ -90,6 +90,15 @@ def check_writable(folder: Path, needed_bytes: int = 0, option: str = "--results
         )
 
 
+def remove_empty(folders: list[Path]) -> None:
+    """Remove the folders a command made (``make_folders``' list, innermost first) while empty."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
+
 def make_folders(folder: Path, option: str = "--results-dir") -> list[Path]:
     """mkdir -p with one clear error; returns the folders it created, innermost first."""
     try:
@@ -137,11 +146,7 @@ class RunDirectory:
         return self
 
     def _remove_created(self) -> None:
-        for folder in self._created:  # leave no empty results tree behind either
-            try:
-                folder.rmdir()
-            except OSError:
-                break
+        remove_empty(self._created)  # leave no empty results tree behind either
 
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is not None:
