@@ -34,7 +34,8 @@ from hmpc_cli.errors import ConfigError, SolverError
 DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
 DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")
 DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
-FORMULATIONS = ("sparse", "condensed", "paper")
+FORMULATIONS = ("sparse", "condensed", "stagewise", "paper")
+STAGEWISE_ONLY = ("riccati",)  # solvers of the stagewise formulation alone (and it has no other)
 MPC_KINDS = ("kinematic_mpc", "dynamic_mpc")
 BASELINE_KINDS = ("osc", "hierarchical_ik")
 SCALING_MIN_HORIZON = 5
@@ -160,9 +161,13 @@ def plan_bench(
         for name in names:
             kind = base.controllers[name].kind
             for formulation in formulations:
-                if formulation == "condensed" and kind != "dynamic_mpc":
+                if formulation in ("condensed", "stagewise") and kind != "dynamic_mpc":
                     continue
                 combos = ["quadprog"] if formulation == "paper" else solvers
+                # riccati solves the stagewise form alone, and only it does (the others: sparse, condensed)
+                combos = [s for s in combos if (s in STAGEWISE_ONLY) == (formulation == "stagewise")]
+                if kind != "dynamic_mpc":
+                    combos = [s for s in combos if s not in STAGEWISE_ONLY]
                 for solver in combos:
                     for N in horizons:
                         o = [f"controllers.{name}.horizon={N}", f"controllers.{name}.solver={solver}"]

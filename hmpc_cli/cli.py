@@ -375,7 +375,9 @@ def bench(
     ] = None,
     formulation: Annotated[
         list[str] | None,
-        typer.Option("--formulation", help="sparse, condensed, paper (condensed + quadprog + fresh nominal)"),
+        typer.Option(
+            "--formulation", help="sparse, condensed, stagewise, paper (condensed + quadprog + fresh nominal)"
+        ),
     ] = None,
     duration_s: Annotated[
         float | None, typer.Option("--duration", help="simulated seconds per combination (0: the scenario's own)")

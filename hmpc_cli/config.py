@@ -232,10 +232,11 @@ class _MpcConfig(_Strict):
 # "Real-time performance"): daqp, the dual active set method, where the QP is dense and small (the
 # kinematic MPC, the condensed dynamic MPC: 4-19x faster than Clarabel there); Clarabel's sparse
 # interior point where the structure is banded (the sparse dynamic MPC, whose time grows linearly in N)
-Solver = Literal["auto", "clarabel", "daqp", "quadprog", "osqp", "piqp"]
+Solver = Literal["auto", "clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati"]
 _SOLVER_HELP = (
     "QP solver; auto: daqp for the dense QPs (kinematic MPC, condensed dynamic MPC), clarabel for the sparse "
-    "dynamic MPC (the choice is written to the run's config.yaml)"
+    "dynamic MPC, riccati for the stage-wise one (the choice is written to the run's config.yaml); riccati: "
+    "hmpc's stage-wise interior point (dynamic MPC, formulation: stagewise, which it implies)"
 )
 
 
@@ -284,6 +285,15 @@ class KinematicMpcConfig(_MpcConfig):
     def _auto_solver(cls, data: dict) -> str:
         return "daqp"
 
+    @model_validator(mode="after")
+    def _no_stagewise_yet(self) -> KinematicMpcConfig:
+        if self.solver == "riccati":
+            raise ValueError(
+                "solver: riccati is for the dynamic MPC (formulation: stagewise); the kinematic MPC "
+                "has no stage-wise formulation yet: use daqp, clarabel, quadprog, osqp or piqp"
+            )
+        return self
+
 
 class DynamicMpcConfig(_MpcConfig):
     """Dynamic MPC (paper Sec. III) for torque-controlled robots; task weights Q_e come from each
@@ -329,10 +339,12 @@ class DynamicMpcConfig(_MpcConfig):
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
     )
-    formulation: Literal["sparse", "condensed"] = Field(
+    formulation: Literal["sparse", "condensed", "stagewise"] = Field(
         "condensed",
         description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; with daqp "
-        "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N)",
+        "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N); "
+        "stagewise: the same problem as per-stage matrices for solver: riccati (a Riccati recursion per "
+        "iteration, time linear in N)",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(
@@ -371,10 +383,28 @@ class DynamicMpcConfig(_MpcConfig):
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
 
+    @model_validator(mode="before")
+    @classmethod
+    def _riccati_means_stagewise(cls, data: Any) -> Any:
+        """``solver: riccati`` alone selects the formulation it solves."""
+        if isinstance(data, dict) and data.get("solver") == "riccati" and "formulation" not in data:
+            data = {**data, "formulation": "stagewise"}
+        return data
+
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
-        condensed = data.get("formulation", cls.model_fields["formulation"].default) == "condensed"
-        return "daqp" if condensed else "clarabel"
+        formulation = data.get("formulation", cls.model_fields["formulation"].default)
+        return {"condensed": "daqp", "stagewise": "riccati"}.get(formulation, "clarabel")
+
+    @model_validator(mode="after")
+    def _solver_fits_the_formulation(self) -> DynamicMpcConfig:
+        if (self.solver == "riccati") != (self.formulation == "stagewise"):
+            if self.solver == "riccati":
+                raise ValueError(
+                    f"solver: riccati solves formulation: stagewise only (got formulation: {self.formulation})"
+                )
+            raise ValueError(f"formulation: stagewise is solved by solver: riccati only (got solver: {self.solver})")
+        return self
 
 
 ControllerConfig = Annotated[

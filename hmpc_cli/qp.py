@@ -28,6 +28,9 @@ sparse solver asks. A ``QpSolver`` solves the current data:
   ``solver_settings`` turns it on.
 - ``piqp``: PIQP (proximal interior point, sparse, bounds native), optional extra; set up once,
   then values updated.
+- ``riccati``: hmpc's own stage-wise interior point (``hmpc_cli.riccati``: one Riccati recursion per
+  iteration, time linear in the horizon); it takes a ``StageQp`` (the MPCs' ``stagewise``
+  formulation) instead of a ``QpData``, and its solution is [x_1..x_N, u_0..u_{N−1}].
 
 Only a solved status counts: ``QpResult.solved`` is False for anything else, and then ``x`` must not
 be used (the controllers fall back). Infinite bounds are clipped at ±``INFINITY``.
@@ -46,8 +49,10 @@ from scipy.linalg import lapack
 from hmpc_cli.errors import SolverError
 
 INFINITY = 1e9
-SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "piqp")
-SOLVER_MODULES = {name: name for name in SOLVERS}
+SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
+SOLVER_MODULES = {**{name: name for name in SOLVERS}, "riccati": "numba"}
+STAGEWISE_SOLVERS = ("riccati",)  # the solvers of a StageQp (every other takes a QpData)
+RICCATI_SETTINGS = ("max_iter", "warm_start")
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
 # Clarabel's iterative refinement of each KKT solve costs as much as the solve itself on the MPCs'
 # QPs (time per iteration 0.20 -> 0.11 ms for the sparse dynamic MPC at N = 10, 0.058 -> 0.038 ms for
@@ -258,7 +263,15 @@ class QpSolver:
         if tolerance is not None and solver == "clarabel":
             settings = {**tolerance_settings(tolerance), **settings}
         self.settings = settings
+        if (solver in STAGEWISE_SOLVERS) != (not isinstance(data, QpData)):
+            raise SolverError(
+                f"solver '{solver}' does not take this QP: riccati solves the stage-wise formulation only "
+                "(formulation: stagewise), every other solver the sparse or condensed ones"
+            )
+        if solver == "riccati":
+            settings = {**({"tolerance": tolerance} if tolerance is not None else {}), **settings}
         impl = {
+            "riccati": _Riccati,
             "clarabel": _Clarabel,
             "daqp": _Daqp,
             "quadprog": _Quadprog,
@@ -297,6 +310,18 @@ def check_solver_settings(solver: str, settings: dict) -> None:
     is reported where the solver is needed."""
     if not settings or solver not in available_solvers():
         return
+    if solver == "riccati":
+        unknown = set(settings) - set(RICCATI_SETTINGS)
+        if unknown:
+            raise SolverError(
+                f"riccati has no setting {', '.join(sorted(unknown))} (it takes: {', '.join(RICCATI_SETTINGS)})"
+            )
+        max_iter = settings.get("max_iter", 1)
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+            raise SolverError(f"riccati rejects these settings: max_iter must be a positive integer (got {max_iter!r})")
+        if not isinstance(settings.get("warm_start", True), bool):
+            raise SolverError("riccati rejects these settings: warm_start must be true or false")
+        return
     if solver == "quadprog" and set(settings) - {"regularisation"}:
         unknown = ", ".join(sorted(set(settings) - {"regularisation"}))
         raise SolverError(f"quadprog has no setting {unknown} (it takes: regularisation)")
@@ -325,6 +350,22 @@ def _require(module: str):
         raise SolverError(
             f"solver '{module}' is not installed; install the optional extra: pip install -e '.[solvers]'"
         ) from None
+
+
+class _Riccati:
+    """``hmpc_cli.riccati.RiccatiSolver`` on a ``StageQp``; x = [x_1..x_N, u_0..u_{N−1}]."""
+
+    def __init__(self, data, settings: dict) -> None:
+        _require("numba")
+        from hmpc_cli.riccati import RiccatiSolver, warm_up
+
+        warm_up()  # compiled (or loaded from the cache) now, not in the first timed step
+        self.solver = RiccatiSolver(data, **settings)
+
+    def solve(self) -> QpResult:
+        status, solved, iterations = self.solver.solve()
+        x = np.concatenate([self.solver.x.reshape(-1), self.solver.u.reshape(-1)]) if solved else None
+        return QpResult(x, status, solved, iterations, 0.0)
 
 
 class _Clarabel:

@@ -48,6 +48,7 @@ from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats
 from hmpc_cli.controllers.kinematic_mpc import per_joint
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
+from hmpc_cli.riccati import StageQp
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
@@ -198,6 +199,8 @@ class DynamicMpc:
         self._torque_weighted = bool(np.any(self.Q_u) or np.any(self.Q_n) or self._rate_weighted)
         if config.formulation == "sparse":
             self._setup_sparse()
+        elif config.formulation == "stagewise":
+            self._setup_stagewise()
         else:
             self._setup_condensed()
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
@@ -346,6 +349,42 @@ class DynamicMpc:
         qp.ub[:nx] = hi_x.reshape(-1)
         qp.lb[nx:] = -self.u_max_all
         qp.ub[nx:] = self.u_max_all
+
+    # -- stage-wise QP (solver: riccati): per-stage matrices, the rate term as an augmented state ---------
+    def _setup_stagewise(self) -> None:
+        """The state of the stage-wise QP is x = [q; q̇] and, with a torque-rate weight, w = u_{k−1}
+        (w_{k+1} = u_k, w_0 the torque applied at the last tick), so that (u_k − w_k)ᵀ Q_r (u_k − w_k)
+        is a stage cost (its cross term in S). The constant parts are written once; each tick writes
+        the nominal's A_k, B_k, r_k, the task blocks and the bounds (``_build_stagewise``)."""
+        n, N, c = self.n, self.N, self.cost_scale
+        nw = n if self._rate_weighted else 0
+        self.nz = N * (3 * n + nw)
+        qp = self.qp = StageQp(N, 2 * n + nw, n)
+        qp.R[:] = np.diag(2.0 * (self.Q_u + self.Q_n + self.Q_r) * c)
+        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * self.Q_d * c)
+        if nw:
+            qp.B[:, 2 * n :, :] = np.eye(n)  # w_{k+1} = u_k (A's w rows and columns stay zero)
+            qp.S[:, :, 2 * n :] = np.diag(-2.0 * self.Q_r * c)
+            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * self.Q_r * c)  # x_N has no next torque
+        qp.lu[:] = -self.u_max
+        qp.uu[:] = self.u_max
+
+    def _build_stagewise(self, x0: np.ndarray) -> None:
+        n, N, lin, qp, c = self.n, self.N, self.lin, self.qp, self.cost_scale
+        qp.A[:, : 2 * n, : 2 * n] = lin.A[:N]
+        qp.B[:, : 2 * n, :] = lin.B[:N]
+        qp.b[:, : 2 * n] = lin.r[:N]
+        P_q, lin_q = self._task_terms()
+        np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
+        np.multiply(lin_q, c, out=qp.q[1:, :n])
+        np.multiply(lin.u[:N], -2.0 * self.Q_n * c, out=qp.r)
+        qp.x0[: 2 * n] = x0
+        if qp.nx > 2 * n:
+            qp.x0[2 * n :] = self.tau_prev
+        lo_x, hi_x = self._state_bounds()
+        qp.lx[1:, : 2 * n] = lo_x
+        qp.ux[1:, : 2 * n] = hi_x
+        self.z_bar = None
 
     # -- condensed QP: decision u_0..u_{N-1}, x = G u + h --------------------------------------------
     def _setup_condensed(self) -> None:
@@ -566,6 +605,9 @@ class DynamicMpc:
         if self.config.formulation == "condensed":
             self._build_condensed(x0)  # written in δ directly
             return qp
+        if self.config.formulation == "stagewise":
+            self._build_stagewise(x0)  # in x and u themselves (an interior point starts inside the box)
+            return qp
         self._build_sparse(x0)
         self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
         qp.P_data *= self.cost_scale
@@ -585,6 +627,9 @@ class DynamicMpc:
         """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ (condensed: ``G_delta`` is
         G δ where the solver computed it, else None)."""
         n, N = self.n, self.N
+        if self.config.formulation == "stagewise":  # [x_1..x_N (with w), u_0..u_{N−1}]
+            nx = self.qp.nx
+            return delta[: N * nx].reshape(N, nx)[:, : 2 * n].copy(), delta[N * nx :].reshape(N, n).copy()
         z = self.z_bar + delta
         if self.config.formulation == "sparse":
             return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
