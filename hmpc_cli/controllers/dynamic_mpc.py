@@ -366,24 +366,35 @@ class DynamicMpc:
             qp.B[:, 2 * n :, :] = np.eye(n)  # w_{k+1} = u_k (A's w rows and columns stay zero)
             qp.S[:, :, 2 * n :] = np.diag(-2.0 * self.Q_r * c)
             qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * self.Q_r * c)  # x_N has no next torque
-        qp.lu[:] = -self.u_max
-        qp.uu[:] = self.u_max
+        self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
 
     def _build_stagewise(self, x0: np.ndarray) -> None:
+        """The QP in x and u, then recentred on the nominal (``StageQp.recentre``: its unknowns are
+        the deviations from the nominal's states, torques and, for the rate term, previous torques,
+        as the other formulations' δ)."""
         n, N, lin, qp, c = self.n, self.N, self.lin, self.qp, self.cost_scale
         qp.A[:, : 2 * n, : 2 * n] = lin.A[:N]
         qp.B[:, : 2 * n, :] = lin.B[:N]
+        qp.b[:] = 0.0
         qp.b[:, : 2 * n] = lin.r[:N]
         P_q, lin_q = self._task_terms()
         np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
+        qp.q[:] = 0.0
         np.multiply(lin_q, c, out=qp.q[1:, :n])
         np.multiply(lin.u[:N], -2.0 * self.Q_n * c, out=qp.r)
+        x_bar = self._stage_centre
+        x_bar[:, : 2 * n] = lin.x
         qp.x0[: 2 * n] = x0
         if qp.nx > 2 * n:
             qp.x0[2 * n :] = self.tau_prev
+            x_bar[0, 2 * n :] = self.tau_prev
+            x_bar[1:, 2 * n :] = lin.u[:N]
         lo_x, hi_x = self._state_bounds()
         qp.lx[1:, : 2 * n] = lo_x
         qp.ux[1:, : 2 * n] = hi_x
+        qp.lu[:] = -self.u_max
+        qp.uu[:] = self.u_max
+        qp.recentre(x_bar, lin.u[:N])
         self.z_bar = None
 
     # -- condensed QP: decision u_0..u_{N-1}, x = G u + h --------------------------------------------
@@ -627,9 +638,10 @@ class DynamicMpc:
         """(states x_1..x_N, torques u_0..u_{N-1}) of a QP solution δ (condensed: ``G_delta`` is
         G δ where the solver computed it, else None)."""
         n, N = self.n, self.N
-        if self.config.formulation == "stagewise":  # [x_1..x_N (with w), u_0..u_{N−1}]
+        if self.config.formulation == "stagewise":  # δ of [x_1..x_N (with w), u_0..u_{N−1}]
             nx = self.qp.nx
-            return delta[: N * nx].reshape(N, nx)[:, : 2 * n].copy(), delta[N * nx :].reshape(N, n).copy()
+            xs = delta[: N * nx].reshape(N, nx)[:, : 2 * n] + self._stage_centre[1:, : 2 * n]
+            return xs, delta[N * nx :].reshape(N, n) + self.lin.u[:N]
         z = self.z_bar + delta
         if self.config.formulation == "sparse":
             return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)

@@ -279,3 +279,33 @@ def test_a_blown_up_nominal_is_a_counted_failure_then_rolled_out_afresh():
     assert mpc.last_stats.solver_failed and not mpc.last_stats.nominal_fallback  # counted; the last plan used
     mpc.compute(0.002, state)
     assert mpc.last_stats.status == "Solved" and mpc.last_stats.nominal_rollout
+
+
+@pytest.mark.parametrize("overrides", [[], ["payload.mass_kg=30"]], ids=["payload", "saturating"])
+def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
+    """Same state, same nominal: the stage-wise form (rate term as an augmented state) solved by
+    riccati plans what Clarabel finds on the sparse form, with the torque limits binding or not."""
+    from hmpc_cli.qp import QpSolver
+
+    sparse_mpc, _, _ = make_mpc(overrides)
+    stage_mpc, _, _ = make_mpc(
+        [*overrides, "controllers.dynamic_mpc.solver=riccati", "controllers.dynamic_mpc.formulation=stagewise"]
+    )
+    assert stage_mpc.config.formulation == "stagewise"
+    tick = 300
+    state = moving_state(sparse_mpc, tick)
+    x0 = np.concatenate([state.q, state.dq])
+    plans = []
+    for mpc, solver, settings in ((sparse_mpc, "clarabel", {"tolerance": 1e-10}), (stage_mpc, "riccati", {})):
+        mpc.tau_prev = sparse_mpc.tau_prev.copy()  # the rate term's u_-1: the same for both
+        mpc.rollout_fresh(tick, x0)
+        mpc.build_qp(x0)
+        result = QpSolver(mpc.qp, solver, **settings).solve()
+        assert result.solved, result.status
+        plans.append(mpc.unpack(result.x, x0))
+    (x_ref, u_ref), (x_st, u_st) = plans
+    assert np.all(np.abs(u_st) <= stage_mpc.u_max + 1e-7)
+    if overrides:  # the limits bind in this plan
+        assert np.isclose(np.abs(u_ref), sparse_mpc.u_max, rtol=1e-6).any()
+    np.testing.assert_allclose(u_st[0], u_ref[0], atol=1e-2)
+    np.testing.assert_allclose(x_st, x_ref, atol=1e-5)

@@ -168,3 +168,17 @@ def test_riccati_settings_are_checked():
         check_solver_settings("riccati", {"tol": 1e-3})
     with pytest.raises(SolverError, match="max_iter"):
         check_solver_settings("riccati", {"max_iter": 0})
+
+
+def test_recentring_moves_the_minimiser_and_nothing_else():
+    qp = random_qp(12)
+    solver, _, solved, _ = solve(qp)
+    assert solved
+    x, u = solver.x.copy(), solver.u.copy()
+    rng = np.random.default_rng(0)
+    x_bar, u_bar = rng.normal(size=(qp.N + 1, qp.nx)), 0.1 * rng.normal(size=(qp.N, qp.nu))
+    qp.recentre(x_bar, u_bar)
+    solver, _, solved, _ = solve(qp)
+    assert solved
+    np.testing.assert_allclose(solver.u + u_bar, u, atol=1e-6)
+    np.testing.assert_allclose(solver.x + x_bar[1:], x, atol=1e-6)
