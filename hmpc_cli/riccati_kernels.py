@@ -164,8 +164,10 @@ if njit is not None:
         return alpha
 
     @njit(cache=True, error_model="numpy")
-    def solve_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, u_start, tol, max_iter, x_out, u_out):
-        """The interior-point iterations; returns (status, iterations)."""
+    def solve_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, u_start, lam_start, tol, max_iter, x_out, u_out):
+        """The interior-point iterations; returns (status, iterations). ``lam_start`` (2 × (N+1)·nx +
+        N·nu: the lower then the upper bounds' multipliers over [x_0..x_N, u_0..u_{N−1}]) starts the
+        multipliers where positive (1 elsewhere) and receives the solution's."""
         N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
         # the bounds present, flattened: states x_1..x_N then inputs (row 0 of the state arrays unused)
         nz = (N + 1) * nx + N * nu
@@ -223,11 +225,11 @@ if njit is not None:
             if has_lo[i]:
                 width = hi[i] - lo[i] if has_hi[i] else max(1.0, abs(lo[i]))
                 sl[i] = max(z[i] - lo[i], 1e-2 * width)
-                ll[i] = 1.0
+                ll[i] = lam_start[0, i] if lam_start[0, i] > 0.0 else 1.0
             if has_hi[i]:
                 width = hi[i] - lo[i] if has_lo[i] else max(1.0, abs(hi[i]))
                 su[i] = max(hi[i] - z[i], 1e-2 * width)
-                lh[i] = 1.0
+                lh[i] = lam_start[1, i] if lam_start[1, i] > 0.0 else 1.0
         # work arrays
         gx = np.zeros((N + 1, nx))
         gu = np.zeros((N, nu))
@@ -398,6 +400,8 @@ if njit is not None:
             dsu[:] = 0.0
             dll[:] = 0.0
             dlh[:] = 0.0
+        lam_start[0] = ll
+        lam_start[1] = lh
         x_out[:] = xs[1:]
         u_out[:] = us
         return SOLVED, it
