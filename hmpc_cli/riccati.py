@@ -94,16 +94,11 @@ class StageQp:
         shifted, the cost's constant dropped. An MPC's QP in deviations from its nominal has gradients
         and bounds of the size of the correction, not of the trajectory, so that a relative
         tolerance means what it says (in absolute terms the cost's constant alone is ~1e9)."""
-        xb, ub = x_bar, u_bar
-        Sx = np.matmul(self.S, xb[:-1, :, None])[:, :, 0]
-        self.r += np.matmul(self.R, ub[:, :, None])[:, :, 0] + Sx
-        self.q[1:] += np.matmul(self.Q[1:], xb[1:, :, None])[:, :, 0]
-        self.q[1:-1] += np.matmul(self.S[1:].transpose(0, 2, 1), ub[1:, :, None])[:, :, 0]
-        self.b += np.matmul(self.A, xb[:-1, :, None])[:, :, 0] + np.matmul(self.B, ub[:, :, None])[:, :, 0] - xb[1:]
-        self.x0 -= xb[0]
-        for bound, centre in ((self.lx, xb), (self.ux, xb), (self.lu, ub), (self.uu, ub)):
-            present = np.abs(bound) < INFINITY
-            bound[present] -= centre[present]
+        from hmpc_cli.riccati_kernels import recentre_stagewise
+
+        if njit is None:  # pragma: no cover - numba is a core dependency
+            raise ImportError("StageQp.recentre needs numba")
+        recentre_stagewise(*self.arrays, np.ascontiguousarray(x_bar, float), np.ascontiguousarray(u_bar, float))
 
     def rollout(self, u: np.ndarray) -> np.ndarray:
         """The states x_1..x_N that the inputs ``u`` (N × nu) give from x_0."""

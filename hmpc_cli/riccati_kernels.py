@@ -405,3 +405,48 @@ if njit is not None:
         x_out[:] = xs[1:]
         u_out[:] = us
         return SOLVED, it
+
+
+if njit is not None:
+
+    @njit(cache=True, error_model="numpy")
+    def recentre_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, x_bar, u_bar):
+        """``StageQp.recentre`` in place (see there)."""
+        N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+        tx = np.empty(nx)
+        tu = np.empty(nu)
+        for k in range(N):
+            _a_v(R[k], u_bar[k], tu)
+            for i in range(nu):
+                r[k, i] += tu[i]
+            _a_v(S[k], x_bar[k], tu)
+            for i in range(nu):
+                r[k, i] += tu[i]
+            _a_v(A[k], x_bar[k], tx)
+            for i in range(nx):
+                b[k, i] += tx[i] - x_bar[k + 1, i]
+            _a_v(B[k], u_bar[k], tx)
+            for i in range(nx):
+                b[k, i] += tx[i]
+            if k > 0:
+                _at_v(S[k], u_bar[k], tx)
+                for i in range(nx):
+                    q[k, i] += tx[i]
+        for k in range(1, N + 1):
+            _a_v(Q[k], x_bar[k], tx)
+            for i in range(nx):
+                q[k, i] += tx[i]
+        for i in range(nx):
+            x0[i] -= x_bar[0, i]
+        for k in range(N + 1):
+            for i in range(nx):
+                if abs(lx[k, i]) < INFINITY:
+                    lx[k, i] -= x_bar[k, i]
+                if abs(ux[k, i]) < INFINITY:
+                    ux[k, i] -= x_bar[k, i]
+        for k in range(N):
+            for i in range(nu):
+                if abs(lu[k, i]) < INFINITY:
+                    lu[k, i] -= u_bar[k, i]
+                if abs(uu[k, i]) < INFINITY:
+                    uu[k, i] -= u_bar[k, i]
