@@ -223,6 +223,23 @@ class _MpcConfig(_Strict):
             raise ValueError(f"solver_settings: {exc}") from None
         return self
 
+    @model_validator(mode="before")
+    @classmethod
+    def _riccati_means_stagewise(cls, data: Any) -> Any:
+        """``solver: riccati`` alone selects the formulation it solves."""
+        if isinstance(data, dict) and data.get("solver") == "riccati" and "formulation" not in data:
+            data = {**data, "formulation": "stagewise"}
+        return data
+
+    @model_validator(mode="after")
+    def _solver_fits_the_formulation(self) -> _MpcConfig:
+        formulation = self.formulation  # every MPC config has one
+        if (self.solver == "riccati") != (formulation == "stagewise"):
+            if self.solver == "riccati":
+                raise ValueError(f"solver: riccati solves formulation: stagewise only (got formulation: {formulation})")
+            raise ValueError(f"formulation: stagewise is solved by solver: riccati only (got solver: {self.solver})")
+        return self
+
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
         raise NotImplementedError
@@ -236,7 +253,7 @@ Solver = Literal["auto", "clarabel", "daqp", "quadprog", "osqp", "piqp", "riccat
 _SOLVER_HELP = (
     "QP solver; auto: daqp for the dense QPs (kinematic MPC, condensed dynamic MPC), clarabel for the sparse "
     "dynamic MPC, riccati for the stage-wise one (the choice is written to the run's config.yaml); riccati: "
-    "hmpc's stage-wise interior point (dynamic MPC, formulation: stagewise, which it implies)"
+    "hmpc's stage-wise interior point (formulation: stagewise, which it implies)"
 )
 
 
@@ -255,6 +272,11 @@ class KinematicMpcConfig(_MpcConfig):
     )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Solver = Field("auto", description=_SOLVER_HELP)
+    formulation: Literal["sparse", "stagewise"] = Field(
+        "sparse",
+        description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity rows); stagewise: state "
+        "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati",
+    )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
         description="shifted: last step's nominal moved on by one step and extended (one IK step per tick); "
@@ -283,16 +305,7 @@ class KinematicMpcConfig(_MpcConfig):
 
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
-        return "daqp"
-
-    @model_validator(mode="after")
-    def _no_stagewise_yet(self) -> KinematicMpcConfig:
-        if self.solver == "riccati":
-            raise ValueError(
-                "solver: riccati is for the dynamic MPC (formulation: stagewise); the kinematic MPC "
-                "has no stage-wise formulation yet: use daqp, clarabel, quadprog, osqp or piqp"
-            )
-        return self
+        return "riccati" if data.get("formulation") == "stagewise" else "daqp"
 
 
 class DynamicMpcConfig(_MpcConfig):
@@ -383,28 +396,10 @@ class DynamicMpcConfig(_MpcConfig):
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
 
-    @model_validator(mode="before")
-    @classmethod
-    def _riccati_means_stagewise(cls, data: Any) -> Any:
-        """``solver: riccati`` alone selects the formulation it solves."""
-        if isinstance(data, dict) and data.get("solver") == "riccati" and "formulation" not in data:
-            data = {**data, "formulation": "stagewise"}
-        return data
-
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
         formulation = data.get("formulation", cls.model_fields["formulation"].default)
         return {"condensed": "daqp", "stagewise": "riccati"}.get(formulation, "clarabel")
-
-    @model_validator(mode="after")
-    def _solver_fits_the_formulation(self) -> DynamicMpcConfig:
-        if (self.solver == "riccati") != (self.formulation == "stagewise"):
-            if self.solver == "riccati":
-                raise ValueError(
-                    f"solver: riccati solves formulation: stagewise only (got formulation: {self.formulation})"
-                )
-            raise ValueError(f"formulation: stagewise is solved by solver: riccati only (got solver: {self.solver})")
-        return self
 
 
 ControllerConfig = Annotated[

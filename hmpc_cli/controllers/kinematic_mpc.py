@@ -16,6 +16,12 @@ every plan behind its nominal. Constraints: joint position limits and finite-dif
 (times ``velocity_limit_margin``) on every stage, and, once the horizon reaches the end of the
 trajectory, the terminal box |x_N − q̂_N| ≤ ε_q, |q̇_N − q̂̇_N| ≤ ε_v on the last stage.
 
+``formulation: stagewise`` (for ``solver: riccati``) poses the same problem stage-wise: state
+z_k = (q_k, v_{k−1}), input the finite-difference velocity v_k = (q_{k+1} − q_k)/dt, so that
+q_{k+1} = q_k + dt v_k, the velocity limits are boxes on the inputs, the acceleration
+(v_k − v_{k−1})/dt is a stage cost with a cross term, and the terminal box bounds x_N and v_{N−1};
+z_0 = (q_i, q̇_i) is what the measured state fixes.
+
 The QP's patterns are fixed at construction (P block-banded: dense n×n diagonal blocks plus the
 diagonal couplings of the damping and acceleration terms; C = [I; difference]); each tick writes
 only values. The first planned position goes to the joint-position loop. A step whose QP is not
@@ -33,6 +39,7 @@ from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
+from hmpc_cli.riccati import StageQp
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
@@ -81,7 +88,11 @@ class KinematicMpc:
         self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)
         self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
-        self._setup_qp()
+        self.stagewise = config.formulation == "stagewise"
+        if self.stagewise:
+            self._setup_stagewise()
+        else:
+            self._setup_qp()
         self.solver = QpSolver(self.qp, config.solver, **config.solver_settings)
         self.plans = PlanBuffer((N, n))
         self.dq_ref_prev = np.zeros(n)
@@ -126,6 +137,51 @@ class KinematicMpc:
         self.lo_x, self.hi_x = np.tile(self.lower, N), np.tile(self.upper, N)
         self.lo_v, self.hi_v = np.tile(-self.v_max * dt, N), np.tile(self.v_max * dt, N)
 
+    def _setup_stagewise(self) -> None:
+        n, N, dt = self.n, self.N, self.dt
+        qp = self.qp = StageQp(N, 2 * n, n)
+        qp.A[:, :n, :n] = np.eye(n)  # q_{k+1} = q_k + dt v_k;  v-part of z_{k+1} = v_k
+        qp.B[:, :n, :] = dt * np.eye(n)
+        qp.B[:, n:, :] = np.eye(n)
+        acc = 2.0 * self.Q_a / dt**2  # Q_a ‖(v_k − v_{k−1})/dt‖²
+        qp.R[:] = np.diag(2.0 * self.Q_d + acc)
+        qp.S[:, :, n:] = np.diag(-acc)
+        qp.Q[1:N, n:, n:] = np.diag(acc)  # the v-part of z_N meets no later acceleration
+        self._stage_centre = np.zeros((N + 1, 2 * n))
+        self._stage_u_centre = np.zeros((N, n))
+
+    def _build_stagewise(self, i: int, q: np.ndarray, dq: np.ndarray) -> StageQp:
+        """The stage-wise QP of tick i, recentred on the nominal (its positions and their finite
+        differences), as the dynamic MPC's."""
+        n, N, dt, qp = self.n, self.N, self.dt, self.qp
+        J = self.J_nom[1:]
+        WJ = J * self.w[None, :, None]
+        qp.Q[1:, :n, :n] = 2.0 * np.einsum("smi,smj->sij", J, WJ)
+        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
+        if self.config.keep_residual:
+            target = target + self.r_nom[1:]
+        qp.q[:] = 0.0
+        qp.q[1:, :n] = -2.0 * np.einsum("smi,sm->si", WJ, target)
+        qp.r[:] = 0.0
+        qp.b[:] = 0.0
+        qp.x0[:n], qp.x0[n:] = q, dq
+        qp.lx[1:, :n], qp.ux[1:, :n] = self.lower, self.upper
+        qp.lu[:], qp.uu[:] = -self.v_max, self.v_max
+        v_nom = np.diff(self.q_nom, axis=0) / dt  # (N, n): the nominal's v_0..v_{N−1}
+        if i + N >= self.end_index:  # terminal box: x_N and its velocity v_{N−1}
+            eq, ev = self.config.terminal_position_tolerance_rad, self.config.terminal_velocity_tolerance_rad_s
+            qp.lx[N, :n] = np.maximum(qp.lx[N, :n], self.q_nom[N] - eq)
+            qp.ux[N, :n] = np.minimum(qp.ux[N, :n], self.q_nom[N] + eq)
+            qp.lu[N - 1] = np.maximum(qp.lu[N - 1], v_nom[N - 1] - ev)
+            qp.uu[N - 1] = np.minimum(qp.uu[N - 1], v_nom[N - 1] + ev)
+        centre = self._stage_centre
+        centre[0, :n], centre[0, n:] = q, dq
+        centre[1:, :n] = self.q_nom[1:]
+        centre[1:, n:] = v_nom
+        self._stage_u_centre[:] = v_nom
+        qp.recentre(centre, self._stage_u_centre)
+        return qp
+
     # -- nominal --------------------------------------------------------------------------------
     def _ik_stage(self, stage: int, k: int, q: np.ndarray) -> None:
         """Evaluate hierarchical IK at q for reference index k into nominal stage ``stage``."""
@@ -161,6 +217,8 @@ class KinematicMpc:
     # -- QP -------------------------------------------------------------------------------------
     def build_qp(self, i: int, q: np.ndarray, dq: np.ndarray) -> QpData:
         """Write the QP of tick i (measured state q, dq) into ``self.qp`` from the current nominal."""
+        if self.stagewise:
+            return self._build_stagewise(i, q, dq)
         n, N, dt = self.n, self.N, self.dt
         qp = self.qp
         J = self.J_nom[1:]  # (N, m, n)
@@ -202,6 +260,13 @@ class KinematicMpc:
             hi_v[last] = np.minimum(hi_v[last], (v_hat + ev) * dt)
         return qp
 
+    def positions(self, x: np.ndarray) -> np.ndarray:
+        """The planned positions x_1..x_N (N × n) of a QP solution."""
+        n, N = self.n, self.N
+        if self.stagewise:  # δ of [z_1..z_N, v_0..v_{N−1}]: the q-parts, recentred back
+            return x[: 2 * n * N].reshape(N, 2 * n)[:, :n] + self._stage_centre[1:, :n]
+        return x.reshape(N, n)
+
     def terminal_box_active(self, i: int) -> bool:
         return i + self.N >= self.end_index
 
@@ -241,7 +306,7 @@ class KinematicMpc:
         stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
         stats.nominal_rollout = reanchored
         if result.solved:
-            self.plans.store(result.x.reshape(self.N, self.n))
+            self.plans.store(self.positions(result.x))
             (x1,) = self.plans.first()
         else:
             used_plan = self.plans.advance()

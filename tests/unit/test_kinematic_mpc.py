@@ -180,3 +180,30 @@ def test_failures_in_a_run_are_counted_and_the_run_completes(monkeypatch):
     # every 7th tick alone: a solved plan is always left, the nominal never needed
     assert m["solver_failures"] == 100 and m["nominal_fallback_steps"] == 0
     assert np.isfinite(m["accumulated_position_error_m"]) and m["max_position_error_m"] < 0.01
+
+
+@pytest.mark.parametrize("margin", [0.95, 0.02], ids=["shipped", "velocity-limits-binding"])
+def test_the_stagewise_form_solved_by_riccati_plans_what_clarabel_plans(margin):
+    """The same tick's QP in both forms (positions as unknowns; state (q, v_prev), input v): the
+    riccati plan is daqp's (active set: exact), also where velocity limits (boxes on v in the
+    stage-wise form) bind. Clarabel at its default 1e-8 lands 2.6e-5 rad away there (its objective
+    4e-4 above both)."""
+    extra = [f"controllers.kinematic_mpc.velocity_limit_margin={margin}"]
+    mpc, state, setup, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=clarabel", *extra])
+    staged, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=riccati", *extra])
+    assert staged.config.formulation == "stagewise"
+    tick = 2450  # approaching the wrist singularity
+    state = drive_to(mpc, state, tick)
+    for m in (mpc, staged):
+        m.rollout_fresh(tick, state.q)
+        m.build_qp(tick, state.q, state.dq)
+    ref = QpSolver(mpc.qp, "daqp").solve()
+    got = QpSolver(staged.qp, "riccati").solve()
+    assert ref.solved and got.solved, got.status
+    x_ref, x_got = mpc.positions(ref.x), staged.positions(got.x)
+    velocity = np.diff(np.vstack([state.q, x_got]), axis=0) / mpc.dt
+    assert np.all(np.abs(velocity) <= mpc.v_max + 1e-6)
+    if margin < 0.5:
+        assert np.isclose(np.abs(velocity), mpc.v_max, rtol=1e-5).any()
+    np.testing.assert_allclose(x_got, x_ref, atol=1e-6)
+    assert dense_objective(mpc.qp, x_got.reshape(-1)) == pytest.approx(dense_objective(mpc.qp, ref.x), rel=1e-12)
