@@ -12,7 +12,7 @@ import math
 import re
 import reprlib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -206,12 +206,28 @@ class _MpcConfig(_Strict):
 
     @model_validator(mode="before")
     @classmethod
-    def _resolve_auto_solver(cls, data: Any) -> Any:
-        """``solver: auto`` (the default) becomes the solver it picks, so the config shows (and the run's
-        config.yaml records) the one used."""
-        if isinstance(data, dict) and data.get("solver", "auto") == "auto":
-            data = {**data, "solver": cls._auto_solver(data)}
+    def _resolve_auto(cls, data: Any) -> Any:
+        """``formulation: auto`` and ``solver: auto`` (the defaults) become what they pick, so the config
+        shows (and the run's config.yaml records) the ones used: with both on auto, the stage-wise form
+        and riccati from the horizon where they are the faster (``STAGEWISE_FROM``, measured), the
+        controller's dense form and daqp below it; ``solver: riccati`` alone implies the stage-wise form."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        solver = data.get("solver", "auto")
+        if data.get("formulation", "auto") == "auto":
+            if solver == "riccati" or solver == "auto" and cls._long_horizon(data):
+                data["formulation"] = "stagewise"
+            else:
+                data["formulation"] = cls.DENSE_FORMULATION
+        if solver == "auto":
+            data["solver"] = cls._auto_solver(data)
         return data
+
+    @classmethod
+    def _long_horizon(cls, data: dict) -> bool:
+        horizon = data.get("horizon", cls.model_fields["horizon"].default)
+        return isinstance(horizon, int) and not isinstance(horizon, bool) and horizon >= cls.STAGEWISE_FROM
 
     @model_validator(mode="after")
     def _solver_takes_the_settings(self) -> _MpcConfig:
@@ -222,14 +238,6 @@ class _MpcConfig(_Strict):
         except SolverError as exc:
             raise ValueError(f"solver_settings: {exc}") from None
         return self
-
-    @model_validator(mode="before")
-    @classmethod
-    def _riccati_means_stagewise(cls, data: Any) -> Any:
-        """``solver: riccati`` alone selects the formulation it solves."""
-        if isinstance(data, dict) and data.get("solver") == "riccati" and "formulation" not in data:
-            data = {**data, "formulation": "stagewise"}
-        return data
 
     @model_validator(mode="after")
     def _solver_fits_the_formulation(self) -> _MpcConfig:
@@ -272,10 +280,11 @@ class KinematicMpcConfig(_MpcConfig):
     )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Solver = Field("auto", description=_SOLVER_HELP)
-    formulation: Literal["sparse", "stagewise"] = Field(
-        "sparse",
+    formulation: Literal["auto", "sparse", "stagewise"] = Field(
+        "auto",
         description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity rows); stagewise: state "
-        "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati",
+        "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati; "
+        "auto: stagewise from horizon 60 on (with solver: auto), else sparse",
     )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
@@ -302,6 +311,9 @@ class KinematicMpcConfig(_MpcConfig):
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
+
+    DENSE_FORMULATION: ClassVar[str] = "sparse"
+    STAGEWISE_FROM: ClassVar[int] = 60
 
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
@@ -352,12 +364,12 @@ class DynamicMpcConfig(_MpcConfig):
     solver_tolerance: float = Field(
         1e-8, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance (its default; the kinematic MPC uses 1e-9)"
     )
-    formulation: Literal["sparse", "condensed", "stagewise"] = Field(
-        "condensed",
+    formulation: Literal["auto", "sparse", "condensed", "stagewise"] = Field(
+        "auto",
         description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; with daqp "
         "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N); "
         "stagewise: the same problem as per-stage matrices for solver: riccati (a Riccati recursion per "
-        "iteration, time linear in N)",
+        "iteration, time linear in N); auto: stagewise from horizon 40 on (with solver: auto), else condensed",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(
@@ -396,9 +408,12 @@ class DynamicMpcConfig(_MpcConfig):
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
 
+    DENSE_FORMULATION: ClassVar[str] = "condensed"
+    STAGEWISE_FROM: ClassVar[int] = 40  # hmpc bench configs/payload.yaml -c dynamic_mpc (docs/measurements)
+
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
-        formulation = data.get("formulation", cls.model_fields["formulation"].default)
+        formulation = data["formulation"]
         return {"condensed": "daqp", "stagewise": "riccati"}.get(formulation, "clarabel")
 
 

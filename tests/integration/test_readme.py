@@ -3,7 +3,7 @@
 from tests.conftest import REPO
 
 MAIN = "pip install -c constraints.txt -e . && hmpc run configs/payload.yaml"
-TESTS = 'pip install -c constraints.txt -e ".[dev]" && python -m pytest'
+TESTS = 'pip install -c constraints.txt -e ".[dev]" && python -m pytest -n auto'
 
 
 def test_readme_shows_the_two_commands():
