@@ -161,21 +161,19 @@ def plan_bench(
         for name in names:
             kind = base.controllers[name].kind
             for formulation in formulations:
-                if formulation in ("condensed", "stagewise") and kind != "dynamic_mpc":
+                if formulation == "condensed" and kind != "dynamic_mpc":
                     continue
                 combos = ["quadprog"] if formulation == "paper" else solvers
                 # riccati solves the stagewise form alone, and only it does (the others: sparse, condensed)
                 combos = [s for s in combos if (s in STAGEWISE_ONLY) == (formulation == "stagewise")]
-                if kind != "dynamic_mpc":
-                    combos = [s for s in combos if s not in STAGEWISE_ONLY]
                 for solver in combos:
                     for N in horizons:
                         o = [f"controllers.{name}.horizon={N}", f"controllers.{name}.solver={solver}"]
                         if formulation == "paper":
                             o.append(f"controllers.{name}.nominal=fresh")
-                        if kind == "dynamic_mpc":
-                            form = "condensed" if formulation == "paper" else formulation
-                            o.append(f"controllers.{name}.formulation={form}")
+                        dense = "condensed" if kind == "dynamic_mpc" else "sparse"  # the paper's form
+                        form = dense if formulation == "paper" else formulation
+                        o.append(f"controllers.{name}.formulation={form}")
                         jobs.append(BenchJob(base.name, Path(path), name, kind, formulation, solver, N, extra + o))
     # an explicit --controller must exist somewhere; the default pair runs wherever it is defined
     missing = [c for c in wanted if c not in found] if controllers or not found else []
@@ -259,11 +257,17 @@ def calibration(steps: int = 5000) -> dict:
 
 
 def run_bench(jobs: list[BenchJob], budget_s: float, advance: Callable[[BenchJob], None] | None = None) -> list[dict]:
-    rows = [calibration()]
-    for job in jobs:
+    """Every job timed, interleaved: the baselines first, then each horizon's combinations one after
+    the other (so that two solvers at one N are timed minutes apart, not a whole sweep apart, on a
+    machine whose speed drifts); the rows come back in the planned order."""
+    order = sorted(range(len(jobs)), key=lambda j: (jobs[j].horizon or 0, j))
+    timed: dict[int, dict] = {}
+    first = calibration()
+    for j in order:
         if advance is not None:
-            advance(job)
-        rows.append(run_job(job, budget_s))
+            advance(jobs[j])
+        timed[j] = run_job(jobs[j], budget_s)
+    rows = [first, *(timed[j] for j in range(len(jobs)))]
     rows.append(calibration())  # again at the end: the machine may have changed during the run
     osc = {r["scenario"]: r["median_ms"] for r in rows if r["kind"] == "osc"}
     for r in rows:

@@ -284,7 +284,7 @@ class KinematicMpcConfig(_MpcConfig):
         "auto",
         description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity rows); stagewise: state "
         "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati; "
-        "auto: stagewise from horizon 60 on (with solver: auto), else sparse",
+        "auto: stagewise from horizon 40 on (with solver: auto), else sparse",
     )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
@@ -313,7 +313,7 @@ class KinematicMpcConfig(_MpcConfig):
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
 
     DENSE_FORMULATION: ClassVar[str] = "sparse"
-    STAGEWISE_FROM: ClassVar[int] = 60
+    STAGEWISE_FROM: ClassVar[int] = 40  # hmpc bench configs/singularity.yaml -c kinematic_mpc (docs/measurements)
 
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
