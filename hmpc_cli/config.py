@@ -709,9 +709,9 @@ def check_problem_sizes(config: ScenarioConfig, path: Path, n: int) -> None:
             continue
         size = n * horizon
         if ctrl.kind == "dynamic_mpc" and ctrl.formulation == "condensed":
-            needed, remedy = 8 * 11 * size**2, "formulation: sparse"
+            needed, remedy = 8 * 11 * size**2, "formulation: stagewise (or auto)"
         elif ctrl.kind == "kinematic_mpc" and ctrl.solver in DENSE_SOLVERS:
-            needed, remedy = 8 * 4 * size**2, "solver: clarabel"
+            needed, remedy = 8 * 4 * size**2, "formulation: stagewise (or auto), or solver: clarabel"
         else:
             continue
         if needed > MAX_DENSE_QP_BYTES:

@@ -481,9 +481,21 @@ def test_bench_refuses_an_output_it_cannot_write_before_timing_anything(tmp_path
 
 def test_a_horizon_whose_dense_qp_would_not_fit_is_refused(write_scenario, tmp_path):
     data = small_scenario(joint_impedance={"kp": [100.0] * 6, "kd": [20.0] * 6})
-    data["controllers"] = {"dynamic_mpc": {"horizon": 1000}}
+    data["controllers"] = {"dynamic_mpc": {"horizon": 1000, "formulation": "condensed"}}
     result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
-    _refused(result, "controllers.dynamic_mpc.horizon", "GB", "formulation: sparse")
+    _refused(result, "controllers.dynamic_mpc.horizon", "GB", "formulation: stagewise")
+
+
+def test_a_long_horizon_on_auto_takes_the_stagewise_form_and_runs(write_scenario, tmp_path):
+    """What the dense forms refuse, formulation: auto (the default) plans stage-wise, in memory linear in N."""
+    data = small_scenario(joint_impedance={"kp": [100.0] * 6, "kd": [20.0] * 6})
+    data["controllers"] = {"dynamic_mpc": {"horizon": 1000}, "kinematic_mpc": {"horizon": 1000}}
+    result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q", "--no-plots")
+    assert result.exit_code == 0, result.output
+    (run,) = (tmp_path / "res" / "small").iterdir()
+    resolved = yaml.safe_load((run / "config.yaml").read_text())["controllers"]
+    for name in ("dynamic_mpc", "kinematic_mpc"):
+        assert resolved[name]["formulation"] == "stagewise" and resolved[name]["solver"] == "riccati"
 
 
 def test_more_workers_than_the_machine_can_take_are_refused(scenario, tmp_path):
