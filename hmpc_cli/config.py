@@ -182,6 +182,36 @@ class HierarchicalIkConfig(_Strict):
 PerJoint = Annotated[float, Field(ge=0)] | list[Annotated[float, Field(ge=0)]]
 
 
+class SensorNoiseConfig(_Strict):
+    """White noise on what the controllers measure (the plant's true state is recorded)."""
+
+    q_rad: PerJoint = Field(0.0, description="standard deviation on the measured joint positions [rad]")
+    dq_rad_s: PerJoint = Field(0.0, description="standard deviation on the measured joint velocities [rad/s]")
+
+
+class PlantConfig(_Strict):
+    """How the simulated robot differs from the controllers' model; everything off by default (the plant is
+    then the model to 1e-15, as before). Applied in the simulation only: no controller knows of it."""
+
+    actuation_delay_steps: int = Field(
+        0,
+        ge=0,
+        le=1000,
+        description="the command computed at tick k reaches the drive at tick k + d (torque-controlled: the torque; "
+        "position-controlled: the position command, whose joint loop runs in the drive on fresh measurements); "
+        "the first command stands in for the ticks before it",
+    )
+    torque_bandwidth_hz: float | None = Field(
+        None, gt=0, description="first-order lag of the applied torque (the motor's current loop), -3 dB frequency"
+    )
+    damping_nm_s_rad: PerJoint = Field(0.0, description="viscous joint friction the model does not know [N.m.s/rad]")
+    friction_nm: PerJoint = Field(
+        0.0, description="Coulomb joint friction the model does not know [N.m] (smoothed over +-1e-3 rad/s)"
+    )
+    sensor_noise: SensorNoiseConfig = SensorNoiseConfig()
+    seed: int = Field(0, ge=0, description="seed of the sensor noise (runs stay deterministic)")
+
+
 TaskJacobians = Literal["projected", "full"]
 
 
@@ -438,6 +468,7 @@ class ScenarioConfig(_Strict):
     joint_impedance: JointImpedanceConfig | None = None
     position_loop: PositionLoopConfig = PositionLoopConfig()
     simulation: SimulationConfig = SimulationConfig()
+    plant: PlantConfig = PlantConfig()
     trajectory: TrajectoryConfig
     controllers: Annotated[dict[str, ControllerConfig], Field(min_length=1)]
 
@@ -685,6 +716,15 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         lists["joint_impedance.kd"] = config.joint_impedance.kd
     for i, wp in enumerate(config.trajectory.waypoints):
         lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
+    plant = config.plant
+    for key, value in (
+        ("plant.damping_nm_s_rad", plant.damping_nm_s_rad),
+        ("plant.friction_nm", plant.friction_nm),
+        ("plant.sensor_noise.q_rad", plant.sensor_noise.q_rad),
+        ("plant.sensor_noise.dq_rad_s", plant.sensor_noise.dq_rad_s),
+    ):
+        if isinstance(value, list):
+            lists[key] = value
     for name, ctrl in config.controllers.items():
         for key, value in ctrl:  # every per-joint weight given as a list
             if isinstance(value, list) and key.endswith("_weight"):

@@ -133,20 +133,28 @@ def simulate(
     gc.freeze()
     gc_was_enabled = gc.isenabled()
     gc.disable()
+    from hmpc_cli.plant import Plant
+
+    plant = Plant(config.plant, n, dt)
     try:
-        return _loop(r, controller, loop, reference, measure, setup, dt, K, progress, report_every, deadline_s)
+        return _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s)
     finally:
         if gc_was_enabled:
             gc.enable()
         gc.unfreeze()
 
 
-def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, report_every, deadline_s) -> Rollout:
+def _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s) -> Rollout:
+    """The closed loop. The plant (``hmpc_cli.plant``) stands between the controller and the simulator:
+    the controller and the joint loop see its measurement, the command reaches the drive through its
+    delay and lag, its friction acts on top of the actuators' torque; the rollout records the true
+    state, the torque the drive is asked for (``tau_demanded``: after the delay, before the lag and
+    the limits) and the actuators' torque (``tau_applied``)."""
     from hmpc_cli.simulator import Simulator
 
     with Simulator(setup, dt) as sim:
         q, dq = sim.state()
-        state = RobotState(q, dq)
+        state = RobotState(*plant.measure(q, dq))
         controller.reset(state)
         for k in range(K):
             t = k * dt
@@ -154,7 +162,7 @@ def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, repor
                 r = r.truncated(k)
                 r.diverged_at_s = t
                 break
-            state.q, state.dq = q, dq
+            state.q, state.dq = plant.measure(q, dq)
             t0 = time.perf_counter()
             try:
                 command = controller.compute(t, state)
@@ -163,7 +171,7 @@ def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, repor
                 r.diverged_at_s = t
                 break
             r.compute_time_s[k] = time.perf_counter() - t0
-            tau = to_torque(command, state, loop)
+            tau = to_torque(plant.command(command), state, loop)
             stats = controller.last_stats
             r.status[k] = stats.status
             r.iterations[k] = stats.iterations
@@ -191,7 +199,7 @@ def _loop(r, controller, loop, reference, measure, setup, dt, K, progress, repor
                 r = r.truncated(k + 1)
                 r.diverged_at_s = t
                 break
-            r.tau_applied[k] = sim.step(tau)
+            r.tau_applied[k] = sim.step(plant.torque(tau), plant.friction(dq))
             q, dq = sim.state()
             if (k + 1) % report_every == 0:
                 if progress is not None:

@@ -123,13 +123,15 @@ class Simulator:
         dq = np.fromiter((s[1] for s in states), float, self.n)
         return q, dq
 
-    def step(self, tau: np.ndarray) -> np.ndarray:
-        """Apply ``tau`` clipped at the torque limits for one time step; returns the applied torque."""
+    def step(self, tau: np.ndarray, external: np.ndarray | None = None) -> np.ndarray:
+        """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (joint friction,
+        say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
         applied = np.clip(tau, -self.torque_limits, self.torque_limits)
         if not np.all(np.isfinite(applied)):
             raise SimulationError(f"non-finite torque demanded: {tau}")
+        total = applied if external is None else applied + external
         self._p.setJointMotorControlArray(
-            self.body, self.joints, self._p.TORQUE_CONTROL, forces=applied.tolist(), physicsClientId=self.client
+            self.body, self.joints, self._p.TORQUE_CONTROL, forces=total.tolist(), physicsClientId=self.client
         )
         self._p.stepSimulation(physicsClientId=self.client)
         return applied

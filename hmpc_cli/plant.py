@@ -1,0 +1,80 @@
+"""The plant's departures from the controllers' model (``plant:`` in a scenario): actuation delay,
+the torque's first-order lag, joint friction the model does not know, sensor noise.
+
+Pure numpy, no simulator: the runner passes what the controller commands through ``command`` (the
+delay), the drive's torque through ``torque`` (the lag), adds ``friction`` to the torque the
+simulator applies (outside the actuator's limits: friction is not an actuator), and hands the
+controller ``measure``'s noisy state while recording the true one. With every setting off each call
+returns its input unchanged (the same objects), so a scenario without ``plant:`` runs bit for bit as
+before.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from hmpc_cli.config import PlantConfig
+
+COULOMB_SMOOTHING_RAD_S = 1e-3  # tanh(q̇ / this): Coulomb friction without a discontinuity at rest
+
+
+def _per_joint(value: float | list[float], n: int) -> np.ndarray:
+    return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
+
+
+class Plant:
+    def __init__(self, config: PlantConfig, n: int, dt_s: float) -> None:
+        self.config = config
+        self.n = n
+        self.delay = config.actuation_delay_steps
+        self._queue: deque = deque()
+        f = config.torque_bandwidth_hz
+        self.alpha = None if f is None else 1.0 - float(np.exp(-2.0 * np.pi * f * dt_s))  # per tick
+        self._lagged: np.ndarray | None = None
+        self.damping = _per_joint(config.damping_nm_s_rad, n)
+        self.coulomb = _per_joint(config.friction_nm, n)
+        self.has_friction = bool(self.damping.any() or self.coulomb.any())
+        self.sigma_q = _per_joint(config.sensor_noise.q_rad, n)
+        self.sigma_dq = _per_joint(config.sensor_noise.dq_rad_s, n)
+        self.noisy = bool(self.sigma_q.any() or self.sigma_dq.any())
+        self.rng = np.random.default_rng(config.seed)
+
+    @property
+    def ideal(self) -> bool:
+        return not (self.delay or self.alpha is not None or self.has_friction or self.noisy)
+
+    def command(self, command):
+        """The command that reaches the drive this tick: the one computed ``delay`` ticks ago (the
+        first one for the ticks before it existed)."""
+        if not self.delay:
+            return command
+        if not self._queue:
+            self._queue.extend([command] * self.delay)
+        self._queue.append(command)
+        return self._queue.popleft()
+
+    def torque(self, tau: np.ndarray) -> np.ndarray:
+        """The drive's torque after the current loop's first-order lag (starting at the first torque)."""
+        if self.alpha is None:
+            return tau
+        if self._lagged is None:
+            self._lagged = np.array(tau, dtype=float)
+        else:
+            self._lagged = self._lagged + self.alpha * (tau - self._lagged)
+        return self._lagged
+
+    def friction(self, dq: np.ndarray) -> np.ndarray | None:
+        """The joint friction torque at the true velocity dq (None without friction)."""
+        if not self.has_friction:
+            return None
+        return -self.damping * dq - self.coulomb * np.tanh(dq / COULOMB_SMOOTHING_RAD_S)
+
+    def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the encoders report: the true state plus seeded white noise."""
+        if not self.noisy:
+            return q, dq
+        return q + self.sigma_q * self.rng.standard_normal(self.n), dq + self.sigma_dq * self.rng.standard_normal(
+            self.n
+        )

@@ -1,0 +1,103 @@
+"""The plant's departures from the model (plant: in a scenario): each measurable, deterministic, and
+none of it known to the controllers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hmpc_cli.config import PlantConfig, load_scenario
+from hmpc_cli.plant import Plant
+from tests.conftest import CONFIGS
+
+DT = 1e-3
+
+
+def test_everything_off_passes_every_input_through_unchanged():
+    plant = Plant(PlantConfig(), 6, DT)
+    q, dq, tau = np.ones(6), np.zeros(6), np.arange(6.0)
+    assert plant.ideal
+    assert plant.measure(q, dq)[0] is q and plant.measure(q, dq)[1] is dq
+    assert plant.command("c") == "c" and plant.torque(tau) is tau and plant.friction(dq) is None
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_the_delay_shifts_the_commands_by_exactly_d_ticks(d):
+    plant = Plant(PlantConfig(actuation_delay_steps=d), 6, DT)
+    sent = [f"c{k}" for k in range(10)]
+    arrived = [plant.command(c) for c in sent]
+    assert arrived == ["c0"] * d + sent[: 10 - d]  # the first command stands in before it
+
+
+def test_the_lag_has_a_first_order_step_response():
+    f = 200.0
+    plant = Plant(PlantConfig(torque_bandwidth_hz=f), 2, DT)
+    alpha = 1.0 - np.exp(-2 * np.pi * f * DT)
+    out = [plant.torque(np.zeros(2)).copy()] + [plant.torque(np.ones(2)).copy() for _ in range(20)]
+    expected = 1.0 - (1.0 - alpha) ** np.arange(1, 21)
+    np.testing.assert_allclose(np.array(out[1:])[:, 0], expected, rtol=1e-12)
+    assert out[0][0] == 0.0 and 0.6 < expected[0] < 0.8  # 200 Hz at 1 kHz: most of a step in one tick
+
+
+def test_friction_opposes_the_motion_and_vanishes_at_rest():
+    plant = Plant(PlantConfig(damping_nm_s_rad=[1.0, 0, 0], friction_nm=[0, 2.0, 0]), 3, DT)
+    np.testing.assert_allclose(plant.friction(np.zeros(3)), 0.0)
+    tau = plant.friction(np.array([0.5, 0.5, 0.5]))
+    np.testing.assert_allclose(tau, [-0.5, -2.0 * np.tanh(500.0), 0.0])
+    assert np.all(plant.friction(np.array([-0.5, -0.5, 0.0]))[:2] > 0)
+
+
+def test_the_noise_is_seeded_and_has_its_standard_deviation():
+    config = PlantConfig(sensor_noise={"q_rad": 1e-5, "dq_rad_s": [1e-3, 2e-3]}, seed=7)
+    a, b = Plant(config, 2, DT), Plant(config, 2, DT)
+    samples = [a.measure(np.zeros(2), np.zeros(2)) for _ in range(20000)]
+    again = [b.measure(np.zeros(2), np.zeros(2)) for _ in range(3)]
+    np.testing.assert_array_equal(samples[0][0], again[0][0])  # the same seed, the same noise
+    q = np.array([s[0] for s in samples])
+    dq = np.array([s[1] for s in samples])
+    np.testing.assert_allclose(q.std(axis=0), 1e-5, rtol=0.03)
+    np.testing.assert_allclose(dq.std(axis=0), [1e-3, 2e-3], rtol=0.03)
+    assert abs(q.mean()) < 3 * 1e-5 / np.sqrt(20000) * 2
+    other = Plant(PlantConfig(sensor_noise={"q_rad": 1e-5}, seed=8), 2, DT)
+    assert not np.array_equal(other.measure(np.zeros(2), np.zeros(2))[0], samples[0][0])
+
+
+def test_a_plant_list_of_the_wrong_length_names_its_key():
+    from hmpc_cli.errors import ConfigError
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    with pytest.raises(
+        ConfigError, match="payload_short.yaml: plant.friction_nm: has 2 values, the robot has 6 joints"
+    ):
+        load_scenario(path, ["plant.friction_nm=[1, 2]"])
+
+
+@pytest.mark.slow
+def test_the_plant_changes_the_run_and_not_the_controllers_model():
+    """A 1-tick delay, a 200 Hz lag, friction and noise together: the run completes, differs from the
+    ideal plant's, and the torque the drive applies is the controller's, one tick late."""
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    base = ["simulation.duration_s=0.3"]
+    ideal = simulate(load_scenario(CONFIGS / "ci" / "payload_short.yaml", base), "osc")
+    delayed = simulate(
+        load_scenario(CONFIGS / "ci" / "payload_short.yaml", [*base, "plant.actuation_delay_steps=1"]), "osc"
+    )
+    # the drive gets tick k−1's command: demanded torque at k is what the OSC computed from the state at k−1
+    assert not np.array_equal(ideal.q, delayed.q)
+    np.testing.assert_array_equal(delayed.tau_demanded[0], delayed.tau_demanded[1])
+    everything = [
+        *base,
+        "plant.actuation_delay_steps=1",
+        "plant.torque_bandwidth_hz=200",
+        "plant.damping_nm_s_rad=0.5",
+        "plant.friction_nm=0.2",
+        "plant.sensor_noise={q_rad: 1e-5, dq_rad_s: 1e-3}",
+    ]
+    for name in ("osc", "dynamic_mpc", "kinematic_mpc"):
+        rollout = simulate(load_scenario(CONFIGS / "ci" / "payload_short.yaml", everything), name)
+        m = compute_metrics(rollout)
+        assert m["steps"] == 300 and np.isnan(m["diverged_at_s"]), name
+        again = simulate(load_scenario(CONFIGS / "ci" / "payload_short.yaml", everything), name)
+        np.testing.assert_array_equal(rollout.q, again.q)  # seeded: deterministic
