@@ -417,6 +417,14 @@ class DynamicMpcConfig(_MpcConfig):
         "anchor further than anchor_tolerance_rad from the measured q falls back to the measured state)",
     )
     anchor_tolerance_rad: float = Field(0.001, gt=0)
+    delay_compensation_steps: int = Field(
+        0,
+        ge=0,
+        le=100,
+        description="the actuation delay d (ticks) the controller allows for: it plans from the state its model "
+        "predicts d ticks ahead under the torques it has sent and the robot has not yet received, for the tick "
+        "its torque will act at (plant.actuation_delay_steps is the plant's own, unknown to the controller)",
+    )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
     null_space_damping: float = Field(

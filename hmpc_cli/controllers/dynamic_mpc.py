@@ -205,6 +205,8 @@ class DynamicMpc:
             self._setup_condensed()
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
         self.plans = PlanBuffer((N, 2 * n), (N, n))
+        self.delay = config.delay_compensation_steps
+        self._in_flight: list[np.ndarray] = []  # the torques sent and not yet acting (delay compensation)
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0
         self.last_stats = StepStats()
@@ -653,7 +655,18 @@ class DynamicMpc:
         return self.x_free + G_delta.reshape(N, 2 * n), z.reshape(N, n)
 
     # -- the controller interface -------------------------------------------------------------------
+    def _predicted(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The state ``delay`` ticks ahead: the model's semi-implicit Euler step (the simulator's) under
+        the torques still in flight, oldest first."""
+        dt = self.dt
+        for tau in self._in_flight:
+            dq = dq + dt * self.model.forward_dynamics(q, dq, tau)
+            q = q + dt * dq
+        return q, dq
+
     def reset(self, state: RobotState) -> None:
+        # before the first command the drive holds the robot: the torques in flight are its gravity torque
+        self._in_flight = [np.clip(self.model.gravity(state.q), -self.tau_max, self.tau_max)] * self.delay
         self.anchor = np.concatenate([state.q, state.dq])
         self.rollout_fresh(0, self.anchor)
         self.tau_prev = np.clip(self.lin.u[0], -self.tau_max, self.tau_max)
@@ -662,6 +675,10 @@ class DynamicMpc:
 
     def compute(self, t: float, state: RobotState) -> Command:
         n = self.n
+        if self.delay:  # plan for the tick this torque will act at, from the state predicted for it
+            q_pred, dq_pred = self._predicted(state.q, state.dq)
+            state = RobotState(q_pred, dq_pred)
+            t = t + self.delay * self.dt
         i = self.osc.stack.index(t)
         measured = np.concatenate([state.q, state.dq])
         x0 = self.anchor if self.config.anchor == "command" else measured
@@ -700,6 +717,8 @@ class DynamicMpc:
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.tau_prev = tau
+        if self.delay:
+            self._in_flight = [*self._in_flight[1:], tau]
         self.anchor = x1
         stats.timings_s = {
             "nominal": t1 - t0 - self._linearisation_s,

@@ -101,3 +101,23 @@ def test_the_plant_changes_the_run_and_not_the_controllers_model():
         assert m["steps"] == 300 and np.isnan(m["diverged_at_s"]), name
         again = simulate(load_scenario(CONFIGS / "ci" / "payload_short.yaml", everything), name)
         np.testing.assert_array_equal(rollout.q, again.q)  # seeded: deterministic
+
+
+@pytest.mark.slow
+def test_delay_compensation_undoes_a_known_delay_on_a_plant_that_is_the_model():
+    """The dynamic MPC told of the plant's d-tick delay plans from the state its model predicts for
+    the tick its torque acts at: on a plant that is the model that prediction is exact, and the run is
+    the ideal plant's (the uncompensated 2-tick delay rings: Σ‖e_pos‖ 2.8 -> 224 m on payload_short)."""
+    from hmpc_cli.runner import simulate
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    base = ["simulation.duration_s=0.8"]
+    ideal = simulate(load_scenario(path, base), "dynamic_mpc")
+    delayed = ["plant.actuation_delay_steps=2"]
+    compensated = simulate(
+        load_scenario(path, [*base, *delayed, "controllers.dynamic_mpc.delay_compensation_steps=2"]), "dynamic_mpc"
+    )
+    uncompensated = simulate(load_scenario(path, [*base, *delayed]), "dynamic_mpc")
+    np.testing.assert_allclose(compensated.q, ideal.q, atol=1e-9)
+    np.testing.assert_allclose(compensated.tau_applied, ideal.tau_applied, atol=1e-6)
+    assert np.abs(uncompensated.q - ideal.q).max() > 1e-6
