@@ -18,13 +18,15 @@ The dynamics' multipliers never appear: the costates of each iterate are the bac
 π_N = ∇ₓℓ_N, π_k = ∇ₓℓ_k + A_kᵀ π_{k+1} of the Lagrangian's state gradient, so the only dual
 residual is the input gradient R u + S x + r + Bᵀπ − λₗ + λᵤ.
 
-Stopping: the input gradient, the bounds' primal residual and the complementarity gap all below
-``tolerance`` relative to the problem's scale (``_converged``). Anything else after ``max_iter``
-iterations (an infeasible box, say: the slacks cannot close) is a failure, and then its iterate is
-not handed out. The kernels are compiled with numba (``cache=True``: a few seconds the first time
-on a machine, then loaded from the cache; ``warm_up`` compiles them before any timed step), one
-thread, and without fast-math, so that the floating-point operations happen in the order written
-on every CPU.
+Stopping: the input gradient and the bounds' primal residual below ``tolerance`` relative to the
+problem's gradients and bounds, and the duality gap below it relative to the objective. Anything
+else after ``max_iter`` iterations (an infeasible box, say: the slacks cannot close), a Hessian that
+is not positive definite or non-finite numbers is a failure, and then the iterate is not handed out.
+The kernels (``hmpc_cli.riccati_kernels``) are compiled by numba with ``cache=True``: ~40 s the first
+time on a 2-core machine, then loaded from the cache in ~2 s; ``warm_up`` compiles them before any
+timed step. One thread, no fast-math: the kernels' own loops run in the order written; the stage
+products are BLAS calls (twice as fast at these sizes), so the last bits follow the BLAS kernel, as
+the dense solvers' do. Measurements and design: docs/measurements/2026-12-16-riccati.md.
 """
 
 from __future__ import annotations
