@@ -137,7 +137,12 @@ def simulate(
 
     plant = Plant(config.plant, n, dt)
     try:
-        return _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s)
+        # a blown-up nominal or state overflows in numpy: handled where it matters (a non-finite QP is a
+        # counted failure, a non-finite state or torque ends the run as diverged), so not printed per tick
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return _loop(
+                r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s
+            )
     finally:
         if gc_was_enabled:
             gc.enable()
