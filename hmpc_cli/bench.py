@@ -35,7 +35,6 @@ DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
 DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")
 DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
 FORMULATIONS = ("sparse", "condensed", "stagewise", "paper")
-STAGEWISE_ONLY = ("riccati",)  # solvers of the stagewise formulation alone (and it has no other)
 MPC_KINDS = ("kinematic_mpc", "dynamic_mpc")
 BASELINE_KINDS = ("osc", "hierarchical_ik")
 SCALING_MIN_HORIZON = 5
@@ -125,7 +124,7 @@ def plan_bench(
     baselines: bool = True,
 ) -> list[BenchJob]:
     """Every combination, each config validated (so nothing runs when any is wrong)."""
-    from hmpc_cli.qp import SOLVERS, available_solvers
+    from hmpc_cli.qp import SOLVERS, STAGEWISE_SOLVERS, available_solvers
 
     installed = available_solvers()
     formulations = _split(formulations, FORMULATIONS)
@@ -165,7 +164,7 @@ def plan_bench(
                     continue
                 combos = ["quadprog"] if formulation == "paper" else solvers
                 # riccati solves the stagewise form alone, and only it does (the others: sparse, condensed)
-                combos = [s for s in combos if (s in STAGEWISE_ONLY) == (formulation == "stagewise")]
+                combos = [s for s in combos if (s in STAGEWISE_SOLVERS) == (formulation == "stagewise")]
                 for solver in combos:
                     for N in horizons:
                         o = [f"controllers.{name}.horizon={N}", f"controllers.{name}.solver={solver}"]

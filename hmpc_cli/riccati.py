@@ -45,6 +45,9 @@ from hmpc_cli.riccati_kernels import (
     njit,
 )
 
+if njit is not None:
+    from hmpc_cli.riccati_kernels import recentre_stagewise, solve_stagewise
+
 STATUS = {
     SOLVED: "Solved",
     MAX_ITER: "MaxIterations",
@@ -96,8 +99,6 @@ class StageQp:
         shifted, the cost's constant dropped. An MPC's QP in deviations from its nominal has gradients
         and bounds of the size of the correction, not of the trajectory, so that a relative
         tolerance means what it says (in absolute terms the cost's constant alone is ~1e9)."""
-        from hmpc_cli.riccati_kernels import recentre_stagewise
-
         if njit is None:  # pragma: no cover - numba is a core dependency
             raise ImportError("StageQp.recentre needs numba")
         recentre_stagewise(*self.arrays, np.ascontiguousarray(x_bar, float), np.ascontiguousarray(u_bar, float))
@@ -198,8 +199,6 @@ class RiccatiSolver:
     def solve(self) -> tuple[str, bool, int]:
         """(status, solved, iterations); the solution in ``self.x`` (x_1..x_N) and ``self.u``."""
         d = self.data
-        from hmpc_cli.riccati_kernels import solve_stagewise
-
         if not self.dual_warm_start:
             self.lam[:] = 0.0
         warm = bool(self.lam.any() or self.u_start.any())

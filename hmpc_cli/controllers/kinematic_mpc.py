@@ -150,18 +150,23 @@ class KinematicMpc:
         self._stage_centre = np.zeros((N + 1, 2 * n))
         self._stage_u_centre = np.zeros((N, n))
 
+    def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per stage s = 1..N the task cost's Hessian 2ĴᵀWĴ (N × n × n) and linear term (N × n) in x_s."""
+        J = self.J_nom[1:]  # (N, m, n)
+        WJ = J * self.w[None, :, None]
+        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
+        if self.config.keep_residual:
+            target = target + self.r_nom[1:]
+        return 2.0 * np.einsum("smi,smj->sij", J, WJ), -2.0 * np.einsum("smi,sm->si", WJ, target)
+
     def _build_stagewise(self, i: int, q: np.ndarray, dq: np.ndarray) -> StageQp:
         """The stage-wise QP of tick i, recentred on the nominal (its positions and their finite
         differences), as the dynamic MPC's."""
         n, N, dt, qp = self.n, self.N, self.dt, self.qp
-        J = self.J_nom[1:]
-        WJ = J * self.w[None, :, None]
-        qp.Q[1:, :n, :n] = 2.0 * np.einsum("smi,smj->sij", J, WJ)
-        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
-        if self.config.keep_residual:
-            target = target + self.r_nom[1:]
+        H, lin = self._task_terms()
+        qp.Q[1:, :n, :n] = H
         qp.q[:] = 0.0
-        qp.q[1:, :n] = -2.0 * np.einsum("smi,sm->si", WJ, target)
+        qp.q[1:, :n] = lin
         qp.r[:] = 0.0
         qp.b[:] = 0.0
         qp.x0[:n], qp.x0[n:] = q, dq
@@ -221,15 +226,10 @@ class KinematicMpc:
             return self._build_stagewise(i, q, dq)
         n, N, dt = self.n, self.N, self.dt
         qp = self.qp
-        J = self.J_nom[1:]  # (N, m, n)
-        WJ = J * self.w[None, :, None]
-        H = 2.0 * np.einsum("smi,smj->sij", J, WJ)  # (N, n, n)
+        H, lin = self._task_terms()
         qp.P_data[:] = self.P_const_data
         qp.P_data[self.block_index] += H[:, self.block_rows, self.block_cols]
-        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
-        if self.config.keep_residual:
-            target = target + self.r_nom[1:]
-        lin = -2.0 * np.einsum("smi,sm->si", WJ, target).reshape(-1)
+        lin = lin.reshape(-1)
         # known past: x_0 = q, x_{-1} = q − dt dq enter the first one or two stages
         q_prev = q - dt * dq
         h = self.head
