@@ -187,6 +187,11 @@ class SensorNoiseConfig(_Strict):
 
     q_rad: PerJoint = Field(0.0, description="standard deviation on the measured joint positions [rad]")
     dq_rad_s: PerJoint = Field(0.0, description="standard deviation on the measured joint velocities [rad/s]")
+    encoder_resolution_rad: PerJoint = Field(
+        0.0,
+        description="the encoders' step: the measured joint position (noise included) is rounded to a multiple of it "
+        "(0: continuous); the measured velocity is the drive's own estimate and keeps dq_rad_s alone [rad]",
+    )
 
 
 class PlantConfig(_Strict):
@@ -730,6 +735,7 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         ("plant.friction_nm", plant.friction_nm),
         ("plant.sensor_noise.q_rad", plant.sensor_noise.q_rad),
         ("plant.sensor_noise.dq_rad_s", plant.sensor_noise.dq_rad_s),
+        ("plant.sensor_noise.encoder_resolution_rad", plant.sensor_noise.encoder_resolution_rad),
     ):
         if isinstance(value, list):
             lists[key] = value

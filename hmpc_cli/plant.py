@@ -1,5 +1,6 @@
 """The plant's departures from the controllers' model (``plant:`` in a scenario): actuation delay,
-the torque's first-order lag, joint friction the model does not know, sensor noise.
+the torque's first-order lag, joint friction the model does not know, sensor noise and encoder
+quantisation.
 
 Pure numpy, no simulator: the runner passes what the controller commands through ``command`` (the
 delay), the drive's torque through ``torque`` (the lag), adds ``friction`` to the torque the
@@ -38,12 +39,15 @@ class Plant:
         self.has_friction = bool(self.damping.any() or self.coulomb.any())
         self.sigma_q = _per_joint(config.sensor_noise.q_rad, n)
         self.sigma_dq = _per_joint(config.sensor_noise.dq_rad_s, n)
+        self.resolution = _per_joint(config.sensor_noise.encoder_resolution_rad, n)
+        self.quantised = bool(self.resolution.any())
+        self._steps = np.where(self.resolution > 0, self.resolution, 1.0)  # joints without a step: untouched
         self.noisy = bool(self.sigma_q.any() or self.sigma_dq.any())
         self.rng = np.random.default_rng(config.seed)
 
     @property
     def ideal(self) -> bool:
-        return not (self.delay or self.alpha is not None or self.has_friction or self.noisy)
+        return not (self.delay or self.alpha is not None or self.has_friction or self.noisy or self.quantised)
 
     def command(self, command):
         """The command that reaches the drive this tick: the one computed ``delay`` ticks ago (the
@@ -72,9 +76,11 @@ class Plant:
         return -self.damping * dq - self.coulomb * np.tanh(dq / COULOMB_SMOOTHING_RAD_S)
 
     def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """What the encoders report: the true state plus seeded white noise."""
-        if not self.noisy:
-            return q, dq
-        return q + self.sigma_q * self.rng.standard_normal(self.n), dq + self.sigma_dq * self.rng.standard_normal(
-            self.n
-        )
+        """What the encoders report: the true state plus seeded white noise, the position then rounded
+        to the encoder's step (joints whose step is 0 are not rounded)."""
+        if self.noisy:
+            q = q + self.sigma_q * self.rng.standard_normal(self.n)
+            dq = dq + self.sigma_dq * self.rng.standard_normal(self.n)
+        if self.quantised:
+            q = np.where(self.resolution > 0, np.round(q / self._steps) * self._steps, q)
+        return q, dq

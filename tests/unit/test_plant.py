@@ -62,6 +62,22 @@ def test_the_noise_is_seeded_and_has_its_standard_deviation():
     assert not np.array_equal(other.measure(np.zeros(2), np.zeros(2))[0], samples[0][0])
 
 
+def test_the_encoder_rounds_the_measured_position_to_its_step_and_leaves_the_velocity():
+    step = 2 * np.pi / 2**17
+    plant = Plant(PlantConfig(sensor_noise={"encoder_resolution_rad": [step, 0.0]}), 2, DT)
+    assert not plant.ideal
+    q = np.array([0.3 + 0.4 * step, 0.3 + 0.4 * step])
+    dq = np.array([0.1234567, -0.5])
+    measured_q, measured_dq = plant.measure(q, dq)
+    assert measured_q[0] == pytest.approx(round(q[0] / step) * step, abs=1e-15)
+    assert abs(measured_q[0] - q[0]) <= step / 2 and measured_q[0] != q[0]
+    assert measured_q[1] == q[1]  # a step of 0: that joint is not rounded
+    np.testing.assert_array_equal(measured_dq, dq)
+    ramp = 0.3 + np.linspace(0, 10 * step, 1001)  # a slow motion reads as a staircase of its steps
+    readings = np.array([plant.measure(np.array([x, x]), dq)[0][0] for x in ramp])
+    np.testing.assert_allclose(np.unique(np.round((readings - readings[0]) / step)), np.arange(11), atol=1e-9)
+
+
 def test_a_plant_list_of_the_wrong_length_names_its_key():
     from hmpc_cli.errors import ConfigError
 

@@ -1,0 +1,251 @@
+"""The robustness study (issue 18): how each controller degrades when the plant is not its model.
+
+One effect at a time, each from the ideal plant up to a severe level, then the four together, on a
+scenario (default: the whole payload scenario) and every controller it defines; the dynamic MPC is
+run a second time with its delay compensation (``delay_compensation_steps`` = the plant's delay)
+wherever the plant delays. The effects (``plant:`` keys, README *Scenario keys*):
+
+- ``delay``: ``actuation_delay_steps`` 0, 1, 2, 3 ticks;
+- ``bandwidth``: ``torque_bandwidth_hz`` ∞, 500, 200, 100, 50 Hz;
+- ``friction``: unknown joint friction, a share f of each joint's torque limit τ_max: Coulomb f·τ_max
+  and viscous f·τ_max / q̇_max (f more at full speed), f = 0, 2, 5, 10 %;
+- ``noise``: white noise on the measured state, 0, 1, 3, 10 × (1e-5 rad, 1e-3 rad/s);
+- ``encoder``: the measured position rounded to an encoder of 2^b counts per joint revolution,
+  b = 20, 16, 14, 12 (off first);
+- ``together``: 1 tick, 200 Hz, 10 % friction and 1 × noise at once (issue 18's question).
+
+Writes ``<results>/robustness/<scenario>/<stamp>/``: ``metrics.csv`` (one row per point and controller,
+every metric of ``hmpc run``, and the point's overrides, so any run can be repeated with ``hmpc run
+SCENARIO`` and them), ``robustness.png`` (per effect: Σ‖e_pos‖, Σ‖e_ori‖ and
+the mean torque step over the limits, one line per controller; a cross marks a run that diverged) and
+``table.md``. The folder appears only when everything is done (an interrupted study leaves nothing).
+
+    python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+NOISE = (1e-5, 1e-3)  # rad, rad/s: the issue's "realistic encoder noise"
+COMPENSATED = "dynamic_mpc_compensated"
+
+
+def _friction(share: float, torque_nm, velocity_rad_s) -> list[str]:
+    if share == 0:
+        return []
+    coulomb = [round(float(share * t), 6) for t in torque_nm]
+    viscous = [round(float(share * t / v), 6) for t, v in zip(torque_nm, velocity_rad_s)]
+    return [f"plant.friction_nm={coulomb}", f"plant.damping_nm_s_rad={viscous}"]
+
+
+def _noise(scale: float) -> list[str]:
+    if scale == 0:
+        return []
+    return [f"plant.sensor_noise={{q_rad: {scale * NOISE[0]:g}, dq_rad_s: {scale * NOISE[1]:g}}}"]
+
+
+def points(torque_nm, velocity_rad_s) -> list[tuple[str, str, float, list[str], int]]:
+    """(effect, label, level, overrides, delay) for every point; the ideal plant is each effect's first."""
+    out = [("ideal", "ideal", 0.0, [], 0)]
+    out += [("delay", f"{d} ticks", d, [f"plant.actuation_delay_steps={d}"], d) for d in (1, 2, 3)]
+    out += [("bandwidth", f"{f:g} Hz", f, [f"plant.torque_bandwidth_hz={f:g}"], 0) for f in (500, 200, 100, 50)]
+    out += [
+        ("friction", f"{100 * s:g} %", 100 * s, _friction(s, torque_nm, velocity_rad_s), 0) for s in (0.02, 0.05, 0.1)
+    ]
+    out += [("noise", f"{s:g} x", s, _noise(s), 0) for s in (1, 3, 10)]
+    out += [
+        ("encoder", f"2^{b}", b, [f"plant.sensor_noise.encoder_resolution_rad={2 * math.pi / 2**b:.6g}"], 0)
+        for b in (20, 16, 14, 12)
+    ]
+    together = ["plant.actuation_delay_steps=1", "plant.torque_bandwidth_hz=200"]
+    together += _friction(0.1, torque_nm, velocity_rad_s) + _noise(1)
+    out.append(("together", "1 tick + 200 Hz + 10 % + 1 x", 1.0, together, 1))
+    return out
+
+
+def _simulate(scenario: str, overrides: list[str], name: str) -> dict:
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    return compute_metrics(simulate(load_scenario(scenario, overrides), name))
+
+
+def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
+    """The scenario's controllers, plus a copy of its dynamic MPC (``COMPENSATED``, whose delay
+    compensation each point sets) as an override, so the scenario's own file (and its relative
+    paths) is what every run reads; returns (controllers, overrides)."""
+    import json
+
+    from hmpc_cli import yamlio
+
+    controllers = (yamlio.loads(source.read_text()) or {}).get("controllers") or {}
+    names = list(controllers)
+    dynamic = [n for n in names if (controllers[n] or {}).get("kind", n) == "dynamic_mpc"]
+    if not dynamic:
+        return names, []
+    copy = {**(controllers[dynamic[0]] or {}), "kind": "dynamic_mpc"}
+    return [*names, COMPENSATED], [f"controllers.{COMPENSATED}={json.dumps(copy)}"]
+
+
+def plot(path: Path, rows: list[dict]) -> None:
+    from hmpc_cli.results import _pyplot
+
+    plt = _pyplot()
+    effects = [e for e in ("delay", "bandwidth", "friction", "noise", "encoder") if any(r["effect"] == e for r in rows)]
+    metrics = [
+        ("accumulated_position_error_m", "Σ‖e_pos‖ [m]"),
+        ("accumulated_orientation_error_rad", "Σ‖e_ori‖ [rad]"),
+        ("torque_step_mean_ratio", "mean |Δτ| / τ_max"),
+    ]
+    axis_label = {
+        "delay": "actuation delay [ticks]",
+        "bandwidth": "torque bandwidth [Hz] (∞ = ideal)",
+        "friction": "unknown friction [% of τ_max]",
+        "noise": "sensor noise [× 1e-5 rad, 1e-3 rad/s]",
+        "encoder": "encoder [bits per revolution] (∞ = ideal)",
+    }
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    fig, axes = plt.subplots(
+        len(metrics), len(effects), figsize=(4.0 * len(effects), 3.0 * len(metrics)), sharey="row", squeeze=False
+    )
+    ideal_x = {"delay": 0, "friction": 0, "noise": 0, "bandwidth": 1000, "encoder": 24}
+    for j, effect in enumerate(effects):
+        for name in controllers:
+            ideal = [r for r in rows if r["effect"] == "ideal" and r["controller"] == name]
+            mine = [r for r in rows if r["effect"] == effect and r["controller"] == name]
+            if not mine:
+                continue
+            series = [(ideal_x[effect], ideal[0])] if ideal else []
+            series += [(r["level"], r) for r in mine]
+            series.sort(key=lambda p: p[0])
+            for i, (key, _) in enumerate(metrics):
+                ax = axes[i, j]
+                x = [p[0] for p in series]
+                y = [max(p[1][key], 1e-12) for p in series]
+                (line,) = ax.plot(x, y, marker="o", ms=3, label=name)
+                bad = [(xv, yv) for xv, yv, p in zip(x, y, series) if not math.isnan(p[1]["diverged_at_s"])]
+                if bad:
+                    ax.plot(*zip(*bad), "x", color=line.get_color(), ms=9, mew=2)
+        for i, (_, label) in enumerate(metrics):
+            ax = axes[i, j]
+            ax.set_yscale("log")
+            ax.grid(True, which="both", alpha=0.3)
+            if j == 0:
+                ax.set_ylabel(label)
+            if i == len(metrics) - 1:
+                ax.set_xlabel(axis_label[effect])
+        if effect in ("bandwidth",):
+            for ax in axes[:, j]:
+                ax.set_xscale("log")
+                ax.set_xticks([50, 100, 200, 500, 1000], ["50", "100", "200", "500", "∞"])
+        if effect == "encoder":
+            for ax in axes[:, j]:
+                ax.set_xticks([12, 14, 16, 20, 24], ["12", "14", "16", "20", "∞"])
+    shown = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            shown.setdefault(label, handle)
+    labels, handles = list(shown), list(shown.values())
+    fig.legend(handles, labels, loc="upper center", ncol=max(1, len(labels)), frameon=False)
+    fig.suptitle("robustness: one plant effect at a time (× = diverged)", y=0.995, fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _diverged(r: dict) -> str:
+    return "" if math.isnan(r["diverged_at_s"]) else f"{r['diverged_at_s']:.3f}"
+
+
+def table(rows: list[dict]) -> str:
+    lines = [
+        "| effect | level | controller | Σ‖e_pos‖ m | Σ‖e_ori‖ rad | max ‖e_pos‖ m | mean Δτ/τ_max | chatter % "
+        "| failed QPs | diverged at s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['effect']} | {r['label']} | {r['controller']} | {r['accumulated_position_error_m']:.4g} "
+            f"| {r['accumulated_orientation_error_rad']:.4g} | {r['max_position_error_m']:.3g} "
+            f"| {r['torque_step_mean_ratio']:.3g} | {100 * r['chatter_share']:.2f} | {r['solver_failures']} "
+            f"| {_diverged(r)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def collect(tasks, futures, copy: list[str]) -> list[dict]:
+    """The rows, in the planned order, printed as they come."""
+    rows = []
+    for (effect, label, level, name, overrides), future in zip(tasks, futures):
+        m = future.result()
+        shown = [o for o in overrides if o not in copy]  # the copy's definition is the same everywhere
+        rows.append({"effect": effect, "label": label, "level": level, "overrides": " ".join(shown), **m})
+        print(
+            f"{effect:9s} {label:28s} {name:24s} Σ‖e_pos‖ {m['accumulated_position_error_m']:10.4g} "
+            f"Σ‖e_ori‖ {m['accumulated_orientation_error_rad']:10.4g} chatter {100 * m['chatter_share']:5.2f} %",
+            flush=True,
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default=str(ROOT / "configs" / "payload.yaml"))
+    parser.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
+    parser.add_argument("--jobs", type=int, default=2, help="simulations at once (default 2)")
+    parser.add_argument("--only", nargs="*", default=None, help="effects to run (the ideal plant always runs)")
+    parser.add_argument("--results-dir", default=str(ROOT / "results"))
+    args = parser.parse_args()
+
+    import pandas as pd
+
+    from hmpc_cli.config import load_scenario
+    from hmpc_cli.results import RunDirectory
+    from hmpc_cli.robots.robot import build_robot_setup
+
+    source = Path(args.scenario)
+    base = load_scenario(source)  # a wrong scenario is refused here, before anything is made
+    limits = build_robot_setup(base).limits
+    grid = points(list(limits.torque_nm), list(limits.velocity_rad_s))
+    if args.only:
+        grid = [p for p in grid if p[0] in ("ideal", *args.only)]
+    common = [] if args.duration is None else [f"simulation.duration_s={args.duration:g}"]
+    started = time.perf_counter()
+    names, copy = compensated_copy(source)
+    common += copy
+    with RunDirectory(Path(args.results_dir) / "robustness", base.name) as run:
+        tasks = []
+        for effect, label, level, overrides, delay in grid:
+            for name in names:
+                extra = []
+                if name == COMPENSATED:
+                    if delay == 0:
+                        continue  # without a delay it is the dynamic MPC itself
+                    extra = [f"controllers.{COMPENSATED}.delay_compensation_steps={delay}"]
+                tasks.append((effect, label, level, name, [*common, *overrides, *extra]))
+        print(f"{len(tasks)} simulations on {args.jobs} workers")
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = [pool.submit(_simulate, str(source), t[4], t[3]) for t in tasks]
+            try:
+                rows = collect(tasks, futures, copy)
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)  # nothing more is started
+                raise
+        pd.DataFrame(rows).to_csv(run.tmp / "metrics.csv", index=False)
+        (run.tmp / "table.md").write_text(table(rows))
+        plot(run.tmp / "robustness.png", rows)
+    print(f"{run.final} ({time.perf_counter() - started:.0f} s)")
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    main()
