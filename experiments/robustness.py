@@ -246,6 +246,14 @@ def main() -> None:
     print(f"{run.final} ({time.perf_counter() - started:.0f} s)")
 
 
+def _interrupted(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM / SIGHUP: the same clean-up as Ctrl-C (no partial folder left)
+
+
 if __name__ == "__main__":
+    import signal
+
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _interrupted)
     np.seterr(all="ignore")
     main()

@@ -211,7 +211,9 @@ class PlantConfig(_Strict):
     )
     damping_nm_s_rad: PerJoint = Field(0.0, description="viscous joint friction the model does not know [N.m.s/rad]")
     friction_nm: PerJoint = Field(
-        0.0, description="Coulomb joint friction the model does not know [N.m] (smoothed over +-1e-3 rad/s)"
+        0.0,
+        description="Coulomb joint friction the model does not know [N.m]: at most this much against the motion, "
+        "and as much as holds a joint at rest (stiction), solved with the simulator's step",
     )
     sensor_noise: SensorNoiseConfig = SensorNoiseConfig()
     seed: int = Field(0, ge=0, description="seed of the sensor noise (runs stay deterministic)")

@@ -3,8 +3,9 @@ the torque's first-order lag, joint friction the model does not know, sensor noi
 quantisation.
 
 Pure numpy, no simulator: the runner passes what the controller commands through ``command`` (the
-delay), the drive's torque through ``torque`` (the lag), adds ``friction`` to the torque the
-simulator applies (outside the actuator's limits: friction is not an actuator), and hands the
+delay), the drive's torque through ``torque`` (the lag), adds ``friction`` (viscous) to the torque the
+simulator applies (outside the actuator's limits: friction is not an actuator), sets ``coulomb`` as
+the simulator's joint friction (solved with the step, stiction included), and hands the
 controller ``measure``'s noisy state while recording the true one. With every setting off each call
 returns its input unchanged (the same objects), so a scenario without ``plant:`` runs bit for bit as
 before.
@@ -17,9 +18,6 @@ from collections import deque
 import numpy as np
 
 from hmpc_cli.config import PlantConfig
-
-COULOMB_SMOOTHING_RAD_S = 1e-3  # tanh(q̇ / this): Coulomb friction without a discontinuity at rest
-
 
 def _per_joint(value: float | list[float], n: int) -> np.ndarray:
     return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
@@ -70,10 +68,11 @@ class Plant:
         return self._lagged
 
     def friction(self, dq: np.ndarray) -> np.ndarray | None:
-        """The joint friction torque at the true velocity dq (None without friction)."""
-        if not self.has_friction:
+        """The viscous joint friction torque at the true velocity dq (None without). The Coulomb part
+        (``coulomb``) is the simulator's, solved implicitly with the step (``Simulator.set_joint_friction``)."""
+        if not self.damping.any():
             return None
-        return -self.damping * dq - self.coulomb * np.tanh(dq / COULOMB_SMOOTHING_RAD_S)
+        return -self.damping * dq
 
     def measure(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """What the encoders report: the true state plus seeded white noise, the position then rounded

@@ -158,6 +158,8 @@ def _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress
     from hmpc_cli.simulator import Simulator
 
     with Simulator(setup, dt) as sim:
+        if plant.coulomb.any():
+            sim.set_joint_friction(plant.coulomb)
         q, dq = sim.state()
         state = RobotState(*plant.measure(q, dq))
         controller.reset(state)

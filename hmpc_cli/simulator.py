@@ -2,7 +2,8 @@
 
 This is the only module that imports pybullet. The robot is loaded from the same URDF text as the
 controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``; PyBullet's
-default link damping is zeroed and its default velocity motors are switched off, so the dynamics are
+default link damping is zeroed and its default velocity motors are switched off (they come back as
+the plant's Coulomb friction when a scenario asks for it: ``set_joint_friction``), so the dynamics are
 the rigid-body dynamics Pinocchio computes plus the URDF's viscous joint damping, which PyBullet
 applies as τ = −d q̇ and the model adds (``robot.joint_dynamics``; ``changeDynamics(jointDamping=0)``
 does not remove a URDF's damping, measured). The actuators saturate: ``step`` clips the
@@ -102,16 +103,25 @@ class Simulator:
             )
         p.setGravity(0, 0, -setup.gravity_m_s2, physicsClientId=self.client)
         p.setTimeStep(dt_s, physicsClientId=self.client)
-        p.setJointMotorControlArray(
-            self.body,
-            self.joints,
-            p.VELOCITY_CONTROL,
-            forces=[0.0] * len(self.joints),
-            physicsClientId=self.client,
-        )
         self.n = len(self.joints)
+        self.set_joint_friction(np.zeros(self.n))
         self.torque_limits = setup.limits.torque_nm.copy()
         self.reset(setup.initial_q, np.zeros(self.n))
+
+    def set_joint_friction(self, coulomb_nm: np.ndarray) -> None:
+        """Coulomb friction of at most ``coulomb_nm`` per joint, as PyBullet's velocity motors driving
+        each joint to rest with that much torque at most (0: the motors off, for torque control). The
+        constraint solver finds the friction implicitly: it never pushes a joint past rest within a
+        step (an explicit −f·sign(q̇) does, and rings at the sampling rate at low speed) and holds a
+        joint that the other torques cannot move against it (stiction). It stays on across steps."""
+        self._p.setJointMotorControlArray(
+            self.body,
+            self.joints,
+            self._p.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * self.n,
+            forces=[float(f) for f in coulomb_nm],
+            physicsClientId=self.client,
+        )
 
     def reset(self, q: np.ndarray, dq: np.ndarray) -> None:
         for j, qi, dqi in zip(self.joints, q, dq):
@@ -124,8 +134,8 @@ class Simulator:
         return q, dq
 
     def step(self, tau: np.ndarray, external: np.ndarray | None = None) -> np.ndarray:
-        """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (joint friction,
-        say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
+        """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (viscous joint
+        friction, say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
         applied = np.clip(tau, -self.torque_limits, self.torque_limits)
         if not np.all(np.isfinite(applied)):
             raise SimulationError(f"non-finite torque demanded: {tau}")

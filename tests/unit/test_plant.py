@@ -39,12 +39,53 @@ def test_the_lag_has_a_first_order_step_response():
     assert out[0][0] == 0.0 and 0.6 < expected[0] < 0.8  # 200 Hz at 1 kHz: most of a step in one tick
 
 
-def test_friction_opposes_the_motion_and_vanishes_at_rest():
+def test_viscous_friction_opposes_the_motion_and_coulomb_is_left_to_the_simulator():
     plant = Plant(PlantConfig(damping_nm_s_rad=[1.0, 0, 0], friction_nm=[0, 2.0, 0]), 3, DT)
     np.testing.assert_allclose(plant.friction(np.zeros(3)), 0.0)
-    tau = plant.friction(np.array([0.5, 0.5, 0.5]))
-    np.testing.assert_allclose(tau, [-0.5, -2.0 * np.tanh(500.0), 0.0])
-    assert np.all(plant.friction(np.array([-0.5, -0.5, 0.0]))[:2] > 0)
+    np.testing.assert_allclose(plant.friction(np.array([0.5, 0.5, 0.5])), [-0.5, 0.0, 0.0])
+    np.testing.assert_allclose(plant.coulomb, [0, 2.0, 0])
+    assert not plant.ideal
+    assert Plant(PlantConfig(friction_nm=1.0), 3, DT).friction(np.ones(3)) is None
+
+
+def test_coulomb_friction_holds_a_joint_below_it_and_brakes_it_by_itself_above_it():
+    """The simulator's Coulomb friction (implicit): a torque below it does not move the joint
+    (stiction), one above it accelerates the joint at (τ − f) / M, and a joint coasting to rest
+    stops there instead of ringing about it."""
+    from hmpc_cli.robots.model import RobotModel
+    from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.simulator import Simulator
+
+    setup = build_robot_setup(load_scenario(CONFIGS / "ci" / "payload_short.yaml"))
+    model = RobotModel.plant_model(setup)
+    q0 = setup.initial_q
+    gravity = model.inverse_dynamics(q0, np.zeros(setup.n), np.zeros(setup.n))
+    f = 0.05 * setup.limits.torque_nm
+    with Simulator(setup, DT) as sim:
+        sim.set_joint_friction(f)
+        for _ in range(100):
+            sim.step(gravity + 0.5 * f)  # half the friction on every joint: held
+        q, dq = sim.state()
+        np.testing.assert_allclose(q, q0, atol=2e-4)
+        assert np.abs(dq).max() < 5e-3
+        only_base = np.zeros(setup.n)
+        only_base[0] = f[0]
+        sim.set_joint_friction(only_base)  # the others free: the base's own acceleration is (M⁻¹)₀₀ (τ₀ − f₀)
+        sim.reset(q0, np.zeros(setup.n))
+        push = np.zeros(setup.n)
+        push[0] = 3.0 * f[0]  # the base joint (vertical axis: no gravity) pushed at 3 f
+        sim.step(gravity + push)
+        _, dq = sim.state()
+        inverse_inertia = np.linalg.inv(model.mass_matrix(q0))[0, 0]
+        assert dq[0] == pytest.approx(2.0 * f[0] * inverse_inertia * DT, rel=0.05)
+        sim.reset(q0, np.array([0.2, 0, 0, 0, 0, 0]))
+        speeds = []
+        for _ in range(400):  # coasting: braked by f alone, to rest and no further
+            sim.step(gravity)
+            speeds.append(sim.state()[1][0])
+        speeds = np.array(speeds)
+        assert speeds[0] < 0.2 and np.all(np.diff(speeds) <= 1e-9)
+        assert abs(speeds[-1]) < 1e-4 and np.all(speeds > -1e-4)
 
 
 def test_the_noise_is_seeded_and_has_its_standard_deviation():
