@@ -267,16 +267,6 @@ class _MpcConfig(_Strict):
         return isinstance(horizon, int) and not isinstance(horizon, bool) and horizon >= cls.STAGEWISE_FROM
 
     @model_validator(mode="after")
-    def _solver_takes_the_settings(self) -> _MpcConfig:
-        from hmpc_cli.qp import check_solver_settings
-
-        try:
-            check_solver_settings(self.solver, dict(self.solver_settings))
-        except SolverError as exc:
-            raise ValueError(f"solver_settings: {exc}") from None
-        return self
-
-    @model_validator(mode="after")
     def _solver_fits_the_formulation(self) -> _MpcConfig:
         formulation = self.formulation  # every MPC config has one
         if (self.solver == "riccati") != (formulation == "stagewise"):
@@ -691,12 +681,28 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         robot = config.robot.model_copy(update={"package_dirs": dirs})
         config = config.model_copy(update={"robot": robot})
     check_joint_counts(config, path)
+    check_solver_settings(config, path)
     needs_impedance = [n for n, c in config.controllers.items() if c.kind == "dynamic_mpc"]
     if needs_impedance and config.joint_impedance is None:
         raise ConfigError(
             f"{path}: joint_impedance: required by the dynamic MPC '{needs_impedance[0]}' (kp, kd per joint)"
         )
     return config
+
+
+def check_solver_settings(config: ScenarioConfig, path: Path) -> None:
+    """Every MPC's ``solver_settings`` must be ones its solver takes (tried on a small QP, once per
+    load, not in the schema: a config built in code is not solved at)."""
+    from hmpc_cli import qp
+
+    for name, controller in config.controllers.items():
+        settings = getattr(controller, "solver_settings", None)
+        if not settings:
+            continue
+        try:
+            qp.check_solver_settings(controller.solver, dict(settings))
+        except SolverError as exc:
+            raise ConfigError(f"{path}: controllers.{name}.solver_settings: {exc}") from None
 
 
 def joint_count(config: ScenarioConfig) -> int:

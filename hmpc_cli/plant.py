@@ -19,6 +19,7 @@ import numpy as np
 
 from hmpc_cli.config import PlantConfig
 
+
 def _per_joint(value: float | list[float], n: int) -> np.ndarray:
     return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
 

@@ -17,7 +17,7 @@ def pytest_configure(config):
     (numba caches them next to the source: the workers then load them instead of each compiling
     them, ~40 s on 2 cores the first time)."""
     if not hasattr(config, "workerinput"):
-        from hmpc_cli.riccati import warm_up
+        from hmpc_cli.qp.riccati import warm_up
 
         warm_up()
 

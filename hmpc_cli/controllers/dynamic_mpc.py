@@ -47,8 +47,7 @@ from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, T
 from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
 from hmpc_cli.controllers.kinematic_mpc import per_joint
 from hmpc_cli.controllers.osc import Osc
-from hmpc_cli.qp import INFINITY, QpData, QpSolver
-from hmpc_cli.riccati import StageQp
+from hmpc_cli.qp import INFINITY, QpData, QpSolver, StageQp
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference

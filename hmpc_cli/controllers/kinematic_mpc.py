@@ -38,8 +38,7 @@ from scipy import sparse
 from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
-from hmpc_cli.qp import INFINITY, QpData, QpSolver
-from hmpc_cli.riccati import StageQp
+from hmpc_cli.qp import INFINITY, QpData, QpSolver, StageQp
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference

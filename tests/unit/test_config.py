@@ -135,7 +135,7 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
     with pytest.raises(ConfigError) as err:
         load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.refinement=true"])
     msg = str(err.value)
-    assert "payload.yaml" in msg and "controllers.dynamic_mpc: solver_settings" in msg and "refinement" in msg
+    assert "payload.yaml" in msg and "controllers.dynamic_mpc.solver_settings: clarabel" in msg and "refinement" in msg
     with pytest.raises(ConfigError, match="max_iter"):
         load_scenario(
             path,

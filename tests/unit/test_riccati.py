@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmpc_cli.qp import TIGHT_CLARABEL, QpSolver
-from hmpc_cli.riccati import INFINITY, RiccatiSolver, StageQp
+from hmpc_cli.qp import INFINITY, QpSolver, StageQp
+from hmpc_cli.qp.clarabel import TIGHT_CLARABEL
+from hmpc_cli.qp.riccati import RiccatiSolver
 
 
 def random_qp(seed: int, N: int = 8, nx: int = 4, nu: int = 2, state_box: float = 3.0, input_box: float = 0.5):

@@ -13,7 +13,7 @@ try:  # numba is a core dependency; without it the solver is unavailable, and sa
 except ImportError:  # pragma: no cover - exercised only on an incomplete install
     njit = None
 
-INFINITY = 1e9  # as hmpc_cli.qp: a bound at or beyond it is no bound
+INFINITY = 1e9  # as hmpc_cli.qp.data: a bound at or beyond it is no bound
 
 SOLVED, MAX_ITER, NOT_CONVEX, INFEASIBLE_BOX, NON_FINITE = 0, 1, 2, 3, 4
 
