@@ -84,7 +84,7 @@ controllers:
     damping_weight: 1e-4
     torque_weight: 0.0
     keep_residual: true     # hmpc's improvement over eq. (5); false: the paper's form
-    # and, by default, where hmpc departs from the paper by measurement (README, "Models"): the model's
+    # and, by default, where hmpc departs from the paper by measurement (docs/models.md): the model's
     # Euler step semi-implicit as the plant's (discretization), each task's own Jacobian in the cost
     # (task_jacobians: full), small weights on the torque rate and on the deviation from the OSC torque
     # (torque_rate_weight, nominal_torque_weight: 1e-9). The paper's own: discretization=explicit

@@ -41,7 +41,7 @@ controllers:
     damping_weight: 0.01       # paper: Q_d = 0.01 I on the normalised-time velocity (Q_e = 2000 I is each
                                # task's mpc_weight); read on rad/s it drags the whole path (sum|e_pos| 3.3 m)
     acceleration_weight: 1e-6  # not given in the paper; with Q_a = 0 the truncated SVD's switches
-                               # reach the joints as acceleration spikes (hmpc's choice, see README)
+                               # reach the joints as acceleration spikes (hmpc's choice, see docs/models.md)
     solver: clarabel
     nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
     reanchor_tolerance_rad: 0.05  # the default 0.01 tracks about as well here (1.6x the IK away from the pass

@@ -3,7 +3,7 @@
 One effect at a time, each from the ideal plant up to a severe level, then the four together, on a
 scenario (default: the whole payload scenario) and every controller it defines; the dynamic MPC is
 run a second time with its delay compensation (``delay_compensation_steps`` = the plant's delay)
-wherever the plant delays. The effects (``plant:`` keys, README *Scenario keys*):
+wherever the plant delays. The effects (``plant:`` keys, README *Scenario files*):
 
 - ``delay``: ``actuation_delay_steps`` 0, 1, 2, 3 ticks;
 - ``bandwidth``: ``torque_bandwidth_hz`` ∞, 500, 200, 100, 50 Hz;

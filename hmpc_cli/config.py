@@ -280,7 +280,7 @@ class _MpcConfig(_Strict):
         raise NotImplementedError
 
 
-# ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, README
+# ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, docs/performance.md
 # "Real-time performance"): daqp, the dual active set method, where the QP is dense and small (the
 # kinematic MPC, the condensed dynamic MPC: 4-19x faster than Clarabel there); Clarabel's sparse
 # interior point where the structure is banded (the sparse dynamic MPC, whose time grows linearly in N)

@@ -48,39 +48,6 @@ class StepStats:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-class PlanBuffer:
-    """The last solved plan of an MPC (arrays of N stages each), kept for the fallback of a tick whose
-    QP is not solved: the plan moved on by one stage, as long as two or more stages are left."""
-
-    def __init__(self, *shapes: tuple[int, ...]) -> None:
-        self.arrays = [np.zeros(shape) for shape in shapes]
-        self.left = 0
-
-    def store(self, *values: np.ndarray) -> None:
-        for array, value in zip(self.arrays, values):
-            array[:] = value
-        self.left = len(self.arrays[0])
-
-    def advance(self) -> bool:
-        """Move the plan on by one stage; False (and the plan is spent) when fewer than two are left."""
-        if self.left < 2:
-            self.left = 0
-            return False
-        for array in self.arrays:
-            array[:-1] = array[1:].copy()
-        self.left -= 1
-        return True
-
-    def first(self) -> tuple[np.ndarray, ...]:
-        return tuple(array[0].copy() for array in self.arrays)
-
-
-def mark_fallback(stats: StepStats, used_plan: bool) -> None:
-    stats.solver_failed = True
-    stats.nominal_fallback = not used_plan
-    stats.status = f"{'fallback_plan' if used_plan else 'fallback_nominal'}:{stats.status}"
-
-
 class Controller(Protocol):
     name: str
     mode: Literal["torque", "position"]

@@ -30,25 +30,20 @@ solved falls back to the previous plan shifted by one step, else to the nominal,
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy import sparse
 
 from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, PlanBuffer, RobotState, StepStats, mark_fallback
+from hmpc_cli.controllers.base import Command, RobotState, StepStats
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
+from hmpc_cli.controllers.mpc import RecedingHorizon, per_joint
 from hmpc_cli.qp import INFINITY, QpData, QpSolver, StageQp
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
 
 
-def per_joint(value: float | list[float], n: int) -> np.ndarray:
-    return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
-
-
-class KinematicMpc:
+class KinematicMpc(RecedingHorizon):
     mode = "position"
 
     def __init__(
@@ -62,12 +57,8 @@ class KinematicMpc:
         dt_s: float,
         end_index: int,
     ) -> None:
-        self.name = name
-        self.config = config
-        self.dt = dt_s
-        self.end_index = end_index
-        self.n = n = model.n
-        self.N = N = config.horizon
+        self._setup_horizon(name, config, model.n, dt_s, end_index, (config.horizon, model.n))
+        n, N = self.n, self.N
         self.ik = HierarchicalIk(
             f"{name}/nominal", HierarchicalIkConfig(svd_threshold=config.svd_threshold), tasks, model, reference, dt_s
         )
@@ -93,10 +84,8 @@ class KinematicMpc:
         else:
             self._setup_qp()
         self.solver = QpSolver(self.qp, config.solver, **config.solver_settings)
-        self.plans = PlanBuffer((N, n))
         self.dq_ref_prev = np.zeros(n)
         self.q_cmd = np.zeros(n)
-        self.last_stats = StepStats()
 
     # -- set-up ---------------------------------------------------------------------------------
     def _setup_qp(self) -> None:
@@ -266,9 +255,6 @@ class KinematicMpc:
             return x[: 2 * n * N].reshape(N, 2 * n)[:, :n] + self._stage_centre[1:, :n]
         return x.reshape(N, n)
 
-    def terminal_box_active(self, i: int) -> bool:
-        return i + self.N >= self.end_index
-
     @property
     def plan(self) -> np.ndarray:
         """The last solved plan (N × n joint positions), moved on by any fallback since."""
@@ -288,33 +274,29 @@ class KinematicMpc:
             q, dq = state.q, state.dq
         else:
             q, dq = self.q_cmd, self.dq_ref_prev
-        t0 = time.perf_counter()
-        reanchored = self.config.nominal == "fresh"
-        if not reanchored:
-            self.advance_nominal(i)
-            drift = np.abs(self.q_nom[0] - q).max()
-            # a nominal gone non-finite (NaN drift, or its newest stage) is rolled out afresh as well
-            reanchored = not (drift <= self.config.reanchor_tolerance_rad and np.isfinite(self.dq_nom_next).all())
-        if reanchored:
-            self.rollout_fresh(i, q)
-        t1 = time.perf_counter()
-        self.build_qp(i, q, dq)
-        t2 = time.perf_counter()
-        result = self.solver.solve()
-        t3 = time.perf_counter()
-        stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
-        stats.nominal_rollout = reanchored
-        if result.solved:
-            self.plans.store(self.positions(result.x))
-            (x1,) = self.plans.first()
-        else:
-            used_plan = self.plans.advance()
-            (x1,) = self.plans.first() if used_plan else (self.q_nom[1].copy(),)
-            mark_fallback(stats, used_plan)
+        (x1,), stats = self._receding_step(i, (q, dq))
         dq_ref = (x1 - q) / self.dt
         ddq_ref = (dq_ref - self.dq_ref_prev) / self.dt
         self.dq_ref_prev = dq_ref
         self.q_cmd = x1
-        stats.timings_s = {"nominal": t1 - t0, "build": t2 - t1, "solve": t3 - t2}
         self.last_stats = stats
         return Command(q_ref=x1, dq_ref=dq_ref, ddq_ref=ddq_ref, q_nominal=self.q_nom[1].copy())
+
+    # -- the receding-horizon hooks (``RecedingHorizon``); the anchor is (q, q̇) --------------------
+    def _nominal_drift(self, anchor) -> float:
+        return np.abs(self.q_nom[0] - anchor[0]).max()
+
+    def _nominal_finite(self) -> bool:
+        return bool(np.isfinite(self.dq_nom_next).all())
+
+    def _roll_out(self, i: int, anchor) -> None:
+        self.rollout_fresh(i, anchor[0])
+
+    def _build(self, i: int, anchor) -> None:
+        self.build_qp(i, *anchor)
+
+    def _plan_of(self, result, anchor) -> tuple[np.ndarray, ...]:
+        return (self.positions(result.x),)
+
+    def _nominal_first(self) -> tuple[np.ndarray, ...]:
+        return (self.q_nom[1].copy(),)

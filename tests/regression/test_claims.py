@@ -8,7 +8,7 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   its Σ‖e_ori‖ ten-fold, with torque steps ≤ 3 × OSC's on average, no failed QP, demanded torque
   within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
 - 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, the redundant
-  Panda with its fingers locked: the kinematic MPC only, see the README; nothing saturates): the dynamic MPC
+  Panda with its fingers locked: the kinematic MPC only, see docs/measured.md; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
 - singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass (outside
   ±0.5 s of the IK's closest approach to q5 = 0) it tracks within 2 × of the IK in position and

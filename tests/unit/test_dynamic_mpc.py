@@ -8,7 +8,7 @@ import pytest
 
 from hmpc_cli.config import load_scenario
 from hmpc_cli.controllers import RobotState
-from hmpc_cli.controllers.dynamic_mpc import SlidingWindow
+from hmpc_cli.controllers.dynamic_qp import SlidingWindow
 from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
@@ -236,26 +236,27 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing(terms):
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(300, x0)
     mpc.build_qp(x0)
-    offsets = [mpc._G.offset]
+    form = mpc.form  # the condensed QP
+    offsets = [form._G.offset]
     for tick in range(301, 301 + SlidingWindow.CAPACITY * N + 2):
         mpc.advance_nominal(tick)
         mpc.build_qp(x0)
-        offsets.append(mpc._G.offset)
+        offsets.append(form._G.offset)
         G, T = transitions_and_G(mpc)
-        np.testing.assert_allclose(mpc.G, G, rtol=0, atol=1e-12 * np.abs(G).max(), err_msg=f"offset {offsets[-1]}")
+        np.testing.assert_allclose(form.G, G, rtol=0, atol=1e-12 * np.abs(G).max(), err_msg=f"offset {offsets[-1]}")
         np.testing.assert_allclose(
-            mpc._T.view, T, rtol=0, atol=1e-12 * np.abs(T).max(), err_msg=f"offset {offsets[-1]}"
+            form._T.view, T, rtol=0, atol=1e-12 * np.abs(T).max(), err_msg=f"offset {offsets[-1]}"
         )
     assert sum(b < a for a, b in zip(offsets, offsets[1:])) == 1  # wrapped once
     mpc.advance_nominal(303 + SlidingWindow.CAPACITY * N + 2)  # three at once
     mpc.build_qp(x0)
-    G_shifted, P_shifted, T_shifted = mpc.G.copy(), mpc.Pu.copy(), mpc._T.view.copy()
-    mpc._G_valid = False
-    mpc._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
-    scale = np.abs(mpc.Pu).max()
-    np.testing.assert_allclose(G_shifted, mpc.G, rtol=0, atol=1e-12 * np.abs(mpc.G).max())
-    np.testing.assert_allclose(P_shifted, mpc.Pu, rtol=0, atol=1e-10 * scale)
-    np.testing.assert_allclose(T_shifted, mpc._T.view, rtol=0, atol=1e-12 * np.abs(mpc._T.view).max())
+    G_shifted, P_shifted, T_shifted = form.G.copy(), form.Pu.copy(), form._T.view.copy()
+    form._G_valid = False
+    form._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
+    scale = np.abs(form.Pu).max()
+    np.testing.assert_allclose(G_shifted, form.G, rtol=0, atol=1e-12 * np.abs(form.G).max())
+    np.testing.assert_allclose(P_shifted, form.Pu, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(T_shifted, form._T.view, rtol=0, atol=1e-12 * np.abs(form._T.view).max())
 
 
 def test_solver_settings_from_the_config_reach_the_solver():

@@ -1,0 +1,448 @@
+"""The dynamic MPC's QP in its three formulations, one class each behind one interface (``Form``).
+
+- ``SparseForm``: z = [x_1..x_N, u_0..u_{N−1}], the dynamics x_{k+1} = A_k x_k + B_k u_k + r_k as
+  stage-wise equality rows (banded KKT, time linear in N, fixed patterns, values written in place);
+- ``CondensedForm``: the states eliminated as the paper's eq. (20)–(23), x_{1..N} = x_free + G δ,
+  dense in the torques; G and its Hessian move on by one stage with the nominal (``SlidingWindow``)
+  instead of being re-condensed;
+- ``StagewiseForm``: per-stage matrices for the riccati solver (``hmpc_cli.qp.StageQp``), the torque-
+  rate term as an augmented state.
+
+Each poses the same problem in the deviation δ from the nominal (its states and OSC torques), its
+objective scaled by 1/dt² (``DynamicMpc.build_qp``), from the controller's nominal, weights and bounds
+(``mpc``: the ``DynamicMpc`` it serves). ``build(x0)`` writes this tick's values, ``unpack`` turns a
+solution into (states x_1..x_N, torques u_0..u_{N−1}); ``rolled_out`` and ``shifted`` hear of the
+nominal's changes (the condensed form keeps its matrices along the nominal).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+
+from hmpc_cli.qp import QpData, StageQp
+
+
+class Form:
+    """The interface (module docstring). ``qp``: the QP data the solver reads; ``nz``: its unknowns."""
+
+    def __init__(self, mpc) -> None:
+        self.mpc = mpc
+        self.z_bar: np.ndarray | None = None
+        self._setup()
+
+    def _setup(self) -> None:
+        raise NotImplementedError
+
+    def build(self, x0: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
+        raise NotImplementedError
+
+    def rolled_out(self) -> None:
+        """The nominal was rolled out afresh."""
+
+    def shifted(self) -> None:
+        """The nominal moved on by one stage."""
+
+
+class SlidingWindow:
+    """A matrix of N×N blocks that moves on by one block — loses its first block row and column,
+    gains a last of each — without copying: it is a view into a buffer of ``CAPACITY`` times its
+    size in each direction, whose window advances one block per shift and goes back to the
+    buffer's start once it reaches the end (every (CAPACITY − 1)·N shifts). Entries of the buffer
+    never written stay zero, so a block triangular matrix keeps its zero blocks when only its lower
+    blocks are written; the buffer's pages are touched only as the window reaches them.
+
+    Going back copies the window to the buffer's start (~0.1 ms for the condensed MPC's matrices
+    at N = 20), unless the matrix is ``mirrored``: one whose block rows, once written, never change
+    (G, the transitions) has each row that lies in the buffer's last N block rows written to its
+    place after the wrap as well, as it is written (``mirror``), so going back is free."""
+
+    CAPACITY = 4  # ≥ 3: the mirrored rows then lie outside every window before the wrap
+
+    def __init__(self, blocks: int, row_block: int, col_block: int, mirrored: bool = False) -> None:
+        self.blocks, self.row_block, self.col_block = blocks, row_block, col_block
+        self.mirrored = mirrored
+        size = self.CAPACITY * blocks
+        self.buffer = np.zeros((size * row_block, size * col_block))
+        self.end = (self.CAPACITY - 1) * blocks  # the last offset
+        self.offset = 0
+        self.view = self._view()
+
+    def _view(self) -> np.ndarray:
+        o, N = self.offset, self.blocks
+        return self.buffer[o * self.row_block : (o + N) * self.row_block, o * self.col_block : (o + N) * self.col_block]
+
+    def mirror(self, first: int = 0) -> None:
+        """Copy the window's block rows from ``first`` on, where they lie in the buffer's last N block
+        rows, to where the window finds them after the wrap (their blocks from column ``end`` on)."""
+        o, N, end, rb, cb = self.offset, self.blocks, self.end, self.row_block, self.col_block
+        top = max(o + first, end)
+        if top < o + N:
+            self.buffer[(top - end) * rb : (o + N - end) * rb, : (o + N - end) * cb] = self.buffer[
+                top * rb : (o + N) * rb, end * cb : (o + N) * cb
+            ]
+
+    def shift(self) -> None:
+        N = self.blocks
+        if self.offset == self.end:  # at the end: back to the start (the regions do not overlap)
+            if not self.mirrored:
+                self.buffer[: N * self.row_block, : N * self.col_block] = self.view
+            self.offset = 0
+        self.offset += 1
+        self.view = self._view()
+
+
+class SparseForm(Form):
+    """z = [x_1..x_N, u_0..u_{N−1}] with the dynamics as equality rows."""
+
+    def _setup(self) -> None:
+        m = self.mpc
+        n, N = m.n, m.N
+        nx, nu = 2 * n * N, n * N
+        self.nz = nx + nu
+        eyeN = sparse.identity(N, format="csc")
+        sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
+        dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
+        b_rows = 2 * n if m.semi_implicit else n  # explicit Euler: B's upper half is zero
+        self.B_rows = slice(2 * n - b_rows, 2 * n)
+        dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((2 * n - b_rows, n)), np.ones((b_rows, n))]))
+        C_pattern = sparse.hstack([dyn_x, dyn_u], format="csc")  # the bounds on z are the QP's lb/ub
+        C_pattern.data[:] = 1.0
+        q_block = np.zeros((2 * n, 2 * n))
+        q_block[:n, :n] = 1.0
+        u_block = sparse.identity(nu)
+        if m._rate_weighted:  # the rate term couples neighbouring stages' torques
+            u_block = u_block + sparse.kron(sub + sub.T, np.eye(n))
+        P_pattern = sparse.block_diag([sparse.kron(eyeN, q_block) + sparse.identity(nx), u_block], format="csc")
+        self.qp = QpData(P_pattern, C_pattern)
+        qp = self.qp
+        qp.set_stage_shift([(0, N, 2 * n), (nx, N, n)], [])
+        # constant entries: the identity of x_{k+1} in the dynamics rows
+        qp.C_data[:] = 0.0
+        rows = np.arange(nx)
+        qp.C_data[qp.positions("C", rows, rows)] = 1.0
+        # maps for the stage blocks: −A_k at (row block k, x_k) for k ≥ 1, −B_k's lower half at (k, u_k)
+        r2, c2 = np.meshgrid(np.arange(2 * n), np.arange(2 * n), indexing="ij")
+        self.A_pos = np.array(
+            [qp.positions("C", (2 * n * k + r2).ravel(), (2 * n * (k - 1) + c2).ravel()) for k in range(1, N)]
+        ).reshape(max(N - 1, 0), 2 * n, 2 * n)
+        rb, cb = np.meshgrid(np.arange(b_rows), np.arange(n), indexing="ij")
+        first = 2 * n - b_rows
+        self.B_pos = np.array(
+            [qp.positions("C", (2 * n * k + first + rb).ravel(), (nx + n * k + cb).ravel()) for k in range(N)]
+        ).reshape(N, b_rows, n)
+        # P: task blocks on the q part of each x_s, diagonals on q̇ and u
+        iu, ju = np.triu_indices(n)
+        offsets = np.arange(N) * 2 * n
+        self.Pq_rows, self.Pq_cols = iu, ju
+        self.Pq_pos = qp.positions("P", (offsets[:, None] + iu).ravel(), (offsets[:, None] + ju).ravel()).reshape(
+            N, iu.size
+        )
+        dq_idx = (offsets[:, None] + n + np.arange(n)).ravel()
+        self.Pdq_pos = qp.positions("P", dq_idx, dq_idx)
+        u_idx = nx + np.arange(nu)
+        self.Pu_pos = qp.positions("P", u_idx, u_idx)
+        self.Pu_off_pos = qp.positions("P", u_idx[:-n], u_idx[n:]) if m._rate_weighted else None
+        diag_q = (offsets[:, None] + np.arange(n)).ravel()
+        self.Pq_diag_pos = qp.positions("P", diag_q, diag_q)
+
+    def _write(self, x0: np.ndarray) -> None:
+        m = self.mpc
+        n, N, lin, qp = m.n, m.N, m.lin, self.qp
+        nx = 2 * n * N
+        # dynamics: x_1 − B_0 u_0 = A_0 x_0 + r_0;  x_{k+1} − A_k x_k − B_k u_k = r_k
+        if N > 1:
+            qp.C_data[self.A_pos] = -lin.A[1:N]
+        qp.C_data[self.B_pos] = -lin.B[:N, self.B_rows]
+        rhs = lin.r[:N].copy()
+        rhs[0] += lin.A[0] @ x0
+        qp.l[:nx] = rhs.reshape(-1)
+        qp.u[:nx] = qp.l[:nx]
+        # cost
+        P_q, lin_q = m.task_terms()
+        qp.P_data[:] = 0.0
+        qp.P_data[self.Pq_pos] = P_q[:, self.Pq_rows, self.Pq_cols]
+        qp.P_data[self.Pdq_pos] = m.P_dq_diag
+        qp.P_data[self.Pu_pos] = m.P_u_diag
+        if self.Pu_off_pos is not None:
+            qp.P_data[self.Pu_off_pos] = m.P_u_off
+        qp.q[:] = 0.0
+        qx = qp.q[:nx].reshape(N, 2 * n)
+        qx[:, :n] = lin_q
+        if m._torque_weighted:  # deviation from the nominal torques, and the rate from the last applied
+            qu = qp.q[nx:].reshape(N, n)
+            qu[:] = -2.0 * m.Q_n * lin.u[:N]
+            qu[0] -= 2.0 * m.Q_r * m.tau_prev
+        # bounds on z
+        lo_x, hi_x = m.state_bounds()
+        qp.lb[:nx] = lo_x.reshape(-1)
+        qp.ub[:nx] = hi_x.reshape(-1)
+        qp.lb[nx:] = -m.u_max_all
+        qp.ub[nx:] = m.u_max_all
+
+    def build(self, x0: np.ndarray) -> None:
+        """The QP in z, then moved to the deviation δ = z − z̄ from the nominal z̄ and scaled."""
+        m, N, qp = self.mpc, self.mpc.N, self.qp
+        self._write(x0)
+        self.z_bar = np.concatenate([m.lin.x[1 : N + 1].reshape(-1), m.lin.u[:N].reshape(-1)])
+        qp.P_data *= m.cost_scale
+        qp.q *= m.cost_scale
+        qp.q += qp.hessian_times(self.z_bar)
+        Cz = qp.constraints_times(self.z_bar)
+        qp.l -= Cz
+        qp.u -= Cz
+        qp.lb -= self.z_bar
+        qp.ub -= self.z_bar
+        qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
+
+    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
+        n, N = self.mpc.n, self.mpc.N
+        z = self.z_bar + delta
+        return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
+
+
+class StagewiseForm(Form):
+    """Per-stage matrices for riccati, written in x and u themselves (an interior point starts inside
+    the box) and recentred on the nominal."""
+
+    def _setup(self) -> None:
+        """The state of the stage-wise QP is x = [q; q̇] and, with a torque-rate weight, w = u_{k−1}
+        (w_{k+1} = u_k, w_0 the torque applied at the last tick), so that (u_k − w_k)ᵀ Q_r (u_k − w_k)
+        is a stage cost (its cross term in S). The constant parts are written once; each tick writes
+        the nominal's A_k, B_k, r_k, the task blocks and the bounds (``build``)."""
+        m = self.mpc
+        n, N, c = m.n, m.N, m.cost_scale
+        nw = n if m._rate_weighted else 0
+        self.nz = N * (3 * n + nw)
+        qp = self.qp = StageQp(N, 2 * n + nw, n)
+        qp.R[:] = np.diag(2.0 * (m.Q_u + m.Q_n + m.Q_r) * c)
+        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * m.Q_d * c)
+        if nw:
+            qp.B[:, 2 * n :, :] = np.eye(n)  # w_{k+1} = u_k (A's w rows and columns stay zero)
+            qp.S[:, :, 2 * n :] = np.diag(-2.0 * m.Q_r * c)
+            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * m.Q_r * c)  # x_N has no next torque
+        self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
+
+    def build(self, x0: np.ndarray) -> None:
+        """The QP in x and u, then recentred on the nominal (``StageQp.recentre``: its unknowns are
+        the deviations from the nominal's states, torques and, for the rate term, previous torques,
+        as the other formulations' δ)."""
+        m = self.mpc
+        n, N, lin, qp, c = m.n, m.N, m.lin, self.qp, m.cost_scale
+        qp.A[:, : 2 * n, : 2 * n] = lin.A[:N]
+        qp.B[:, : 2 * n, :] = lin.B[:N]
+        qp.b[:] = 0.0
+        qp.b[:, : 2 * n] = lin.r[:N]
+        P_q, lin_q = m.task_terms()
+        np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
+        qp.q[:] = 0.0
+        np.multiply(lin_q, c, out=qp.q[1:, :n])
+        np.multiply(lin.u[:N], -2.0 * m.Q_n * c, out=qp.r)
+        x_bar = self._stage_centre
+        x_bar[:, : 2 * n] = lin.x
+        qp.x0[: 2 * n] = x0
+        if qp.nx > 2 * n:
+            qp.x0[2 * n :] = m.tau_prev
+            x_bar[0, 2 * n :] = m.tau_prev
+            x_bar[1:, 2 * n :] = lin.u[:N]
+        lo_x, hi_x = m.state_bounds()
+        qp.lx[1:, : 2 * n] = lo_x
+        qp.ux[1:, : 2 * n] = hi_x
+        qp.lu[:] = -m.u_max
+        qp.uu[:] = m.u_max
+        qp.recentre(x_bar, lin.u[:N])
+        self.z_bar = None
+
+    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
+        """δ of [x_1..x_N (with w), u_0..u_{N−1}], recentred back."""
+        m = self.mpc
+        n, N, nx = m.n, m.N, self.qp.nx
+        xs = delta[: N * nx].reshape(N, nx)[:, : 2 * n] + self._stage_centre[1:, : 2 * n]
+        return xs, delta[N * nx :].reshape(N, n) + m.lin.u[:N]
+
+
+class CondensedForm(Form):
+    """Decision δ (the torques' deviation), x_{1..N} = x_free + G δ."""
+
+    def _setup(self) -> None:
+        m = self.mpc
+        n, N = m.n, m.N
+        nx, nu = 2 * n * N, n * N
+        self.nz = nu
+        # full patterns; G and the Hessian are sliding windows handed to the QP by reference
+        self.qp = QpData(sparse.csc_matrix(np.ones((nu, nu))), sparse.csc_matrix(np.ones((nx, nu))))
+        self.qp.set_stage_shift([(0, N, n)], [(0, N, 2 * n)])
+        self._G = SlidingWindow(N, 2 * n, n, mirrored=True)
+        self._P = SlidingWindow(N, n, n)
+        self._T = SlidingWindow(N, 2 * n, 2 * n, mirrored=True)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
+        self.x_free = np.zeros((N, 2 * n))
+        self.task_rows = t = m.w.size
+        rows = t + n + (n if m._posture_weighted else 0)
+        self._F = np.zeros((N, rows, 2 * n))
+        self._F[:, t : t + n, n:] = np.diag(m.sqrt_qd2 * np.sqrt(m.cost_scale))
+        if m._posture_weighted:
+            self._F[:, t + n :, :n] = np.diag(np.sqrt(2.0 * m.Q_p * m.cost_scale))
+        self._outer = np.zeros((nu, nu))
+        self._condensed_at: np.ndarray | None = None
+        self._G_valid = False
+        self._pending_shifts = 0
+
+    def _condense(self, x0: np.ndarray) -> None:
+        """G and the free response of x_{1..N} = x_free + G δ (eq. 20–22, in the deviation δ from the
+        nominal torques) at the present state x0."""
+        m = self.mpc
+        p = self._pending_shifts
+        if self._G_valid and p < m.N:
+            for j in range(1, p + 1):  # the j-th shift's new last stage is now p − j stages back
+                self._shift_condensed(p - j)
+        else:
+            self._condense_matrices()
+        self._pending_shifts = 0
+        self._condense_free(x0)
+
+    @property
+    def G(self) -> np.ndarray:
+        """x_{1..N} = x_free + G δ: the condensed dynamics (a view; valid until the next shift)."""
+        return self._G.view
+
+    @property
+    def Pu(self) -> np.ndarray:
+        """The condensed Hessian ΣₛGₛᵀFₛᵀFₛGₛ + 2Q_u, scaled as the QP's objective (``build_qp``); a view."""
+        return self._P.view
+
+    def _condense_matrices(self) -> None:
+        """G by forward recursion over the stages (only the block lower triangle is written; the
+        rest of G stays zero), and the Hessian it makes."""
+        m = self.mpc
+        n, N, lin = m.n, m.N, m.lin
+        nu = n * N
+        G, T, r = self.G, self._T.view, 2 * n
+        G[:] = 0.0
+        T[:] = 0.0
+        for k in range(N):
+            rows = slice(r * k, r * (k + 1))
+            if k > 0:
+                prev = slice(r * (k - 1), r * k)
+                G[rows, : n * k] = lin.A[k] @ G[prev, : n * k]
+                T[rows, : r * k] = lin.A[k] @ T[prev, : r * k]
+            G[rows, n * k : n * (k + 1)] = lin.B[k]
+            T[rows, r * k : r * (k + 1)] = lin.A[k]
+        self._G.mirror()
+        self._T.mirror()
+        # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
+        F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)) · √scale: the cost's square root on x_s
+        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * m._sqrt_w2_scaled[None, :, None]
+        TV = np.matmul(F, G.reshape(N, 2 * n, nu)).reshape(-1, nu)
+        Pu = self.Pu
+        np.matmul(TV.T, TV, out=Pu)
+        diagonal = np.arange(nu)
+        Pu[diagonal, diagonal] += m._P_u_diag_scaled
+        if m._rate_weighted:
+            off = diagonal[: nu - n]
+            Pu[off, off + n] += m._P_u_off_scaled
+            Pu[off + n, off] += m._P_u_off_scaled
+        self._G_valid = True
+
+    def _shift_condensed(self, back: int = 0) -> None:
+        """G and its Hessian moved on by one stage after the nominal was (their windows advance, one
+        new stage of products, instead of the O(N³) recursion): along a shifted nominal the condensed
+        matrices are the old ones without their first stage and input, plus one new last stage,
+        whose linearisation now sits ``back`` stages before the end when several shifts are pending."""
+        m = self.mpc
+        n, N, lin = m.n, m.N, m.lin
+        nu = n * N
+        r = 2 * n
+        nx = r * N
+        for window in (self._G, self._P, self._T):  # the new last block column of G and T is zero
+            window.shift()  # above their last block row (never written)
+        G, Pu, T = self.G, self.Pu, self._T.view
+        A_last = lin.A[N - 1 - back]
+        if N > 1:
+            np.matmul(A_last, G[nx - 2 * r : nx - r, : nu - n], out=G[nx - r :, : nu - n])
+            np.matmul(A_last, T[nx - 2 * r : nx - r, : nx - r], out=T[nx - r :, : nx - r])
+        G[nx - r :, nu - n :] = lin.B[N - 1 - back]
+        T[nx - r :, nx - r :] = A_last
+        self._G.mirror(N - 1)
+        self._T.mirror(N - 1)
+        Pu[nu - n :, :] = 0.0
+        Pu[:, nu - n :] = 0.0
+        F_last = self._F[-1]
+        F_last[: self.task_rows, :n] = lin.J[N - back] * m._sqrt_w2_scaled[:, None]
+        TV_last = F_last @ G[nx - r :]
+        Pu += np.matmul(TV_last.T, TV_last, out=self._outer)  # one buffer, reused: it stays in cache
+        if m._torque_weighted:
+            last = np.arange(nu - n, nu)
+            Pu[last, last] += m._P_u_diag_scaled[last]
+            if m._rate_weighted and N > 1:  # the old last stage gains its second difference
+                before = last - n
+                Pu[before, before] += m._Q_r2_scaled
+                Pu[before, last] += m._P_u_off_scaled[-n:]
+                Pu[last, before] += m._P_u_off_scaled[-n:]
+
+    def _condense_free(self, x0: np.ndarray) -> None:
+        """The states the nominal torques give from x0: the nominal's, plus the transitions of the
+        deviation x0 − x̂_0 (the model is exact on the nominal, eq. 19)."""
+        m = self.mpc
+        n, N = m.n, m.N
+        delta0 = x0 - m.lin.x[0]
+        np.matmul(self._T.view[:, : 2 * n], delta0, out=self.x_free.reshape(-1))
+        self.x_free += m.lin.x[1 : N + 1]
+        self._condensed_at = x0.copy()
+
+    def build(self, x0: np.ndarray) -> None:
+        """The QP in the deviation δ from the nominal torques z̄: x_{1..N} = x_free + G δ, so the
+        state rows are bounds minus x_free, and the gradient is Gᵀ (the state cost's gradient at
+        x_free) + 2 Q_u z̄ — all scaled as the Hessian (``build_qp``)."""
+        m = self.mpc
+        n, N, qp = m.n, m.N, self.qp
+        self._condense(x0)
+        self.z_bar = z_bar = m.lin.u[:N].reshape(-1).copy()
+        xs = self.x_free
+        P_q, lin_q = m.task_terms()
+        g = np.empty((N, 2 * n))
+        g[:, :n] = np.matmul(P_q, xs[:, :n, None])[:, :, 0] + lin_q
+        g[:, n:] = 2.0 * m.Q_d * xs[:, n:]
+        g *= m.cost_scale
+        np.matmul(self.G.T, g.reshape(-1), out=qp.q)
+        if m._torque_weighted:  # the torque terms' gradient at δ = 0 (the deviation term's is zero)
+            u_bar = z_bar.reshape(N, n)
+            grad = m._Q_u2_scaled * u_bar
+            if m._rate_weighted:
+                w = np.empty((N, n))
+                w[0] = u_bar[0] - m.tau_prev
+                np.subtract(u_bar[1:], u_bar[:-1], out=w[1:])
+                w *= m._Q_r2_scaled
+                grad += w
+                grad[:-1] -= w[1:]
+            qp.q += grad.reshape(-1)
+        lo_x, hi_x = m.state_bounds()
+        np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
+        np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
+        np.subtract(-m.u_max_all, z_bar, out=qp.lb)
+        np.subtract(m.u_max_all, z_bar, out=qp.ub)
+        qp.set_hessian_dense(self.Pu)
+        qp.set_constraints_dense(self.G)
+
+    def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
+        """``G_delta``: G δ where the solver computed it, else None."""
+        N, n = self.mpc.N, self.mpc.n
+        z = self.z_bar + delta
+        if self._condensed_at is None or not (self._condensed_at == x0).all():
+            self._condense(x0)
+            G_delta = None  # of another condensing
+        if G_delta is None:
+            G_delta = self.G @ delta
+        return self.x_free + G_delta.reshape(N, 2 * n), z.reshape(N, n)
+
+    def rolled_out(self) -> None:
+        self._G_valid = False
+        self._pending_shifts = 0
+
+    def shifted(self) -> None:
+        self._pending_shifts += 1  # the condensed matrices follow when the QP is built
+
+
+FORMS = {"sparse": SparseForm, "condensed": CondensedForm, "stagewise": StagewiseForm}

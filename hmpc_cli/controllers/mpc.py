@@ -1,0 +1,147 @@
+"""What both MPCs share: the receding-horizon step around their QP, the fallback plan, the terminal box.
+
+Every tick an MPC moves its nominal on to the present tick (one new last stage), or rolls it out
+afresh from the anchor state when the shifted nominal has drifted from it by more than
+``reanchor_tolerance_rad`` (or is no longer finite, or ``nominal: fresh`` asks for it every tick);
+writes its QP's values along the nominal; solves; and keeps the solved plan. A tick whose QP is not
+solved goes on with the previous plan moved on by one stage (``PlanBuffer``), else with the
+nominal's command, and is counted (``StepStats``: ``solver_failed``, ``nominal_fallback``). The
+phases are timed for the metrics (``nominal``, ``linearization`` where the MPC has one, ``build``,
+``solve``).
+
+An MPC subclasses ``RecedingHorizon`` and gives the hooks ``advance_nominal``, ``_nominal_drift``,
+``_nominal_finite``, ``_roll_out``, ``_build``, ``_plan_of`` and ``_nominal_first``; its anchor (the
+state the plan starts from) is its own: [q; q̇] for the dynamic MPC, (q, q̇) for the kinematic one.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hmpc_cli.controllers.base import StepStats
+from hmpc_cli.qp import QpResult
+
+
+def per_joint(value: float | list[float], n: int) -> np.ndarray:
+    """A per-joint setting (one value for all, or one per joint) as an array of n values."""
+    return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
+
+
+class PlanBuffer:
+    """The last solved plan of an MPC (arrays of N stages each), kept for the fallback of a tick whose
+    QP is not solved: the plan moved on by one stage, as long as two or more stages are left."""
+
+    def __init__(self, *shapes: tuple[int, ...]) -> None:
+        self.arrays = [np.zeros(shape) for shape in shapes]
+        self.left = 0
+
+    def store(self, *values: np.ndarray) -> None:
+        for array, value in zip(self.arrays, values):
+            array[:] = value
+        self.left = len(self.arrays[0])
+
+    def advance(self) -> bool:
+        """Move the plan on by one stage; False (and the plan is spent) when fewer than two are left."""
+        if self.left < 2:
+            self.left = 0
+            return False
+        for array in self.arrays:
+            array[:-1] = array[1:].copy()
+        self.left -= 1
+        return True
+
+    def first(self) -> tuple[np.ndarray, ...]:
+        return tuple(array[0].copy() for array in self.arrays)
+
+
+def mark_fallback(stats: StepStats, used_plan: bool) -> None:
+    stats.solver_failed = True
+    stats.nominal_fallback = not used_plan
+    stats.status = f"{'fallback_plan' if used_plan else 'fallback_nominal'}:{stats.status}"
+
+
+class RecedingHorizon:
+    """The receding-horizon step (module docstring). ``_linearisation_s``: None for an MPC whose
+    nominal has no separate linearisation; else the seconds of it the hooks add up during a tick."""
+
+    _linearisation_s: float | None = None
+
+    def _setup_horizon(self, name: str, config, n: int, dt_s: float, end_index: int, *plan_shapes) -> None:
+        self.name = name
+        self.config = config
+        self.dt = dt_s
+        self.end_index = end_index  # the tick at which the trajectory ends (the terminal box's)
+        self.n = n
+        self.N = config.horizon
+        self.plans = PlanBuffer(*plan_shapes)
+        self.last_stats = StepStats()
+
+    def terminal_box_active(self, i: int) -> bool:
+        """Whether the horizon from tick i reaches the end of the trajectory (then the last stage is boxed)."""
+        return i + self.N >= self.end_index
+
+    def _receding_step(self, i: int, anchor) -> tuple[tuple[np.ndarray, ...], StepStats]:
+        """One tick at reference index i from ``anchor``: the first stage of the plan it goes on with
+        (the solved plan's, the previous plan's next, or the nominal's), and the tick's stats."""
+        t0 = time.perf_counter()
+        if self._linearisation_s is not None:
+            self._linearisation_s = 0.0
+        rolled = self.config.nominal == "fresh"
+        if not rolled:
+            self.advance_nominal(i)
+            # a nominal gone non-finite (NaN drift, or its newest stage) is rolled out afresh as well
+            rolled = not (self._nominal_drift(anchor) <= self.config.reanchor_tolerance_rad and self._nominal_finite())
+        if rolled:
+            self._roll_out(i, anchor)
+        t1 = time.perf_counter()
+        self._build(i, anchor)
+        t2 = time.perf_counter()
+        result = self.solver.solve()
+        t3 = time.perf_counter()
+        stats = StepStats(status=result.status, iterations=result.iterations, solve_time_s=result.solve_time_s)
+        stats.nominal_rollout = rolled
+        if result.solved:
+            self.plans.store(*self._plan_of(result, anchor))
+            first = self.plans.first()
+        else:
+            used_plan = self.plans.advance()
+            first = self.plans.first() if used_plan else self._nominal_first()
+            mark_fallback(stats, used_plan)
+        linearisation = self._linearisation_s
+        if linearisation is None:
+            stats.timings_s = {"nominal": t1 - t0}
+        else:
+            stats.timings_s = {"nominal": t1 - t0 - linearisation, "linearization": linearisation}
+        stats.timings_s["build"] = t2 - t1
+        stats.timings_s["solve"] = t3 - t2
+        return first, stats
+
+    # -- the hooks ----------------------------------------------------------------------------------
+    def advance_nominal(self, i: int) -> None:
+        """Move the nominal on to reference index i (one new last stage per tick)."""
+        raise NotImplementedError
+
+    def _nominal_drift(self, anchor) -> float:
+        """How far (rad, max over joints) the nominal's present stage is from the anchor's positions."""
+        raise NotImplementedError
+
+    def _nominal_finite(self) -> bool:
+        raise NotImplementedError
+
+    def _roll_out(self, i: int, anchor) -> None:
+        """Roll the nominal out afresh from the anchor at reference index i."""
+        raise NotImplementedError
+
+    def _build(self, i: int, anchor) -> None:
+        """Write the QP's values for this tick (no solve)."""
+        raise NotImplementedError
+
+    def _plan_of(self, result: QpResult, anchor) -> tuple[np.ndarray, ...]:
+        """The plan (the arrays ``PlanBuffer`` keeps) of a solved QP."""
+        raise NotImplementedError
+
+    def _nominal_first(self) -> tuple[np.ndarray, ...]:
+        """The first stage of the nominal, as the plan's (the fallback when no solved plan is left)."""
+        raise NotImplementedError
