@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpc_cli.calibration import measure
 from hmpc_cli.config import ScenarioConfig, load_scenario
 from hmpc_cli.errors import ConfigError, SolverError
 
@@ -224,18 +225,9 @@ def run_job(job: BenchJob, budget_s: float) -> dict:
 
 
 def calibration(steps: int = 5000) -> dict:
-    """The machine's own jitter: one fixed piece of work (a 120×120 Cholesky factorisation and a
-    product, ~0.2 ms) timed ``steps`` times. Its p99 / median says how much of any p99 in the table
-    is the (shared) machine rather than the controller."""
-    rng = np.random.default_rng(0)
-    A = rng.normal(size=(120, 120))
-    H = A @ A.T + np.eye(120)
-    times = np.empty(steps)
-    for k in range(steps):
-        t0 = time.perf_counter()
-        np.linalg.cholesky(H) @ A
-        times[k] = time.perf_counter() - t0
-    ms = times * 1e3
+    """The calibration row (``hmpc_cli.calibration``): the machine's speed and jitter, timed ``steps``
+    times."""
+    machine = measure(steps)
     row = {c: math.nan for c in COLUMNS}
     row.update(
         scenario="-",
@@ -245,12 +237,8 @@ def calibration(steps: int = 5000) -> dict:
         solver="-",
         horizon="",
         steps=steps,
-        median_ms=float(np.median(ms)),
-        p90_ms=float(np.percentile(ms, 90)),
-        p99_ms=float(np.percentile(ms, 99)),
-        max_ms=float(ms.max()),
+        **{key: machine[key] for key in ("median_ms", "p90_ms", "p99_ms", "max_ms", "wall_s")},
         stopped_early=False,
-        wall_s=float(times.sum()),
     )
     return row
 

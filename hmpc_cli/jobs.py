@@ -64,13 +64,13 @@ def write_run(
         RobotModel.controller_model(setup)  # the model every controller uses: refused here, not mid-run
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
-    from hmpc_cli.bench import calibration
+    from hmpc_cli.calibration import measure
 
     done = done or {}
     started = dt.datetime.now()
     t_start = time.perf_counter()
     results.write_config(directory / "config.yaml", resolved_plain(config, setup))
-    machine = calibration(1000)  # how fast this machine was: step times elsewhere are only comparable with it
+    machine = measure(1000)  # how fast this machine was: step times elsewhere are only comparable with it
     rollouts, rows, wall = [], [], {}
     for name in names:
         if name in done:

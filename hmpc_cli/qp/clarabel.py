@@ -27,6 +27,10 @@ class Adapter:
 
     The equality/inequality split is fixed at the first solve (rows whose l = u then)."""
 
+    @staticmethod
+    def tolerance_settings(tolerance: float) -> dict[str, float]:
+        return tolerance_settings(tolerance)
+
     def __init__(self, data: QpData, settings: dict) -> None:
         self.clarabel = require("clarabel")
         self.data = data

@@ -1,7 +1,8 @@
 """The solver registry and ``QpSolver``, the one front every controller calls.
 
 Each solver is a module of this package with an ``Adapter`` class (``Adapter(data, settings)``,
-``Adapter.solve() -> QpResult``), imported when a solver of that name is first built, so only the
+``Adapter.solve() -> QpResult``; optionally ``check_settings(settings)`` and
+``tolerance_settings(tolerance)``), imported when a solver of that name is first built, so only the
 solvers a run uses are loaded. Adding a solver: a module here, its name in ``SOLVERS`` and the
 Python module it needs in ``SOLVER_MODULES``.
 """
@@ -27,7 +28,8 @@ def adapter_class(solver: str):
 
 class QpSolver:
     """Solve a QP's current values (a ``QpData``, or a ``StageQp`` for the stage-wise solvers) with the
-    named solver. ``tolerance``: the solver's accuracy where it has one knob for it (Clarabel, riccati)."""
+    named solver. ``tolerance``: the solver's accuracy, for the adapters that translate it into their
+    settings (``Adapter.tolerance_settings``: Clarabel, riccati); the others keep their own."""
 
     def __init__(self, data, solver: str = "clarabel", tolerance: float | None = None, **settings) -> None:
         if solver not in SOLVERS:
@@ -39,14 +41,11 @@ class QpSolver:
             )
         self.data = data
         self.name = solver
-        if tolerance is not None and solver == "clarabel":
-            from hmpc_cli.qp.clarabel import tolerance_settings
-
-            settings = {**tolerance_settings(tolerance), **settings}
-        elif tolerance is not None and solver == "riccati":
-            settings = {"tolerance": tolerance, **settings}
+        adapter = adapter_class(solver)
+        if tolerance is not None and hasattr(adapter, "tolerance_settings"):
+            settings = {**adapter.tolerance_settings(tolerance), **settings}
         self.settings = settings
-        self._impl = adapter_class(solver)(data, settings)
+        self._impl = adapter(data, settings)
 
     def solve(self) -> QpResult:
         """The solution of the current values, timed. Never raises for a problem it cannot solve: the

@@ -135,6 +135,10 @@ class Adapter:
         warm_up()  # compiled (or loaded from the cache) now, not in the first timed step
         self.solver = RiccatiSolver(data, **settings)
 
+    @staticmethod
+    def tolerance_settings(tolerance: float) -> dict[str, float]:
+        return {"tolerance": tolerance}
+
     @classmethod
     def check_settings(cls, settings: dict) -> None:
         unknown = set(settings) - set(cls.SETTINGS)

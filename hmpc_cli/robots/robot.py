@@ -15,12 +15,15 @@ import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hmpc_cli.config import PayloadConfig, RobotConfig, ScenarioConfig
 from hmpc_cli.errors import ModelError
 from hmpc_cli.robots.catalog import BUILTIN, builtin_urdf_path
+
+if TYPE_CHECKING:  # the schema's types, for annotations only: config reads URDFs through this module
+    from hmpc_cli.config import PayloadConfig, RobotConfig, ScenarioConfig
 
 log = logging.getLogger("hmpc")
 
