@@ -18,10 +18,9 @@ from hmpc_cli import results
 from hmpc_cli.config import ScenarioConfig, to_plain
 from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
-from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.rollout import Rollout
-from hmpc_cli.runner import simulate
+from hmpc_cli.runner import build_models, simulate
 from hmpc_cli.snapshots import write_snapshots
 
 # name -> progress callback (done, total) for that controller's rollout, or None
@@ -61,7 +60,7 @@ def write_run(
     False skips the PNGs and snapshots (``--no-plots``; the data files are the same)."""
     try:
         setup = build_robot_setup(config)
-        RobotModel.controller_model(setup)  # the model every controller uses: refused here, not mid-run
+        models = build_models(setup)  # the model every controller uses: refused here, not mid-run
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
     from hmpc_cli.calibration import measure
@@ -77,7 +76,7 @@ def write_run(
             rollout, wall[name] = done[name]
         else:
             t0 = time.perf_counter()
-            rollout = simulate(config, name, progress(name) if progress else None, setup=setup)
+            rollout = simulate(config, name, progress(name) if progress else None, setup=setup, models=models)
             wall[name] = round(time.perf_counter() - t0, 3)
         rollouts.append(rollout)
         rows.append(compute_metrics(rollout))

@@ -48,14 +48,15 @@ def steps_of(config: ScenarioConfig, path: PosePath) -> int:
 
 
 def build_reference(
-    config: ScenarioConfig, setup: RobotSetup, names: list[str] | None = None
+    config: ScenarioConfig, setup: RobotSetup, names: list[str] | None = None, model: RobotModel | None = None
 ) -> tuple[Reference, int, int]:
     """The reference sampled on the simulation grid, the number of ticks K to simulate, and the
     tick at which the trajectory ends (its last waypoint and dwell). The reference is sampled far
     enough past K for the horizon of any of the controllers ``names`` (default: all of the
     scenario's; it holds its final pose there), so a controller's run depends on its own section
-    of the scenario alone (a sweep reuses a run its point does not change)."""
-    model = RobotModel.controller_model(setup)
+    of the scenario alone (a sweep reuses a run its point does not change). ``model``: the
+    controllers' model, if built already."""
+    model = model or RobotModel.controller_model(setup)
     path = build_path(config, model, setup.initial_q)
     K = steps_of(config, path)
     dt = config.simulation.dt_s
@@ -65,26 +66,35 @@ def build_reference(
     return path.sample(np.arange(K + 1 + margin) * dt), K, end_index
 
 
+def build_models(setup: RobotSetup) -> tuple[RobotModel, RobotModel]:
+    """The controllers' model (what they know: ``payload.known_fraction``) and the plant's (the whole
+    payload: where the end-effector really is), built once for every controller of a run."""
+    return RobotModel.controller_model(setup), RobotModel.plant_model(setup)
+
+
 def simulate(
     config: ScenarioConfig,
     name: str,
     progress: Callable[[int, int], None] | None = None,
     setup: RobotSetup | None = None,
     deadline_s: float | None = None,
+    models: tuple[RobotModel, RobotModel] | None = None,
 ) -> Rollout:
     """Run controller ``name`` of the scenario closed loop; returns the recorded rollout.
 
     ``deadline_s`` (a ``time.perf_counter()`` instant): stop there, keeping the ticks done
-    (``stopped_at_s``). The garbage collector is frozen and disabled for the loop (a real-time loop
-    does not let a collection land in a control step); it runs again when the rollout ends."""
+    (``stopped_at_s``). ``models``: the controllers' model and the plant's (``build_models``), when
+    the caller simulates several controllers of one scenario; built here otherwise. The garbage
+    collector is frozen and disabled for the loop (a real-time loop does not let a collection land
+    in a control step); it runs again when the rollout ends."""
 
     setup = setup or build_robot_setup(config)
-    reference, K, end_index = build_reference(config, setup, [name])
+    ctrl_model, measure = models or build_models(setup)
+    reference, K, end_index = build_reference(config, setup, [name], ctrl_model)
     dt = config.simulation.dt_s
     n = setup.n
-    ctrl_model = RobotModel.controller_model(setup)
-    measure = RobotModel.plant_model(setup)
     controller = build_controller(name, config, ctrl_model, reference, setup.limits, end_index)
+    # the drive's joint loop has a model of its own (it runs in the drive, apart from the controller)
     loop = (
         JointPositionLoop(config.position_loop, RobotModel.controller_model(setup), dt)
         if controller.mode == "position"
