@@ -12,13 +12,16 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.controllers import RobotState, build_controller
+from hmpc_cli.controllers.base import Controller
 from hmpc_cli.controllers.lowlevel import JointPositionLoop, to_torque
+from hmpc_cli.plant import Plant
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import RobotSetup, build_robot_setup
 from hmpc_cli.rollout import Rollout
@@ -143,23 +146,40 @@ def simulate(
     gc.freeze()
     gc_was_enabled = gc.isenabled()
     gc.disable()
-    from hmpc_cli.plant import Plant
-
     plant = Plant(config.plant, n, dt)
     try:
         # a blown-up nominal or state overflows in numpy: handled where it matters (a non-finite QP is a
         # counted failure, a non-finite state or torque ends the run as diverged), so not printed per tick
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return _loop(
+            parts = LoopParts(
                 r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s
             )
+            return _loop(parts)
     finally:
         if gc_was_enabled:
             gc.enable()
         gc.unfreeze()
 
 
-def _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s) -> Rollout:
+@dataclass
+class LoopParts:
+    """What the closed loop works with, set up once by ``simulate``."""
+
+    rollout: Rollout  # the record, preallocated for ``steps`` ticks
+    controller: Controller
+    joint_loop: JointPositionLoop | None  # the drive's joint-position loop (position-controlled robots)
+    plant: Plant
+    reference: Reference
+    measure: RobotModel  # the plant's model: where the end-effector really is
+    setup: RobotSetup
+    dt: float
+    steps: int
+    progress: Callable[[int, int], None] | None
+    report_every: int  # ticks between progress reports (and deadline checks)
+    deadline_s: float | None
+
+
+def _loop(parts: LoopParts) -> Rollout:
     """The closed loop. The plant (``hmpc_cli.plant``) stands between the controller and the simulator:
     the controller and the joint loop see its measurement, the command reaches the drive through its
     delay and lag, its friction acts on top of the actuators' torque; the rollout records the true
@@ -167,6 +187,9 @@ def _loop(r, controller, loop, plant, reference, measure, setup, dt, K, progress
     the limits) and the actuators' torque (``tau_applied``)."""
     from hmpc_cli.simulator import Simulator
 
+    r, controller, loop, plant = parts.rollout, parts.controller, parts.joint_loop, parts.plant
+    reference, measure, setup, dt, K = parts.reference, parts.measure, parts.setup, parts.dt, parts.steps
+    progress, report_every, deadline_s = parts.progress, parts.report_every, parts.deadline_s
     with Simulator(setup, dt) as sim:
         if plant.coulomb.any():
             sim.set_joint_friction(plant.coulomb)
