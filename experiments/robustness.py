@@ -222,7 +222,7 @@ def main() -> None:
     started = time.perf_counter()
     names, copy = compensated_copy(source)
     common += copy
-    with RunDirectory(Path(args.results_dir) / "robustness", base.name) as run:
+    with RunDirectory(Path(args.results_dir) / "robustness" / base.name) as run:
         tasks = []
         for effect, label, level, overrides, delay in grid:
             for name in names:

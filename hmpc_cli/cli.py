@@ -116,7 +116,7 @@ def _run(
     needed = results.estimated_bytes(steps, len(names), joint_count(config))
     console = _console(quiet)
     with (
-        results.RunDirectory(results.results_root(results_dir), config.name, needed_bytes=needed) as run_dir,
+        results.RunDirectory(results.results_root(results_dir) / config.name, needed_bytes=needed) as run_dir,
         Progress(
             TextColumn("{task.description:<18}"),
             BarColumn(),
@@ -292,10 +292,10 @@ def _sweep(
         sw.check_scheduler(scheduler)
     created = sweep_dir is None
     if sweep_dir is None:
-        sweep_dir = sw.new_sweep_dir(root, base.name)
-        made = results.make_folders(sweep_dir.parent)
-        results.check_writable(sweep_dir.parent)
-        sweep_dir = sw.make_sweep_dir(sweep_dir)
+        parent = root / base.name / "sweeps"
+        made = results.make_folders(parent)
+        results.check_writable(parent)
+        sweep_dir = results.make_unique_dir(parent, results.stamp())
         definition.fingerprint = fingerprint
         (sweep_dir / "sweep.yaml").write_text(definition.dump())
     else:

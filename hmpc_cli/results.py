@@ -113,18 +113,44 @@ def make_folders(folder: Path, option: str = "--results-dir") -> list[Path]:
     return missing
 
 
+def stamp(now: dt.datetime | None = None) -> str:
+    """A run's or a sweep's folder name: its start time."""
+    return (now or dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
+
+
+def make_unique_dir(parent: Path, name: str) -> Path:
+    """Create ``parent/name``, or the next free ``name_<k>`` if it exists: never an existing folder,
+    even when another process creates one of the same name at the same instant (mkdir is atomic)."""
+    candidate, k = parent / name, 1
+    while True:
+        try:
+            candidate.mkdir()
+            return candidate
+        except FileExistsError:
+            k += 1
+            candidate = parent / f"{name}_{k}"
+
+
 class RunDirectory:
     """Context manager: a temporary run directory, renamed into place on success, removed on failure.
 
+    ``parent``: where the run goes (``<results>/<scenario>`` for ``hmpc run``, the sweep's folder for
+    a sweep's point). The final name is ``name`` when given (a sweep's point: an existing one is an
+    error), else the start time, with ``_<k>`` when taken (a run never replaces an earlier one).
     Entering checks the location first (it can be created and written, with ``needed_bytes`` free),
     so a run that cannot be kept is refused before it simulates; it also removes the temporary
     folders of runs whose process was killed (SIGKILL leaves no chance to clean up)."""
 
     def __init__(
-        self, results_root: Path, scenario: str, now: dt.datetime | None = None, needed_bytes: int = 0
+        self,
+        parent: Path,
+        name: str | None = None,
+        now: dt.datetime | None = None,
+        needed_bytes: int = 0,
     ) -> None:
-        self.parent = Path(results_root) / scenario
-        self.stamp = (now or dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
+        self.parent = Path(parent)
+        self.fixed = name is not None
+        self.stamp = name if name is not None else stamp(now)
         self.run_id = self.stamp
         self.final: Path = self.parent / self.stamp
         self.tmp: Path = self.parent / f".partial-{self.stamp}-{os.getpid()}"
@@ -136,6 +162,7 @@ class RunDirectory:
         try:
             check_writable(self.parent, self.needed_bytes)
             clean_stale_partials(self.parent)
+            shutil.rmtree(self.tmp, ignore_errors=True)  # this process's own leftover, if any
             try:
                 self.tmp.mkdir()
             except OSError as exc:
@@ -155,7 +182,7 @@ class RunDirectory:
             return
         suffix = 1
         while True:  # never replace an earlier run, nor one finishing at the same instant
-            while self.final.exists():
+            while self.final.exists() and not self.fixed:
                 suffix += 1
                 self.run_id = f"{self.stamp}_{suffix}"
                 self.final = self.parent / self.run_id
@@ -163,11 +190,13 @@ class RunDirectory:
                 self.tmp.rename(self.final)
                 return
             except OSError as exc:
-                if exc.errno in (errno.EEXIST, errno.ENOTEMPTY) and self.final.exists():
+                taken = exc.errno in (errno.EEXIST, errno.ENOTEMPTY) and self.final.exists()
+                if taken and not self.fixed:
                     continue  # taken between the check and the rename: the next suffix
                 shutil.rmtree(self.tmp, ignore_errors=True)
                 self._remove_created()
-                raise OutputError(f"cannot move the run into {self.final} ({_os_reason(exc)})") from None
+                reason = "it exists" if taken else _os_reason(exc)
+                raise OutputError(f"cannot move the run into {self.final} ({reason})") from None
 
 
 def estimated_bytes(steps: int, controllers: int, joints: int) -> int:

@@ -358,12 +358,9 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
     ``reused_runs`` names the point each was simulated for, when another), the others simulated here."""
     from hmpc_cli.config import load_scenario
     from hmpc_cli.jobs import write_run
+    from hmpc_cli.results import RunDirectory
 
-    final = Path(sweep_dir) / job.name
-    tmp = Path(sweep_dir) / f".partial-{job.name}-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    try:
+    with RunDirectory(Path(sweep_dir), name=job.name) as run:
         config = load_scenario(config_path, job.overrides)
         done, reused = {}, {}
         for name in names:
@@ -377,7 +374,7 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
         rows = write_run(
             config,
             names,
-            tmp,
+            run.tmp,
             Path(config_path),
             job.overrides,
             done=done,
@@ -385,10 +382,6 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
             sweep_point=job.point,
             reused_runs=reused,
         )
-        tmp.rename(final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return job.name, rows
 
 
@@ -687,27 +680,3 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
         plt.close(fig)
         paths.append(path)
     return paths
-
-
-def new_sweep_dir(results_root: Path, scenario: str) -> Path:
-    """The name of a new sweep's folder: its start time, with a suffix if taken."""
-    parent = Path(results_root) / scenario / "sweeps"
-    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    candidate, k = parent / stamp, 1
-    while candidate.exists():
-        k += 1
-        candidate = parent / f"{stamp}_{k}"
-    return candidate
-
-
-def make_sweep_dir(candidate: Path) -> Path:
-    """Create ``candidate`` (its parent exists), or the next free ``<stamp>_<k>`` if another sweep
-    took it meanwhile: two sweeps started in the same second never share a folder."""
-    stamp, k = candidate.name, 1
-    while True:
-        try:
-            candidate.mkdir()
-            return candidate
-        except FileExistsError:
-            k += 1
-            candidate = candidate.with_name(f"{stamp}_{k}")

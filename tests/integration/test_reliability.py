@@ -516,7 +516,7 @@ def test_two_runs_finishing_in_the_same_second_keep_both(tmp_path):
     from hmpc_cli.results import RunDirectory
 
     now = dt.datetime(2026, 12, 16, 12, 0, 0)
-    first, second = RunDirectory(tmp_path, "s", now), RunDirectory(tmp_path, "s", now)
+    first, second = RunDirectory(tmp_path / "s", now=now), RunDirectory(tmp_path / "s", now=now)
     second.tmp = second.parent / ".partial-other"  # another process's
     with first:
         (first.tmp / "metrics.csv").write_text("first")
@@ -530,7 +530,9 @@ def test_two_sweeps_started_in_the_same_second_get_two_folders(tmp_path):
     taken = tmp_path / "20261216-120000"
     taken.mkdir()
     (taken / "sweep.yaml").write_text("another sweep's")
-    made = sw.make_sweep_dir(taken)
+    from hmpc_cli.results import make_unique_dir
+
+    made = make_unique_dir(tmp_path, "20261216-120000")
     assert made.name == "20261216-120000_2" and (taken / "sweep.yaml").read_text() == "another sweep's"
 
 
