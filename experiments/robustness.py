@@ -97,9 +97,9 @@ def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
 
 
 def plot(path: Path, rows: list[dict]) -> None:
-    from hmpc_cli.results import _pyplot
+    from hmpc_cli.results import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     effects = [e for e in ("delay", "bandwidth", "friction", "noise", "encoder") if any(r["effect"] == e for r in rows)]
     metrics = [
         ("accumulated_position_error_m", "Σ‖e_pos‖ [m]"),

@@ -344,10 +344,9 @@ def prepare_outputs(out: Path) -> list[Path]:
 
 
 def plot(path: Path, rows: list[dict]) -> None:
-    import matplotlib
+    from hmpc_cli.results import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     mpc = [r for r in rows if r["horizon"] != ""]
     scenarios = sorted({(r["scenario"], r["controller"]) for r in mpc})

@@ -314,7 +314,8 @@ def write_metrics(path: Path, rows: list[dict]) -> None:
 # -- plots ----------------------------------------------------------------------------------------
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display): the one set-up every plot of the project uses."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,7 +325,7 @@ def _pyplot():
 
 
 def write_plots(directory: Path, rollouts: list[Rollout]) -> list[Path]:
-    plt = _pyplot()
+    plt = pyplot()
     paths = [
         _plot_tracking(plt, directory / "tracking.png", rollouts),
         _plot_accumulated(plt, directory / "accumulated_errors.png", rollouts),

@@ -631,10 +631,9 @@ def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):
 def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) -> list[Path]:
     """Per axis: compute time (median, p99, with the real-time line), accumulated errors and the
     applied torque's smoothness (mean step over the limit; chatter share) against it."""
-    import matplotlib
+    from hmpc_cli.results import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     paths = []
     for axis in axes:
