@@ -18,6 +18,9 @@ import typer
 
 from hmpc_cli.errors import ConfigError, HmpcError, Interrupted
 
+# for --help without importing the solvers (tests/integration/test_cli.py checks it is qp.SOLVERS)
+SOLVER_CHOICES = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -82,7 +85,7 @@ def run(
     ] = None,
     controller: Annotated[
         list[str] | None,
-        typer.Option("--controller", "-c", help="run only this controller of the file (repeatable)"),
+        typer.Option("--controller", "-c", help="run only these controllers of the file (comma-separated or repeated)"),
     ] = None,
     results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
     no_plots: Annotated[
@@ -93,9 +96,16 @@ def run(
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
     _guarded(
-        lambda: _run(config_path, overrides or [], controller, results_dir, quiet, not no_plots),
+        lambda: _run(config_path, overrides or [], _names(controller), results_dir, quiet, not no_plots),
         "interrupted: no result was written",
     )
+
+
+def _names(values: list[str] | None) -> list[str] | None:
+    """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both."""
+    if not values:
+        return None
+    return [part.strip() for value in values for part in value.split(",") if part.strip()]
 
 
 def _run(
@@ -153,7 +163,8 @@ def sweep(
         str | None, typer.Option("--horizon", help="MPC horizon axis, e.g. 1..20 (inclusive) or 5,10,20")
     ] = None,
     controller: Annotated[
-        list[str] | None, typer.Option("--controller", "-c", help="only these controllers (repeatable)")
+        list[str] | None,
+        typer.Option("--controller", "-c", help="only these controllers (comma-separated or repeated)"),
     ] = None,
     zip_axes: Annotated[bool, typer.Option("--zip", help="pair the axes element by element instead of a grid")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=0, help="worker processes (0: one per core)")] = 0,
@@ -180,7 +191,7 @@ def sweep(
             config_path,
             args or [],
             horizon,
-            controller,
+            _names(controller),
             zip_axes,
             jobs,
             yes,
@@ -356,11 +367,13 @@ def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
 
 @app.command()
 def bench(
-    config_paths: Annotated[
-        list[Path] | None,
+    args: Annotated[
+        list[str] | None,
         typer.Argument(
-            metavar="CONFIG",
-            help="scenario files (default: configs/payload.yaml, configs/singularity.yaml)",
+            metavar="CONFIG|KEY=VALUE",
+            help="scenario files (default: configs/payload.yaml, configs/singularity.yaml), then dotted overrides "
+            "applied to every scenario, as in hmpc run",
+            show_default=False,
         ),
     ] = None,
     controller: Annotated[
@@ -371,12 +384,18 @@ def bench(
         str | None, typer.Option("--horizon", help="horizons: 1,5,10,20,40 (default) or a..b or a..b:step")
     ] = None,
     solver: Annotated[
-        list[str] | None, typer.Option("--solver", help="QP solvers, comma-separated (default: every installed one)")
+        list[str] | None,
+        typer.Option(
+            "--solver",
+            help=f"QP solvers, comma-separated or repeated: {', '.join(SOLVER_CHOICES)} (default: every installed one)",
+        ),
     ] = None,
     formulation: Annotated[
         list[str] | None,
         typer.Option(
-            "--formulation", help="sparse, condensed, stagewise, paper (condensed + quadprog + fresh nominal)"
+            "--formulation",
+            help="QP forms, comma-separated or repeated: sparse, condensed, stagewise, paper (condensed + quadprog + "
+            "fresh nominal) (default: all)",
         ),
     ] = None,
     duration_s: Annotated[
@@ -392,7 +411,7 @@ def bench(
         str, typer.Option("--results-dir", help="results root (when --out is not given)")
     ] = "results",
     overrides: Annotated[
-        list[str] | None, typer.Option("--set", help="dotted override applied to every scenario (repeatable)")
+        list[str] | None, typer.Option("--set", hidden=True, help="an override (as a KEY=VALUE argument)")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
 ) -> None:
@@ -400,6 +419,9 @@ def bench(
     after the other in this process, with each scenario's OSC / hierarchical-IK step time measured in
     the same run. Writes the table (median, p90, p99, max and the nominal / linearization / build /
     solve split per step), <out>_scaling.csv (the exponent of time against the horizon) and <out>.png."""
+    given = args or []
+    config_paths = [Path(a) for a in given if "=" not in a] or None
+    overrides = [a for a in given if "=" in a] + (overrides or [])
     _guarded(
         lambda: _bench(
             config_paths,
@@ -410,7 +432,7 @@ def bench(
             duration_s,
             budget_s,
             out,
-            overrides or [],
+            overrides,
             quiet,
             results_dir,
         ),

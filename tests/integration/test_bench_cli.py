@@ -59,7 +59,8 @@ def test_bad_bench_input_is_one_line_and_writes_nothing(tmp_path):
         (["--formulation", "dense"], "--formulation: 'dense'"),
         (["--horizon", "0"], "--horizon"),
         (["--budget", "0"], "--budget"),
-        (["--set", "simulation.dt_s=-1"], "simulation.dt_s"),
+        (["simulation.dt_s=-1"], "simulation.dt_s"),  # an override as in hmpc run
+        (["--set", "simulation.dt_s=-1"], "simulation.dt_s"),  # and its older spelling
     ):
         result = runner.invoke(app, ["bench", SHORT, "--out", str(out), *extra])
         assert result.exit_code == 1, result.output

@@ -89,6 +89,27 @@ def test_controller_selection_and_no_overwrite(tmp_path, write_scenario):
         assert (run_dir / "timeseries_hierarchical_ik.parquet").exists()
 
 
+def test_controllers_are_picked_comma_separated_or_repeated_in_every_command(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    common = [path, "simulation.duration_s=0.03", "--no-plots", "--results-dir", tmp_path, "-q"]
+    assert _run(*common, "-c", "osc,hierarchical_ik").exit_code == 0
+    assert _run(*common, "-c", "osc", "-c", "hierarchical_ik").exit_code == 0
+    for run_dir in (tmp_path / "small").iterdir():
+        assert {p.name for p in run_dir.glob("timeseries_*")} == {
+            "timeseries_osc.parquet",
+            "timeseries_hierarchical_ik.parquet",
+        }
+
+
+def test_the_help_lists_the_solvers_it_takes():
+    from hmpc_cli.cli import SOLVER_CHOICES
+    from hmpc_cli.qp import SOLVERS
+
+    assert SOLVER_CHOICES == SOLVERS
+    result = CliRunner().invoke(app, ["bench", "--help"])
+    assert all(name in result.output for name in SOLVERS)
+
+
 BAD = [
     (["{missing}"], "no such file"),
     (["{empty}"], "the file is empty"),
