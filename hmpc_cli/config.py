@@ -303,7 +303,7 @@ class KinematicMpcConfig(_MpcConfig):
         True,
         description="read Q_d as the paper's, on the velocity in the horizon's normalised time (dq/dtau = sigma "
         "dq/dt, sigma = N dt), i.e. Q_d sigma^2 on dq/dt, as the dynamic MPC does; false: Q_d on dq/dt as given "
-        "(it then outweighs Q_e on millimetre errors and drags every plan: 1 kg payload sum|e_pos| 9.8 m vs 0.18)",
+        "(it then outweighs Q_e on millimetre errors and drags every plan: docs/models.md)",
     )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
     solver: Solver = Field("auto", description=_SOLVER_HELP)
@@ -322,8 +322,7 @@ class KinematicMpcConfig(_MpcConfig):
         0.01,
         ge=0,
         description="shifted nominal: roll it out afresh from the plan's present state when its current "
-        "joint position is further than this from it (max over joints); 0: every tick (the singularity "
-        "scenario uses 0.05: sum|e_ori| away from the pass 0.047 rad against 0.077 with 0.01)",
+        "joint position is further than this from it (max over joints); 0: every tick",
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     anchor: Literal["measured", "command"] = Field(
@@ -358,8 +357,8 @@ class DynamicMpcConfig(_MpcConfig):
         1e-3,
         description="Q_p on the joint-position deviation q_s - q^_s from the nominal, per rad^2 (the task "
         "weights are per m^2 and rad^2 of task error): it holds the plan's null space to the nominal's, which "
-        "the nominal OSC damps; without it a redundant arm's plan drifts from its nominal where no task sees it "
-        "(Panda: sum|e_pos| 1.9 % above OSC's). 0: none",
+        "the nominal OSC damps; without it a redundant arm's plan drifts from its nominal where no task sees it. "
+        "0: none",
     )
     normalized_time: bool = Field(
         True,
@@ -370,14 +369,13 @@ class DynamicMpcConfig(_MpcConfig):
     torque_rate_weight: PerJoint = Field(
         1e-9,
         description="weight on the torque rate u_k - u_k-1 in N.m per tick (u_-1: the torque applied at the last "
-        "tick): no bang-bang switching under saturation (payload: largest torque step 2.0 -> 0.63 of the limit); "
-        "0: none. Much more (1e-8) and a 10 ms horizon cannot follow the parcel",
+        "tick): no bang-bang switching under saturation; 0: none. Much more and a short horizon cannot follow "
+        "a fast motion (docs/measured.md)",
     )
     nominal_torque_weight: PerJoint = Field(
         1e-9,
         description="weight on the deviation u_k - u^_k from the nominal OSC torque, in N.m (a 10 N.m deviation "
-        "costs what a 0.1 mm error does at Q_e = 10): under the parcel the torque swings less (mean step 0.0034 -> "
-        "0.0024 of the limit, largest 0.63 -> 0.41) at 1.3x the error; 0: none",
+        "costs what a 0.1 mm error does at Q_e = 10): smaller torque swings under saturation; 0: none",
     )
     # projected: with a 1 kg parcel Σ|e_ori| 6.6 rad against OSC's 5.4 (the plan's corrections of the position
     # task move the orientation, which projected rows do not see); full: 0.002
@@ -403,9 +401,7 @@ class DynamicMpcConfig(_MpcConfig):
         0.01,
         ge=0,
         description="re-roll the shifted nominal past this drift (max over joints): a far nominal is a poor "
-        "linearisation. 0.01 (0.1 before issue 11): configs/payload.yaml sum|e_pos| 3.51 m / sum|e_ori| 0.257 rad "
-        "with 11 rollouts against 3.63 / 0.285 with none; a 7-DOF iiwa, whose nominal drifts in the null space, "
-        "0.17 / 1.19 against 1.71 / 5.77",
+        "linearisation (the choice of 0.01 and its evidence: docs/models.md)",
     )
     anchor: Literal["command", "measured"] = Field(
         "measured",
@@ -436,8 +432,7 @@ class DynamicMpcConfig(_MpcConfig):
         gt=0,
         le=1,
         description="the plan's torques stay within this share of the limits; the impedance feedback "
-        "is added on top and the sum clipped at the limits (payload_short: 0.85, 0.95, 1.0 gave "
-        "sum|e_pos| 33.6, 18.6, 11.6 m)",
+        "is added on top and the sum clipped at the limits",
     )
     velocity_limit_margin: float = Field(0.95, gt=0, le=1)
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
