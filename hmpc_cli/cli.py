@@ -21,6 +21,15 @@ from hmpc_cli.errors import ConfigError, HmpcError, Interrupted
 # for --help without importing the solvers (tests/integration/test_cli.py checks it is qp.SOLVERS)
 SOLVER_CHOICES = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
 
+
+def _controllers_option(what: str):
+    """``-c``: the same in every command (comma-separated, repeated, or both; ``_names`` splits)."""
+    return Annotated[list[str] | None, typer.Option("--controller", "-c", help=f"{what} (comma-separated or repeated)")]
+
+
+ResultsDir = Annotated[str, typer.Option("--results-dir", help="results root")]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")]
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -83,15 +92,12 @@ def run(
         list[str] | None,
         typer.Argument(metavar="KEY=VALUE", help="dotted overrides, e.g. simulation.duration_s=5 payload.mass_kg=8"),
     ] = None,
-    controller: Annotated[
-        list[str] | None,
-        typer.Option("--controller", "-c", help="run only these controllers of the file (comma-separated or repeated)"),
-    ] = None,
-    results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
+    controller: _controllers_option("run only these controllers of the file") = None,
+    results_dir: ResultsDir = "results",
     no_plots: Annotated[
         bool, typer.Option("--no-plots", help="no PNGs or snapshots (data files only; faster)")
     ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
@@ -162,10 +168,7 @@ def sweep(
     horizon: Annotated[
         str | None, typer.Option("--horizon", help="MPC horizon axis, e.g. 1..20 (inclusive) or 5,10,20")
     ] = None,
-    controller: Annotated[
-        list[str] | None,
-        typer.Option("--controller", "-c", help="only these controllers (comma-separated or repeated)"),
-    ] = None,
+    controller: _controllers_option("only these controllers") = None,
     zip_axes: Annotated[bool, typer.Option("--zip", help="pair the axes element by element instead of a grid")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", min=0, help="worker processes (0: one per core)")] = 0,
     yes: Annotated[bool, typer.Option("--yes", "-y", help="run a large grid without asking")] = False,
@@ -177,11 +180,11 @@ def sweep(
         str | None,
         typer.Option("--scheduler", help="with --backend dask: a scheduler address (default: a local cluster)"),
     ] = None,
-    results_dir: Annotated[str, typer.Option("--results-dir", help="results root")] = "results",
+    results_dir: ResultsDir = "results",
     no_plots: Annotated[
         bool, typer.Option("--no-plots", help="no PNGs or snapshots per point (summary and its plots still)")
     ] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Run CONFIG over a grid of overrides, in parallel worker processes, into
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
@@ -376,10 +379,7 @@ def bench(
             show_default=False,
         ),
     ] = None,
-    controller: Annotated[
-        list[str] | None,
-        typer.Option("--controller", "-c", help="MPC controllers by name, comma-separated or repeated"),
-    ] = None,
+    controller: _controllers_option("MPC controllers by name") = None,
     horizon: Annotated[
         str | None, typer.Option("--horizon", help="horizons: 1,5,10,20,40 (default) or a..b or a..b:step")
     ] = None,
@@ -413,7 +413,7 @@ def bench(
     overrides: Annotated[
         list[str] | None, typer.Option("--set", hidden=True, help="an override (as a KEY=VALUE argument)")
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Time the MPCs closed loop, one combination (scenario, controller, formulation, solver, horizon)
     after the other in this process, with each scenario's OSC / hierarchical-IK step time measured in
@@ -502,15 +502,21 @@ def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s
     return out
 
 
+# a bench row's combination, as the tables show it: (header, key, format)
+_COMBINATION = [
+    ("scenario", "scenario", "{}"),
+    ("controller", "controller", "{}"),
+    ("form", "formulation", "{}"),
+    ("solver", "solver", "{}"),
+]
+
+
 def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
     from rich.table import Table
 
     table = Table(title="step time per tick [ms] (closed loop; split: medians)")
     columns = [
-        ("scenario", "scenario", "{}"),
-        ("controller", "controller", "{}"),
-        ("form", "formulation", "{}"),
-        ("solver", "solver", "{}"),
+        *_COMBINATION,
         ("N", "horizon", "{}"),
         ("median", "median_ms", "{:.3f}"),
         ("p90", "p90_ms", "{:.3f}"),
@@ -526,10 +532,7 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
     _print_table(console, table, columns, rows)
     if scale:
         scaling_columns = [
-            ("scenario", "scenario", "{}"),
-            ("controller", "controller", "{}"),
-            ("form", "formulation", "{}"),
-            ("solver", "solver", "{}"),
+            *_COMBINATION,
             ("N", "horizons", "{}"),
             ("b", "exponent", "{:.2f}"),
             ("median at max N [ms]", "median_ms_at_max_horizon", "{:.3f}"),

@@ -16,7 +16,59 @@ from scipy.linalg import lapack
 _gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without its ~4 µs of dispatch
 _syevd = lapack.dsyevd  # the one np.linalg.eigh calls (1.6 µs against 5 µs at 3×3)
 
-TASK_ROWS = {"position": slice(0, 3), "orientation": slice(3, 6)}
+
+class Task:
+    """One task of the stack: which rows of the model's 6-row world-aligned Jacobian (linear, then
+    angular) it drives, its error e = desired − actual and the reference's derivatives at a time
+    index, its gains and its MPC weight Q_e. A new kind of task (a single axis, a 6-D pose, a
+    posture) is one subclass with its ``rows`` and ``evaluate`` and a name in ``TASK_KINDS``."""
+
+    rows: np.ndarray  # indices into the 6 Jacobian rows, so ``dim`` = len(rows)
+
+    def __init__(self, kp, kd, weight: float) -> None:
+        self.kp = np.asarray(kp, dtype=float)
+        self.kd = np.asarray(kd, dtype=float)
+        self.weight = float(weight)
+        if self.kp.shape != (self.dim,) or self.kd.shape != (self.dim,):
+            raise ValueError(f"{type(self).__name__}: kp and kd need {self.dim} values each")
+
+    @property
+    def dim(self) -> int:
+        return len(self.rows)
+
+    def evaluate(self, reference, k: int, model, error, velocity, acceleration) -> None:
+        """Write the task's error, desired velocity and desired acceleration at reference index k
+        into the given arrays (``dim`` values each); the model's kinematics are up to date."""
+        raise NotImplementedError
+
+
+class PositionTask(Task):
+    """The task point's position in the world frame [m]."""
+
+    rows = np.arange(0, 3)
+
+    def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
+        np.subtract(reference.position[k], model.position, out=error)
+        velocity[:] = reference.velocity[k]
+        acceleration[:] = reference.acceleration[k]
+
+
+class OrientationTask(Task):
+    """The task frame's orientation: the error is the rotation vector log(R_d Rᵀ) [rad]."""
+
+    rows = np.arange(3, 6)
+
+    def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
+        error[:] = orientation_error(reference.rotation[k], model.rotation)
+        velocity[:] = reference.angular_velocity[k]
+        acceleration[:] = reference.angular_acceleration[k]
+
+
+TASK_KINDS: dict[str, type[Task]] = {"position": PositionTask, "orientation": OrientationTask}
+
+
+def make_task(kind: str, kp, kd, weight: float) -> Task:
+    return TASK_KINDS[kind](kp, kd, weight)
 
 
 def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from hmpc_cli.config import TaskConfig
 from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.tasks import TASK_ROWS, orientation_error
+from hmpc_cli.tasks import Task, make_task
 from hmpc_cli.trajectories import Reference
 
 
@@ -59,30 +59,34 @@ class Controller(Protocol):
 
 
 class TaskStack:
-    """The tasks in priority order, evaluated against the reference at a time index.
+    """The tasks (``hmpc_cli.tasks.Task`` objects) in priority order, evaluated against the reference
+    at a time index.
 
     After ``evaluate(k)`` (the model updated first) ``errors[j]`` is e^(j) = desired − actual,
-    ``jacobians[j]`` the task's 3×n rows of the world-aligned Jacobian, and ``desired_velocity[j]``,
+    ``jacobians[j]`` the task's rows of the world-aligned Jacobian, and ``desired_velocity[j]``,
     ``desired_acceleration[j]`` the reference's. The per-task vectors are views into stacked
-    arrays (``error``, ``velocity``, ``acceleration``: 3 rows a task, priority order), overwritten
-    by the next ``evaluate``; ``rows`` indexes the stacked tasks' rows of the model's 6-row Jacobian.
+    arrays (``error``, ``velocity``, ``acceleration``: ``size`` rows, ``slices[j]`` task j's, priority
+    order), overwritten by the next ``evaluate``; ``stacked_rows`` indexes the stacked tasks' rows of
+    the model's 6-row Jacobian, ``weights`` the MPC weight of every stacked row.
     """
 
     def __init__(self, tasks: list[TaskConfig], model: RobotModel, reference: Reference) -> None:
-        self.tasks = tasks
+        self.tasks: list[Task] = [make_task(t.kind, t.kp, t.kd, t.mpc_weight) for t in tasks]
         self.model = model
         self.reference = reference
-        self.rows = [TASK_ROWS[t.kind] for t in tasks]
-        self.stacked_rows = np.concatenate([np.arange(6)[r] for r in self.rows]) if tasks else np.zeros(0, int)
-        self.kp = [np.array(t.kp) for t in tasks]
-        self.kd = [np.array(t.kd) for t in tasks]
+        self.rows = [t.rows for t in self.tasks]
+        self.stacked_rows = np.concatenate(self.rows) if tasks else np.zeros(0, int)
+        self.kp = [t.kp for t in self.tasks]
+        self.kd = [t.kd for t in self.tasks]
         self.stacked_kp = np.concatenate(self.kp) if tasks else np.zeros(0)
         self.stacked_kd = np.concatenate(self.kd) if tasks else np.zeros(0)
-        self.weights = np.array([t.mpc_weight for t in tasks])
-        self.error = np.zeros(3 * len(tasks))
-        self.velocity = np.zeros(3 * len(tasks))
-        self.acceleration = np.zeros(3 * len(tasks))
-        self.slices = [slice(3 * j, 3 * j + 3) for j in range(len(tasks))]
+        ends = np.cumsum([t.dim for t in self.tasks]).tolist()
+        self.slices = [slice(end - t.dim, end) for t, end in zip(self.tasks, ends)]
+        self.size = ends[-1] if ends else 0
+        self.weights = np.concatenate([np.full(t.dim, t.weight) for t in self.tasks]) if tasks else np.zeros(0)
+        self.error = np.zeros(self.size)
+        self.velocity = np.zeros(self.size)
+        self.acceleration = np.zeros(self.size)
         self.errors = [self.error[s] for s in self.slices]
         self.desired_velocity = [self.velocity[s] for s in self.slices]
         self.desired_acceleration = [self.acceleration[s] for s in self.slices]
@@ -100,13 +104,7 @@ class TaskStack:
 
     def evaluate(self, k: int) -> None:
         """Task errors and desired derivatives at reference index k (model already updated)."""
-        ref, model = self.reference, self.model
         for j, task in enumerate(self.tasks):
-            if task.kind == "position":
-                self.errors[j][:] = ref.position[k] - model.position
-                self.desired_velocity[j][:] = ref.velocity[k]
-                self.desired_acceleration[j][:] = ref.acceleration[k]
-            else:
-                self.errors[j][:] = orientation_error(ref.rotation[k], model.rotation)
-                self.desired_velocity[j][:] = ref.angular_velocity[k]
-                self.desired_acceleration[j][:] = ref.angular_acceleration[k]
+            task.evaluate(
+                self.reference, k, self.model, self.errors[j], self.desired_velocity[j], self.desired_acceleration[j]
+            )

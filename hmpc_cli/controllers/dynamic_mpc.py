@@ -94,8 +94,8 @@ class DynamicMpc(RecedingHorizon):
         nominal = OscConfig(svd_threshold=config.svd_threshold, null_space_damping=config.null_space_damping)
         self.osc = Osc(f"{name}/nominal", nominal, tasks, model, reference)
         self.reference_length = len(reference)
-        self.w = np.repeat([t.mpc_weight for t in tasks], 3)
-        self.lin = Linearisation(N, n, 3 * len(tasks))
+        self.w = self.osc.stack.weights  # Q_e of every stacked task row
+        self.lin = Linearisation(N, n, self.osc.stack.size)
         self.nominal_step = 0
         sigma = N * dt_s if config.normalized_time else 1.0
         self.Q_d = per_joint(config.damping_weight, n) * sigma**2
@@ -167,8 +167,8 @@ class DynamicMpc(RecedingHorizon):
         if self.full_jacobians:
             J[:] = self.model.J[self.osc.stack.stacked_rows]
         else:
-            for j, J_pre in enumerate(self.osc.projected):
-                J[3 * j : 3 * j + 3] = J_pre
+            for rows, J_pre in zip(self.osc.stack.slices, self.osc.projected):
+                J[rows] = J_pre
         lin.residual[s] = self.osc.stack.error  # the tasks' errors, stacked
         self._stage_task_terms(s)
         t0 = time.perf_counter()

@@ -63,8 +63,8 @@ class KinematicMpc(RecedingHorizon):
             f"{name}/nominal", HierarchicalIkConfig(svd_threshold=config.svd_threshold), tasks, model, reference, dt_s
         )
         self.reference_length = len(reference)
-        task_rows = 3 * len(tasks)
-        self.w = np.repeat([t.mpc_weight for t in tasks], 3)
+        task_rows = self.ik.stack.size
+        self.w = self.ik.stack.weights  # Q_e of every stacked task row
         # nominal over stages 0..N (stage 0 = now): positions, stacked projected Jacobians, residuals
         self.q_nom = np.zeros((N + 1, n))
         self.J_nom = np.zeros((N + 1, task_rows, n))
@@ -185,8 +185,8 @@ class KinematicMpc(RecedingHorizon):
         if self.full_jacobians:
             J[:] = self.ik.model.J[stack.stacked_rows]
         else:
-            for j, J_pre in enumerate(projected):
-                J[3 * j : 3 * j + 3] = J_pre
+            for rows, J_pre in zip(stack.slices, projected):
+                J[rows] = J_pre
         r[:] = stack.error
         self.dq_nom_next = dq
 

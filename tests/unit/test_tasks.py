@@ -89,3 +89,46 @@ def test_non_finite_input_gives_nan_for_the_callers_checks_not_an_exception():
     bad = np.full((3, 6), np.nan)
     assert np.isnan(truncated_pinv(bad, 1e-3)).all() and truncated_pinv(bad, 1e-3).shape == (6, 3)
     assert np.isnan(truncated_inv_psd(np.full((3, 3), np.inf), 1e-3)).all()
+
+
+def test_a_new_kind_of_task_is_one_class(monkeypatch):
+    """A one-row task (the task point's height) is a subclass with its rows and evaluate: the stack
+    sizes its rows, slices, gains and weights from it, and the OSC drives it as the top priority
+    (its commanded acceleration met exactly) beside a 3-row orientation task."""
+    from types import SimpleNamespace
+
+    from hmpc_cli.config import OscConfig
+    from hmpc_cli.controllers.osc import Osc
+    from hmpc_cli.tasks import TASK_KINDS, Task
+    from hmpc_cli.trajectories import PosePath
+
+    class HeightTask(Task):
+        rows = np.array([2])
+
+        def evaluate(self, reference, k, model, error, velocity, acceleration):
+            error[:] = reference.position[k, 2] - model.position[2]
+            velocity[:] = reference.velocity[k, 2]
+            acceleration[:] = reference.acceleration[k, 2]
+
+    monkeypatch.setitem(TASK_KINDS, "height", HeightTask)
+    model = _model("rs020n")
+    q0 = np.array([0.1, 0.3, -1.2, 0.2, -0.8, 0.1])
+    p0, R0 = model.pose(q0)
+    reference = PosePath.from_poses(p0, R0, [(p0 + [0.0, 0.0, 0.05], R0, 1.0, 0.0)], 0.0).sample(np.arange(3) * 1e-3)
+    tasks = [
+        SimpleNamespace(kind="height", kp=[100.0], kd=[20.0], mpc_weight=4.0),
+        SimpleNamespace(kind="orientation", kp=[20.0] * 3, kd=[1.5] * 3, mpc_weight=10.0),
+    ]
+    osc = Osc("osc", OscConfig(), tasks, model, reference)
+    stack = osc.stack
+    assert stack.size == 4 and [s.stop - s.start for s in stack.slices] == [1, 3]
+    np.testing.assert_array_equal(stack.stacked_rows, [2, 3, 4, 5])
+    np.testing.assert_array_equal(stack.weights, [4.0, 10.0, 10.0, 10.0])
+    q = q0 + 0.01  # off the reference: both tasks have an error
+    dq = np.zeros(6)
+    tau = osc.compute_torque(0, q, dq)
+    assert stack.errors[0].shape == (1,) and abs(stack.errors[0][0]) > 1e-4
+    model.update(q, dq)
+    ddq = np.linalg.solve(model.M, tau - model.b)
+    target = stack.acceleration[0] + 20.0 * (stack.velocity[0] - model.J[2] @ dq) + 100.0 * stack.error[0]
+    assert model.J[2] @ ddq + model.dJdq[2] == pytest.approx(target, rel=1e-9, abs=1e-9)
