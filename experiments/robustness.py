@@ -21,6 +21,7 @@ the mean torque step over the limits, one line per controller; a cross marks a r
 ``table.md``. The folder appears only when everything is done (an interrupted study leaves nothing).
 
     python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...]
+    python experiments/robustness.py --replot RESULTS_DIR   (redraw a finished study's plot and table)
 """
 
 from __future__ import annotations
@@ -147,6 +148,13 @@ def plot(path: Path, rows: list[dict]) -> None:
             for ax in axes[:, j]:
                 ax.set_xscale("log")
                 ax.set_xticks([50, 100, 200, 500, 1000], ["50", "100", "200", "500", "∞"])
+        if effect == "delay":
+            for ax in axes[:, j]:
+                ax.set_xticks([0, 1, 2, 3])
+        if effect == "noise":
+            for ax in axes[:, j]:
+                ax.set_xscale("symlog", linthresh=1.0)
+                ax.set_xticks([0, 1, 3, 10], ["0", "1", "3", "10"])
         if effect == "encoder":
             for ax in axes[:, j]:
                 ax.set_xticks([12, 14, 16, 20, 24], ["12", "14", "16", "20", "∞"])
@@ -155,9 +163,10 @@ def plot(path: Path, rows: list[dict]) -> None:
         for handle, label in zip(*ax.get_legend_handles_labels()):
             shown.setdefault(label, handle)
     labels, handles = list(shown), list(shown.values())
-    fig.legend(handles, labels, loc="upper center", ncol=max(1, len(labels)), frameon=False)
-    fig.suptitle("robustness: one plant effect at a time (× = diverged)", y=0.995, fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.suptitle("robustness: one plant effect at a time, from the ideal plant (× = diverged)", y=0.995, fontsize=11)
+    ncol = max(1, len(labels))
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=ncol, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -204,7 +213,17 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="simulations at once (default 2)")
     parser.add_argument("--only", nargs="*", default=None, help="effects to run (the ideal plant always runs)")
     parser.add_argument("--results-dir", default=str(ROOT / "results"))
+    parser.add_argument("--replot", metavar="DIR", help="redraw robustness.png and table.md of a finished study")
     args = parser.parse_args()
+    if args.replot:
+        import pandas as pd
+
+        folder = Path(args.replot)
+        rows = pd.read_csv(folder / "metrics.csv").to_dict("records")
+        (folder / "table.md").write_text(table(rows))
+        plot(folder / "robustness.png", rows)
+        print(folder)
+        return
 
     import pandas as pd
 
