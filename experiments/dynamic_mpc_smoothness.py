@@ -15,9 +15,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.runner import simulate
+from hmpc_cli.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "configs" / "payload.yaml"

@@ -73,9 +73,9 @@ def points(torque_nm, velocity_rad_s) -> list[tuple[str, str, float, list[str], 
 
 
 def _simulate(scenario: str, overrides: list[str], name: str) -> dict:
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.metrics import compute_metrics
     from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
 
     return compute_metrics(simulate(load_scenario(scenario, overrides), name))
 
@@ -227,9 +227,9 @@ def main() -> None:
 
     import pandas as pd
 
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.results import RunDirectory
     from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.scenario import load_scenario
 
     source = Path(args.scenario)
     base = load_scenario(source)  # a wrong scenario is refused here, before anything is made

@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from hmpc_cli.calibration import measure
-from hmpc_cli.config import ScenarioConfig, load_scenario
+from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.errors import ConfigError, SolverError
+from hmpc_cli.scenario import load_scenario
 
 DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
 DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")

@@ -117,7 +117,7 @@ def _names(values: list[str] | None) -> list[str] | None:
 def _run(
     config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: str, quiet: bool, plots: bool = True
 ) -> Path:
-    from hmpc_cli.config import load_scenario, select_controllers
+    from hmpc_cli.scenario import load_scenario, select_controllers
 
     config = load_scenario(config_path, overrides)
     names = select_controllers(config, chosen, config_path)
@@ -125,8 +125,8 @@ def _run(
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from hmpc_cli import results
-    from hmpc_cli.config import joint_count, simulated_duration
     from hmpc_cli.jobs import write_run
+    from hmpc_cli.scenario import joint_count, simulated_duration
 
     steps = int(round(simulated_duration(config) / config.simulation.dt_s))
     needed = results.estimated_bytes(steps, len(names), joint_count(config))

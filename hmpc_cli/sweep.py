@@ -242,7 +242,7 @@ def unit_key(config, name: str, robot_text: str = "") -> str:
 
 def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
     """Validate the sweep (every point's config loads) and list its jobs."""
-    from hmpc_cli.config import load_scenario, select_controllers
+    from hmpc_cli.scenario import load_scenario, select_controllers
 
     base = load_scenario(definition.config, definition.overrides)
     names = select_controllers(base, definition.controllers, definition.config)
@@ -275,8 +275,8 @@ def cache_file(sweep_dir: str | Path, key: str) -> Path:
 def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: str, key: str, source: str) -> str:
     """Simulate one controller of point ``source`` into the sweep's cache (written atomically, with
     the point's name: the runs that reuse it say where it came from, after a resume too)."""
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
 
     config = load_scenario(config_path, overrides)
     t0 = time.perf_counter()
@@ -356,9 +356,9 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
     """Write one point into ``sweep_dir/<job.name>`` (temporary directory renamed into place): the
     controllers whose simulation is in the sweep's cache are read from there (meta.json's
     ``reused_runs`` names the point each was simulated for, when another), the others simulated here."""
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.jobs import write_run
     from hmpc_cli.results import RunDirectory
+    from hmpc_cli.scenario import load_scenario
 
     with RunDirectory(Path(sweep_dir), name=job.name) as run:
         config = load_scenario(config_path, job.overrides)

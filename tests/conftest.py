@@ -38,11 +38,11 @@ def build_from_scenario(path: Path, name: str, overrides=(), reference_change=No
     passed through ``reference_change`` if given) and reset it at rest at the initial q."""
     import numpy as np
 
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.controllers import RobotState, build_controller
     from hmpc_cli.robots.model import RobotModel
     from hmpc_cli.robots.robot import build_robot_setup
     from hmpc_cli.runner import build_reference
+    from hmpc_cli.scenario import load_scenario
 
     config = load_scenario(path, list(overrides))
     setup = build_robot_setup(config)

@@ -22,7 +22,7 @@ import numpy as np
 from hmpc_cli.errors import ModelError
 from hmpc_cli.robots.catalog import BUILTIN, builtin_urdf_path
 
-if TYPE_CHECKING:  # the schema's types, for annotations only: config reads URDFs through this module
+if TYPE_CHECKING:  # the schema's types, for annotations only
     from hmpc_cli.config import PayloadConfig, RobotConfig, ScenarioConfig
 
 log = logging.getLogger("hmpc")

@@ -229,7 +229,7 @@ def test_wrong_types_are_refused_not_converted(write_scenario, tmp_path, overrid
 
 
 def test_an_integer_where_a_float_is_expected_is_fine(write_scenario, tmp_path):
-    from hmpc_cli.config import load_scenario
+    from hmpc_cli.scenario import load_scenario
 
     data = small_scenario(payload={"mass_kg": 12})
     config = load_scenario(write_scenario(data), ["simulation.duration_s=1"])

@@ -137,8 +137,8 @@ def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp
 def test_a_run_the_axis_does_not_change_is_simulated_once_and_is_what_a_fresh_run_gives(scenario, tmp_path):
     """OSC has no horizon: a horizon sweep simulates it once and writes that rollout into every point
     (meta.json says where from); it equals a fresh simulation of a later point's own config."""
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
 
     definition = sw.SweepDefinition(
         str(scenario), ["simulation.duration_s=0.05"], {"horizon": [2, 4]}, False, [], plots=False

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.runner import simulate
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import small_scenario
 
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import yaml
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.rollout import Rollout
 from hmpc_cli.runner import simulate
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS
 
 ALL = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]

@@ -95,9 +95,9 @@ def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
 def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
     """The root cause of issue 11, kept visible: the paper's explicit Euler model in a feedback MPC at
     1 kHz flips the torque between its limits at almost every tick, and the metrics say so."""
-    from hmpc_cli.config import load_scenario
     from hmpc_cli.metrics import compute_metrics
     from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
 
     path, _, _ = CASES["payload_short"]
     d = "controllers.dynamic_mpc."

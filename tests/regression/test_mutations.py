@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.runner import simulate
+from hmpc_cli.scenario import load_scenario
 from tests.regression.cases import CASES
 from tests.regression.test_tracking_regression import FIGURES, violations
 

@@ -1,7 +1,8 @@
 import pytest
 
-from hmpc_cli.config import load_scenario, to_plain
+from hmpc_cli.config import to_plain
 from hmpc_cli.errors import ConfigError
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS, small_scenario
 
 

@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.controllers import RobotState
 from hmpc_cli.controllers.dynamic_qp import SlidingWindow
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.controllers import RobotState
 from hmpc_cli.qp import QpResult, QpSolver, available_solvers
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS, build_from_scenario
 
 

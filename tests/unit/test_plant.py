@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmpc_cli.config import PlantConfig, load_scenario
+from hmpc_cli.config import PlantConfig
 from hmpc_cli.plant import Plant
+from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS
 
 DT = 1e-3

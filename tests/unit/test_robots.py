@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.robots.catalog import BUILTIN, builtin_urdf_path, generate_urdf
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
+from hmpc_cli.scenario import load_scenario
 from hmpc_cli.simulator import Simulator
 from tests.conftest import CONFIGS
 

@@ -6,8 +6,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.robots.robot import build_robot_setup
+from hmpc_cli.scenario import load_scenario
 from hmpc_cli.snapshots import IMAGE_SIZE, _camera, _Renderer, pick_instants, render_urdf
 from tests.conftest import CONFIGS
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hmpc_cli.config import load_scenario
 from hmpc_cli.errors import ConfigError
 from hmpc_cli.robots.robot import build_robot_setup
+from hmpc_cli.scenario import load_scenario
 from hmpc_cli.simulator import Simulator
 from tests.conftest import small_scenario
 
