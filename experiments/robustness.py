@@ -98,7 +98,7 @@ def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
 
 
 def plot(path: Path, rows: list[dict]) -> None:
-    from hmpc_cli.results import pyplot
+    from hmpc_cli.plots import pyplot
 
     plt = pyplot()
     effects = [e for e in ("delay", "bandwidth", "friction", "noise", "encoder") if any(r["effect"] == e for r in rows)]

@@ -345,7 +345,7 @@ def prepare_outputs(out: Path) -> list[Path]:
 
 
 def plot(path: Path, rows: list[dict]) -> None:
-    from hmpc_cli.results import pyplot
+    from hmpc_cli.plots import pyplot
 
     plt = pyplot()
 

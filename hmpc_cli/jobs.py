@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmpc_cli import plots as run_plots
 from hmpc_cli import results
 from hmpc_cli.config import ScenarioConfig, to_plain
 from hmpc_cli.errors import HmpcError
@@ -83,7 +84,7 @@ def write_run(
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     if plots:
-        results.write_plots(directory, rollouts)
+        run_plots.write_plots(directory, rollouts)
         try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
             write_snapshots(
                 directory / "snapshots.png",

@@ -210,7 +210,7 @@ def write_snapshots(
     path: Path, rollouts: list[Rollout], setup: RobotSetup, payload_size_m=None, payload_offset_m=None, count: int = 6
 ) -> Path:
     """``snapshots.png``: one row per controller, one column per instant (``pick_instants``)."""
-    from hmpc_cli.results import pyplot
+    from hmpc_cli.plots import pyplot
 
     plt = pyplot()
     instants = pick_instants(rollouts, count)

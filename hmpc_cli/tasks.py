@@ -105,13 +105,13 @@ def hierarchical_velocity(
     velocities, highest priority first). Returns it and the projected Jacobians J^(j|pre)."""
     n = jacobians[0].shape[1]
     dq = np.zeros(n)
-    N = None  # the identity before the first task
+    P_null = None  # the identity before the first task
     projected = []
     for J, v in zip(jacobians, targets):
-        J_pre = J if N is None else J @ N
+        J_pre = J if P_null is None else J @ P_null
         J_pre_pinv = truncated_pinv(J_pre, threshold)
         dq += J_pre_pinv @ (v - J @ dq)
-        N = np.eye(n) - J_pre_pinv @ J_pre if N is None else N - J_pre_pinv @ J_pre
+        P_null = np.eye(n) - J_pre_pinv @ J_pre if P_null is None else P_null - J_pre_pinv @ J_pre
         projected.append(J_pre)
     return dq, projected
 
@@ -127,16 +127,16 @@ def hierarchical_acceleration(
     """Hierarchical operational-space resolution at the acceleration level with dynamically
     consistent inverses J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)† (the inverse by truncated eigen-
     decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque
-    is then M ddq + b: each lower task acts only through N^(j−1)ᵀ, inside the higher tasks' dynamic
-    null space. Returns ddq and the final null-space projector N (joint space; None with
-    ``null_space=False``, which skips it); the projected Jacobians J^(j|pre) = J^(j) N^(j−1) are
+    is then M ddq + b: each lower task acts only through P_null^(j−1)ᵀ, inside the higher tasks' dynamic
+    null space. Returns ddq and the final null-space projector P_null (joint space; None with
+    ``null_space=False``, which skips it); the projected Jacobians J^(j|pre) = J^(j) P_null^(j−1) are
     appended to ``projected`` when it is given."""
     n = M_inv.shape[0]
     ddq = None  # zero before the first task
-    N = None  # the identity before the first task
+    P_null = None  # the identity before the first task
     last = len(jacobians) - 1
     for j, (J, a) in enumerate(zip(jacobians, targets)):
-        J_pre = J if N is None else J @ N
+        J_pre = J if P_null is None else J @ P_null
         if projected is not None:
             projected.append(J_pre)
         X = M_inv @ J_pre.T
@@ -146,5 +146,5 @@ def hierarchical_acceleration(
         else:
             ddq += J_bar @ (a - J @ ddq)
         if j < last or null_space:
-            N = np.eye(n) - J_bar @ J_pre if N is None else N - J_bar @ J_pre
-    return (np.zeros(n) if ddq is None else ddq), (N if null_space else None)
+            P_null = np.eye(n) - J_bar @ J_pre if P_null is None else P_null - J_bar @ J_pre
+    return (np.zeros(n) if ddq is None else ddq), (P_null if null_space else None)

@@ -4,11 +4,11 @@ Decision: the joint positions x_s = q_{i+s}, s = 1..N, of the next N ticks. The 
 fixes q_i and q_{i−1} = q_i − dt q̇_i, so the finite-difference velocity (x_s − x_{s−1})/dt and
 acceleration (x_s − 2x_{s−1} + x_{s−2})/dt² are affine in x (eq. 1, 3). Cost, per stage:
 
-    ‖r_s + Ĵ_s (q̂_s − x_s)‖²_W  +  ‖q̇_s‖²_{Q_d}  +  ‖q̈_s‖²_{Q_a}
+    ‖ρ_s + Ĵ_s (q̂_s − x_s)‖²_W  +  ‖q̇_s‖²_{Q_d}  +  ‖q̈_s‖²_{Q_a}
 
 with q̂ the nominal (hierarchical IK rolled out along the reference), Ĵ_s the stacked projected
 Jacobians J^(j|pre) of the nominal at stage s (the hierarchy carries into the MPC; each task's own
-Jacobian with ``task_jacobians: full``), W one weight per task (``mpc_weight``), and r_s the
+Jacobian with ``task_jacobians: full``), W one weight per task (``mpc_weight``), and ρ_s the
 nominal's own task error, kept only with ``keep_residual`` (the paper's eq. 5 drops it). Q_d is read,
 by default, on the normalised-time velocity σ q̇, σ = N dt, as the dynamic MPC reads it
 (``normalized_time``): on q̇ in rad/s the paper's Q_d outweighs Q_e on millimetre errors and drags
@@ -68,7 +68,7 @@ class KinematicMpc(RecedingHorizon):
         # nominal over stages 0..N (stage 0 = now): positions, stacked projected Jacobians, residuals
         self.q_nom = np.zeros((N + 1, n))
         self.J_nom = np.zeros((N + 1, task_rows, n))
-        self.r_nom = np.zeros((N + 1, task_rows))
+        self.residual_nom = np.zeros((N + 1, task_rows))
         self.dq_nom_next = np.zeros(n)  # the IK velocity leaving the last stage
         self.nominal_step = 0  # tick index the nominal's stage 0 belongs to
         sigma = N * dt_s if config.normalized_time else 1.0
@@ -144,7 +144,7 @@ class KinematicMpc(RecedingHorizon):
         WJ = J * self.w[None, :, None]
         target = np.einsum("smi,si->sm", J, self.q_nom[1:])
         if self.config.keep_residual:
-            target = target + self.r_nom[1:]
+            target = target + self.residual_nom[1:]
         return 2.0 * np.einsum("smi,smj->sij", J, WJ), -2.0 * np.einsum("smi,sm->si", WJ, target)
 
     def _build_stagewise(self, i: int, q: np.ndarray, dq: np.ndarray) -> StageQp:
@@ -181,13 +181,13 @@ class KinematicMpc(RecedingHorizon):
         k = min(k, self.reference_length - 1)
         dq, projected = self.ik.velocity_command(k, q)
         self.q_nom[stage] = q
-        J, r, stack = self.J_nom[stage], self.r_nom[stage], self.ik.stack
+        J, residual, stack = self.J_nom[stage], self.residual_nom[stage], self.ik.stack
         if self.full_jacobians:
             J[:] = self.ik.model.J[stack.stacked_rows]
         else:
             for rows, J_pre in zip(stack.slices, projected):
                 J[rows] = J_pre
-        r[:] = stack.error
+        residual[:] = stack.error  # the tasks' errors at the nominal: ρ_s
         self.dq_nom_next = dq
 
     def rollout_fresh(self, i: int, q: np.ndarray) -> None:
@@ -202,7 +202,7 @@ class KinematicMpc(RecedingHorizon):
         while self.nominal_step < i:
             self.q_nom[:-1] = self.q_nom[1:]
             self.J_nom[:-1] = self.J_nom[1:]
-            self.r_nom[:-1] = self.r_nom[1:]
+            self.residual_nom[:-1] = self.residual_nom[1:]
             self.nominal_step += 1
             last = self.q_nom[-2] + self.dt * self.dq_nom_next
             self._ik_stage(self.N, self.nominal_step + self.N, last)

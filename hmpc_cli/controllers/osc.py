@@ -58,7 +58,7 @@ class Osc:
         )
         self.projected = []
         damping = self.config.null_space_damping > 0
-        ddq, N = hierarchical_acceleration(
+        ddq, P_null = hierarchical_acceleration(
             [J[s] for s in stack.slices],
             [targets[s] for s in stack.slices],
             model.inverse_mass_matrix(q),
@@ -68,6 +68,6 @@ class Osc:
         )
         tau = model.M @ ddq + model.b
         if damping:  # a joint-space deceleration k q̇, as torque through the inertia, in the null space
-            tau -= N.T @ (model.M @ (self.config.null_space_damping * dq))
+            tau -= P_null.T @ (model.M @ (self.config.null_space_damping * dq))
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

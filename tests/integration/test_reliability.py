@@ -127,15 +127,15 @@ def test_a_disk_without_room_for_the_run_is_refused_before_simulating(scenario, 
 def test_the_folder_removed_mid_run_is_one_line(scenario, tmp_path, monkeypatch):
     import shutil
 
-    from hmpc_cli import results
+    from hmpc_cli import plots
 
-    original = results.write_plots
+    original = plots.write_plots
 
     def remove_then_plot(directory, rollouts):
         shutil.rmtree(directory)
         return original(directory, rollouts)
 
-    monkeypatch.setattr(results, "write_plots", remove_then_plot)
+    monkeypatch.setattr(plots, "write_plots", remove_then_plot)
     result = _invoke("run", scenario, SHORT, "--results-dir", tmp_path / "res", "-q")
     _refused(result, ".partial-")
     assert not list((tmp_path / "res").rglob("*"))

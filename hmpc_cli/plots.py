@@ -1,0 +1,267 @@
+"""A run's plots (``write_plots``: tracking, accumulated errors, joints, torques, compute time) and
+the one matplotlib set-up every plot of the project uses (``pyplot``: Agg, imported when first needed).
+Whole-run lines are drawn through each bucket's minimum and maximum (``thinned``), so every spike and
+tick-to-tick flip stays visible at plot resolution."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hmpc_cli.metrics import accumulated_errors, step_ratios
+from hmpc_cli.rollout import Rollout
+
+
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display): the one set-up every plot of the project uses."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_plots(directory: Path, rollouts: list[Rollout]) -> list[Path]:
+    plt = pyplot()
+    paths = [
+        _plot_tracking(plt, directory / "tracking.png", rollouts),
+        _plot_accumulated(plt, directory / "accumulated_errors.png", rollouts),
+        _plot_joints(plt, directory / "joints.png", rollouts),
+        _plot_torques(plt, directory / "torques.png", rollouts),
+        _plot_compute_time(plt, directory / "compute_time.png", rollouts),
+    ]
+    plt.close("all")
+    return paths
+
+
+PLOT_POINTS = 3000  # a whole-run line is drawn through at most ~2 x this many points
+
+
+def thinned(t: np.ndarray, y: np.ndarray, points: int = PLOT_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to each bucket's minimum and maximum, in time order, when longer than
+    ``2 * points``: a line through them looks as the full one does at plot resolution (every spike
+    and every tick-to-tick flip band stays visible), at a fraction of the drawing time."""
+    K = len(t)
+    if 2 * points >= K:
+        return t, y
+    b = -(-K // points)  # bucket length
+    m = (K // b) * b
+    ty, yy = t[:m].reshape(-1, b), y[:m].reshape(-1, b)
+    lo, hi = np.argmin(_nan_to(yy, np.inf), axis=1), np.argmax(_nan_to(yy, -np.inf), axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(len(yy))
+    t_out = np.column_stack([ty[rows, first], ty[rows, second]]).ravel()
+    y_out = np.column_stack([yy[rows, first], yy[rows, second]]).ravel()
+    return np.concatenate([t_out, t[m:]]), np.concatenate([y_out, y[m:]])
+
+
+def _nan_to(y: np.ndarray, value: float) -> np.ndarray:
+    return np.where(np.isnan(y), value, y) if np.isnan(y).any() else y
+
+
+def _figure_legend(fig, ax, ncol: int | None = None) -> None:
+    """One legend for the whole figure, above its panels (each panel's lines share their labels)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(
+            handles,
+            labels,
+            loc="upper center",
+            bbox_to_anchor=(0.5, 1 - 0.45 / fig.get_figheight()),  # under the title
+            ncol=ncol or len(handles),
+            fontsize=9,
+            frameon=False,
+        )
+
+
+def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Paper Fig. 3: the end-effector position against the reference, and the orientation error
+    (the rotation vector log(R_d Rᵀ), world frame, in rad) of every controller."""
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7), sharex=True)
+    ref = rollouts[0]
+    for i, axis in enumerate("xyz"):
+        a = axes[0, i]
+        a.plot(*thinned(ref.t, ref.position_desired[:, i]), "k--", lw=1.2, label="desired")
+        for r in rollouts:
+            a.plot(*thinned(r.t, r.position[:, i]), lw=1, label=r.controller)
+        a.set_title(f"position {axis} [m]")
+        b = axes[1, i]
+        b.axhline(0.0, color="k", ls="--", lw=1.2)
+        for r in rollouts:
+            b.plot(*thinned(r.t, r.orientation_error[:, i]), lw=1, label=r.controller)
+        b.set_title(f"orientation error about {axis} [rad]")
+        b.set_xlabel("t [s]")
+        for ax in (a, b):
+            ax.grid(alpha=0.3)
+    _figure_legend(fig, axes[0, 0])
+    fig.suptitle("End-effector position (desired dashed) and orientation error", y=1 - 0.1 / fig.get_figheight())
+    fig.subplots_adjust(left=0.06, right=0.985, top=0.88, bottom=0.08, hspace=0.25, wspace=0.22)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _plot_accumulated(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Paper Fig. 4a: accumulated task error norms over time."""
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    for r in rollouts:
+        pos, ori = accumulated_errors(r)
+        axes[0].plot(*thinned(r.t, pos), label=r.controller)
+        axes[1].plot(*thinned(r.t, ori), label=r.controller)
+    axes[0].set_title("accumulated position error Σ‖e‖ [m]")
+    axes[1].set_title("accumulated orientation error Σ‖e‖ [rad]")
+    for a in axes:
+        a.set_xlabel("t [s]")
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.92, bottom=0.12, wspace=0.2)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _show_limits(ax, lo: float, hi: float, data_min: float, data_max: float) -> None:
+    """The limits as red dashed lines, inside the axis: the axis is widened to show a limit within
+    3 x the data's extent, and a farther one is written in the corner instead of off-axis."""
+    span = max(data_max - data_min, 1e-9)
+    bottom, top = data_min - 0.05 * span, data_max + 0.05 * span
+    off = []
+    for value in (lo, hi):
+        if not np.isfinite(value):
+            continue
+        if data_min - 3 * span <= value <= data_max + 3 * span:
+            bottom, top = min(bottom, value - 0.05 * span), max(top, value + 0.05 * span)
+            ax.axhline(value, color="r", lw=0.8, ls="--")
+        else:
+            off.append(value)
+    ax.set_ylim(bottom, top)
+    if off:
+        text = "limits " + " / ".join(f"{v:.3g}" for v in off) + " off scale"
+        ax.text(0.02, 0.03, text, transform=ax.transAxes, fontsize=7, color="r")
+
+
+def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Paper Fig. 6: joint positions and velocities with their limits (red), and the velocity the
+    position-controlled ones command (dashed, same colour)."""
+    n = rollouts[0].q.shape[1]
+    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
+    lim = rollouts[0].limits
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(n):
+        for row, (quantity, lo, hi) in enumerate(
+            (
+                ("q", lim["lower_rad"][j], lim["upper_rad"][j]),
+                ("dq", -lim["velocity_rad_s"][j], lim["velocity_rad_s"][j]),
+            )
+        ):
+            a = axes[row, j]
+            values = []
+            for c, r in enumerate(rollouts):
+                color = colors[c % len(colors)]
+                y = getattr(r, quantity)[:, j]
+                a.plot(*thinned(r.t, y), color=color, lw=1, label=r.controller)
+                values.append(y)
+                if quantity == "dq" and r.mode == "position":
+                    command = r.dq_command[:, j]
+                    a.plot(
+                        *thinned(r.t, command),
+                        color=color,
+                        lw=0.9,
+                        ls="--",
+                        alpha=0.85,
+                        label=f"{r.controller} command",
+                    )
+                    values.append(command)
+            finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(1)
+            finite = finite if finite.size else np.zeros(1)
+            _show_limits(a, lo, hi, float(finite.min()), float(finite.max()))
+            a.grid(alpha=0.3)
+        axes[0, j].set_title(f"q{j + 1} [rad]")
+        axes[1, j].set_title(f"dq{j + 1} [rad/s]")
+        axes[1, j].set_xlabel("t [s]")
+    _figure_legend(fig, axes[1, 0])
+    fig.suptitle("Joint positions and velocities (red dashed: limits)", y=1 - 0.1 / fig.get_figheight())
+    fig.subplots_adjust(left=0.05, right=0.99, top=0.84, bottom=0.08, hspace=0.25, wspace=0.3)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+ZOOM_S = 0.1  # the torques plot's zoom window
+
+
+def zoom_window(rollouts: list[Rollout], width_s: float = ZOOM_S) -> tuple[float, float]:
+    """The window of ``width_s`` where the controllers' applied torques move most: the largest sum,
+    over the window's ticks, of the largest per-joint torque step (over its limit) of any controller."""
+    rough = [step_ratios(r.tau_applied, r.limits["torque_nm"]).max(axis=1) for r in rollouts if r.steps > 1]
+    if not rough:
+        return 0.0, width_s
+    K = min(len(v) for v in rough)
+    worst = np.max([v[:K] for v in rough], axis=0)
+    dt = rollouts[0].dt
+    w = max(1, min(K, int(round(width_s / dt))))
+    sums = np.convolve(worst, np.ones(w), mode="valid")
+    start = int(np.argmax(sums)) * dt
+    return start, start + w * dt
+
+
+def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Each joint's demanded (dotted) and applied (solid) torque against its limits (red), every
+    controller: the whole run on the left, on the right the window where they move most (chatter,
+    bang-bang switching and saturation show there at the tick scale)."""
+    n = rollouts[0].q.shape[1]
+    limit = rollouts[0].limits["torque_nm"]
+    t0, t1 = zoom_window(rollouts)
+    fig, axes = plt.subplots(n, 2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
+    axes = np.atleast_2d(axes)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for j in range(n):
+        for col, (lo, hi) in enumerate(((None, None), (t0, t1))):
+            a = axes[j, col]
+            for c, r in enumerate(rollouts):
+                color = colors[c % len(colors)]
+                if lo is None:  # the whole run
+                    a.plot(*thinned(r.t, r.tau_applied[:, j]), color=color, lw=0.7, label=r.controller)
+                    a.plot(*thinned(r.t, r.tau_demanded[:, j]), color=color, lw=0.6, ls=":")
+                else:
+                    sel = (r.t >= lo) & (r.t <= hi)
+                    a.plot(r.t[sel], r.tau_applied[sel, j], color=color, lw=0.7, marker=".", ms=2, label=r.controller)
+                    a.plot(r.t[sel], r.tau_demanded[sel, j], color=color, lw=0.6, ls=":")
+            for value in (-limit[j], limit[j]):
+                a.axhline(value, color="r", lw=0.8, ls="--")
+            a.set_ylim(-1.15 * limit[j], 1.15 * limit[j])
+            a.grid(alpha=0.3)
+        axes[j, 0].set_ylabel(f"τ{j + 1} [N·m]")
+    fig.suptitle(
+        "Applied (solid) and demanded (dotted) joint torque; red dashed: limits", y=1 - 0.1 / fig.get_figheight()
+    )
+    axes[0, 1].set_title(f"zoom {t0:.3f}–{t1:.3f} s\n(where the torques move most)", fontsize=9)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    _figure_legend(fig, axes[0, 0])
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.07, right=0.99, top=1 - 1.0 / height, bottom=0.5 / height, hspace=0.3)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _plot_compute_time(plt, path: Path, rollouts: list[Rollout]) -> Path:
+    """Each controller's step time (its bucket maxima, so no spike is hidden) against the 1 kHz
+    deadline; the legend, beside the axis, gives each one's median and p99."""
+    fig, ax = plt.subplots(figsize=(11, 4))
+    for r in rollouts:
+        ms = r.compute_time_s * 1e3
+        ok = ms[np.isfinite(ms)]
+        label = (
+            r.controller if not ok.size else f"{r.controller} ({np.median(ok):.3g} / {np.percentile(ok, 99):.3g} ms)"
+        )
+        ax.plot(*thinned(r.t, ms), lw=0.5, label=label)
+    ax.axhline(rollouts[0].dt * 1e3, color="r", ls="--", lw=1, label="deadline (dt)")
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("compute time per step [ms]")
+    ax.set_title("step time (legend: median / p99)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    ax.grid(alpha=0.3, which="both")
+    fig.subplots_adjust(left=0.07, right=0.72, top=0.9, bottom=0.13)
+    fig.savefig(path, dpi=110)
+    return path
