@@ -212,6 +212,18 @@ class PlantConfig(_Strict):
     seed: int = Field(0, ge=0, description="seed of the sensor noise (runs stay deterministic)")
 
 
+class ObserverConfig(_Strict):
+    """The dynamic MPC's state observer: each tick its model predicts the state from the last estimate
+    under the torque that acted, and the measurement corrects the prediction by these shares of the
+    residual r = measured − predicted (per tick): q += position_gain r_q, q̇ += velocity_gain r_q̇ +
+    position_to_velocity_gain r_q / dt. A measurement that is the model's state leaves the estimate on
+    it; the noise is filtered by the gains; a model that is not the plant (friction, payload, lag) biases it."""
+
+    position_gain: float = Field(0.3, gt=0, le=1)
+    velocity_gain: float = Field(0.1, ge=0, le=1)
+    position_to_velocity_gain: float = Field(0.05, ge=0, le=1)
+
+
 TaskJacobians = Literal["projected", "full"]
 
 
@@ -410,6 +422,11 @@ class DynamicMpcConfig(_MpcConfig):
         description="the actuation delay d (ticks) the controller allows for: it plans from the state its model "
         "predicts d ticks ahead under the torques it has sent and the robot has not yet received, for the tick "
         "its torque will act at (plant.actuation_delay_steps is the plant's own, unknown to the controller)",
+    )
+    observer: ObserverConfig | None = Field(
+        None,
+        description="plan from a model-based estimate of the state instead of the raw measurement (``{}``: the "
+        "default gains): the measured velocity's noise then stays out of the torque; none: the measurement",
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")

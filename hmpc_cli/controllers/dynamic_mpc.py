@@ -150,6 +150,9 @@ class DynamicMpc(RecedingHorizon):
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
         self.delay = config.delay_compensation_steps
         self._in_flight: list[np.ndarray] = []  # the torques sent and not yet acting (delay compensation)
+        self.observer = config.observer
+        self._estimate: tuple[np.ndarray, np.ndarray] | None = None  # the observer's (q, q̇), None: none yet
+        self._acting = np.zeros(n)  # the torque acting over the present tick (the observer's input)
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0  # the nominal's linearisation is timed apart (``_stage``)
 
@@ -287,7 +290,24 @@ class DynamicMpc(RecedingHorizon):
             q = q + dt * dq
         return q, dq
 
+    def _observed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The observer's estimate of the present state (``ObserverConfig``): the model's step from the
+        last estimate under the torque that acted, corrected by the measurement (q, dq)."""
+        if self._estimate is None:  # the first tick: nothing predicted yet
+            self._estimate = (q.copy(), dq.copy())
+            return self._estimate
+        q_hat, dq_hat = self._estimate
+        dq_pred = dq_hat + self.dt * self.model.forward_dynamics(q_hat, dq_hat, self._acting)
+        q_pred = q_hat + self.dt * dq_pred
+        r_q, r_dq = q - q_pred, dq - dq_pred
+        obs = self.observer
+        q_hat = q_pred + obs.position_gain * r_q
+        dq_hat = dq_pred + obs.velocity_gain * r_dq + (obs.position_to_velocity_gain / self.dt) * r_q
+        self._estimate = (q_hat, dq_hat)
+        return self._estimate
+
     def reset(self, state: RobotState) -> None:
+        self._estimate = None
         # before the first command the drive holds the robot: the torques in flight are its gravity torque
         self._in_flight = [np.clip(self.model.gravity(state.q), -self.tau_max, self.tau_max)] * self.delay
         self.anchor = np.concatenate([state.q, state.dq])
@@ -298,6 +318,8 @@ class DynamicMpc(RecedingHorizon):
 
     def compute(self, t: float, state: RobotState) -> Command:
         n = self.n
+        if self.observer is not None:  # the estimate stands for the measurement from here on
+            state = RobotState(*self._observed(state.q, state.dq))
         if self.delay:  # plan for the tick this torque will act at, from the state predicted for it
             q_pred, dq_pred = self._predicted(state.q, state.dq)
             state = RobotState(q_pred, dq_pred)
@@ -311,8 +333,11 @@ class DynamicMpc(RecedingHorizon):
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.tau_prev = tau
-        if self.delay:
+        if self.delay:  # the oldest torque in flight reaches the drive now; this one joins the queue
+            self._acting = self._in_flight[0]
             self._in_flight = [*self._in_flight[1:], tau]
+        else:
+            self._acting = tau
         self.anchor = x1
         self.last_stats = stats
         return Command(tau=tau, q_nominal=self.lin.x[1, :n].copy())

@@ -179,3 +179,39 @@ def test_delay_compensation_undoes_a_known_delay_on_a_plant_that_is_the_model():
     np.testing.assert_allclose(compensated.q, ideal.q, atol=1e-9)
     np.testing.assert_allclose(compensated.tau_applied, ideal.tau_applied, atol=1e-6)
     assert np.abs(uncompensated.q - ideal.q).max() > 1e-6
+
+
+def test_the_observers_gains_are_checked_when_the_file_is_read():
+    from hmpc_cli.errors import ConfigError
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    config = load_scenario(path, ["controllers.dynamic_mpc.observer={}"])
+    assert config.controllers["dynamic_mpc"].observer.position_gain == 0.3
+    for bad in ("{position_gain: 0}", "{velocity_gain: 1.5}", "{gain: 0.1}"):
+        with pytest.raises(ConfigError, match="controllers.dynamic_mpc.observer"):
+            load_scenario(path, [f"controllers.dynamic_mpc.observer={bad}"])
+
+
+@pytest.mark.slow
+def test_the_observer_keeps_the_velocity_noise_out_of_the_torque_and_changes_nothing_without_it():
+    """On the parcel with 3 × the noise of issue 18 (3e-5 rad, 3e-3 rad/s) the feedback MPC's wrist
+    torques ring (chatter well above 0.5 %); with the model-based observer they do not, at the same
+    tracking. On a plant that is the model the observer's estimate is the measured state, and the run
+    is the plain one."""
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    noise = ["simulation.duration_s=1.5", "plant.sensor_noise={q_rad: 3e-5, dq_rad_s: 3e-3}"]
+    observed = ["controllers.dynamic_mpc.observer={}"]
+
+    def run(overrides):
+        return compute_metrics(simulate(load_scenario(path, overrides), "dynamic_mpc"))
+
+    raw, filtered = run(noise), run([*noise, *observed])
+    assert raw["chatter_share"] > 0.05 and filtered["chatter_share"] <= 0.005
+    assert filtered["torque_step_mean_ratio"] < 0.5 * raw["torque_step_mean_ratio"]
+    assert filtered["accumulated_position_error_m"] < 1.2 * raw["accumulated_position_error_m"]
+    ideal, ideal_observed = run(["simulation.duration_s=0.5"]), run(["simulation.duration_s=0.5", *observed])
+    for key in ("accumulated_position_error_m", "accumulated_orientation_error_rad"):
+        assert ideal_observed[key] == pytest.approx(ideal[key], rel=1e-6)
