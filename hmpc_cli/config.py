@@ -214,14 +214,19 @@ class PlantConfig(_Strict):
 
 class ObserverConfig(_Strict):
     """The dynamic MPC's state observer: each tick its model predicts the state from the last estimate
-    under the torque that acted, and the measurement corrects the prediction by these shares of the
-    residual r = measured − predicted (per tick): q += position_gain r_q, q̇ += velocity_gain r_q̇ +
-    position_to_velocity_gain r_q / dt. A measurement that is the model's state leaves the estimate on
-    it; the noise is filtered by the gains; a model that is not the plant (friction, payload, lag) biases it."""
+    under the torque that acted plus the estimated disturbance d, and the measurement corrects the
+    prediction by these shares of the residual r = measured − predicted (per tick): q += position_gain
+    r_q, q̇ += velocity_gain r_q̇ + position_to_velocity_gain r_q / dt, and d += disturbance_gain M (r_q̇ +
+    r_q / dt) / dt (the joint torque the model does not explain: friction, an unknown payload share).
+    A measurement that is the model's state leaves the estimate on it; the noise is filtered by the
+    gains; d keeps the estimate unbiased where the model is not the plant (it is not fed forward)."""
 
     position_gain: float = Field(0.3, gt=0, le=1)
     velocity_gain: float = Field(0.1, ge=0, le=1)
     position_to_velocity_gain: float = Field(0.05, ge=0, le=1)
+    disturbance_gain: float = Field(
+        0.02, ge=0, le=1, description="per tick; 0: no disturbance estimate (measured: 0.1 is too much)"
+    )
 
 
 TaskJacobians = Literal["projected", "full"]

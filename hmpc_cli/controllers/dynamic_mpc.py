@@ -153,6 +153,7 @@ class DynamicMpc(RecedingHorizon):
         self.observer = config.observer
         self._estimate: tuple[np.ndarray, np.ndarray] | None = None  # the observer's (q, q̇), None: none yet
         self._acting = np.zeros(n)  # the torque acting over the present tick (the observer's input)
+        self._disturbance = np.zeros(n)  # the observer's estimate of the joint torque the model misses
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0  # the nominal's linearisation is timed apart (``_stage``)
 
@@ -292,17 +293,22 @@ class DynamicMpc(RecedingHorizon):
 
     def _observed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The observer's estimate of the present state (``ObserverConfig``): the model's step from the
-        last estimate under the torque that acted, corrected by the measurement (q, dq)."""
+        last estimate under the torque that acted and the estimated disturbance, corrected by the
+        measurement (q, dq)."""
         if self._estimate is None:  # the first tick: nothing predicted yet
             self._estimate = (q.copy(), dq.copy())
+            self._disturbance = np.zeros(self.n)
             return self._estimate
         q_hat, dq_hat = self._estimate
-        dq_pred = dq_hat + self.dt * self.model.forward_dynamics(q_hat, dq_hat, self._acting)
-        q_pred = q_hat + self.dt * dq_pred
+        dt, obs = self.dt, self.observer
+        dq_pred = dq_hat + dt * self.model.forward_dynamics(q_hat, dq_hat, self._acting + self._disturbance)
+        q_pred = q_hat + dt * dq_pred
         r_q, r_dq = q - q_pred, dq - dq_pred
-        obs = self.observer
+        if obs.disturbance_gain:  # the torque that explains the residual, taken in by a share per tick
+            unexplained = self.model.mass_matrix(q_hat) @ (r_dq + r_q / dt) / dt
+            self._disturbance = self._disturbance + obs.disturbance_gain * unexplained
         q_hat = q_pred + obs.position_gain * r_q
-        dq_hat = dq_pred + obs.velocity_gain * r_dq + (obs.position_to_velocity_gain / self.dt) * r_q
+        dq_hat = dq_pred + obs.velocity_gain * r_dq + (obs.position_to_velocity_gain / dt) * r_q
         self._estimate = (q_hat, dq_hat)
         return self._estimate
 

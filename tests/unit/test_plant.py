@@ -215,3 +215,25 @@ def test_the_observer_keeps_the_velocity_noise_out_of_the_torque_and_changes_not
     ideal, ideal_observed = run(["simulation.duration_s=0.5"]), run(["simulation.duration_s=0.5", *observed])
     for key in ("accumulated_position_error_m", "accumulated_orientation_error_rad"):
         assert ideal_observed[key] == pytest.approx(ideal[key], rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_observers_disturbance_estimate_keeps_it_unbiased_under_unknown_friction():
+    """10 % Coulomb friction the model does not know: without its disturbance estimate the observer's
+    prediction lags and the orientation error more than doubles against the plain feedback MPC (which
+    reads the measurement as it is); with it, the observer tracks as the plain MPC does."""
+    from hmpc_cli.metrics import compute_metrics
+    from hmpc_cli.runner import simulate
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    friction = ["simulation.duration_s=2", "plant.friction_nm=[23.9, 23.9, 12.45, 3.2, 4.096, 2.56]"]
+
+    def orientation(overrides):
+        m = compute_metrics(simulate(load_scenario(path, [*friction, *overrides]), "dynamic_mpc"))
+        return m["accumulated_orientation_error_rad"]
+
+    plain = orientation([])
+    biased = orientation(["controllers.dynamic_mpc.observer={disturbance_gain: 0}"])
+    unbiased = orientation(["controllers.dynamic_mpc.observer={}"])
+    assert biased > 2.0 * plain
+    assert unbiased < 1.1 * plain
