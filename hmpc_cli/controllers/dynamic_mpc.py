@@ -282,13 +282,15 @@ class DynamicMpc(RecedingHorizon):
         return self.form.unpack(delta, x0, G_delta)
 
     # -- the controller interface -------------------------------------------------------------------
+    def _model_step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One tick of the model under torque tau: the semi-implicit Euler step (the simulator's)."""
+        dq = dq + self.dt * self.model.forward_dynamics(q, dq, tau)
+        return q + self.dt * dq, dq
+
     def _predicted(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The state ``delay`` ticks ahead: the model's semi-implicit Euler step (the simulator's) under
-        the torques still in flight, oldest first."""
-        dt = self.dt
+        """The state ``delay`` ticks ahead: the model's steps under the torques still in flight, oldest first."""
         for tau in self._in_flight:
-            dq = dq + dt * self.model.forward_dynamics(q, dq, tau)
-            q = q + dt * dq
+            q, dq = self._model_step(q, dq, tau)
         return q, dq
 
     def _observed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -301,8 +303,7 @@ class DynamicMpc(RecedingHorizon):
             return self._estimate
         q_hat, dq_hat = self._estimate
         dt, obs = self.dt, self.observer
-        dq_pred = dq_hat + dt * self.model.forward_dynamics(q_hat, dq_hat, self._acting + self._disturbance)
-        q_pred = q_hat + dt * dq_pred
+        q_pred, dq_pred = self._model_step(q_hat, dq_hat, self._acting + self._disturbance)
         r_q, r_dq = q - q_pred, dq - dq_pred
         if obs.disturbance_gain:  # the torque that explains the residual, taken in by a share per tick
             unexplained = self.model.mass_matrix(q_hat) @ (r_dq + r_q / dt) / dt
