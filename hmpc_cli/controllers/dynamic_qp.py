@@ -217,11 +217,10 @@ class StagewiseForm(Form):
         n, N, c = m.n, m.N, m.cost_scale
         nw = n if m._rate_weighted else 0
         self.nz = N * (3 * n + nw)
-        qp = self.qp = StageQp(N, 2 * n + nw, n)
+        qp = self.qp = StageQp(N, 2 * n + nw, n, nw)  # A and B: the [q; q̇] rows; w_{k+1} = u_k
         qp.R[:] = np.diag(2.0 * (m.Q_u + m.Q_n + m.Q_r) * c)
         qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * m.Q_d * c)
         if nw:
-            qp.B[:, 2 * n :, :] = np.eye(n)  # w_{k+1} = u_k (A's w rows and columns stay zero)
             qp.S[:, :, 2 * n :] = np.diag(-2.0 * m.Q_r * c)
             qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * m.Q_r * c)  # x_N has no next torque
         self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
@@ -232,8 +231,8 @@ class StagewiseForm(Form):
         as the other formulations' δ)."""
         m = self.mpc
         n, N, lin, qp, c = m.n, m.N, m.lin, self.qp, m.cost_scale
-        qp.A[:, : 2 * n, : 2 * n] = lin.A[:N]
-        qp.B[:, : 2 * n, :] = lin.B[:N]
+        qp.A[:] = lin.A[:N]
+        qp.B[:] = lin.B[:N]
         qp.b[:] = 0.0
         qp.b[:, : 2 * n] = lin.r[:N]
         P_q, lin_q = m.task_terms()

@@ -127,10 +127,9 @@ class KinematicMpc(RecedingHorizon):
 
     def _setup_stagewise(self) -> None:
         n, N, dt = self.n, self.N, self.dt
-        qp = self.qp = StageQp(N, 2 * n, n)
-        qp.A[:, :n, :n] = np.eye(n)  # q_{k+1} = q_k + dt v_k;  v-part of z_{k+1} = v_k
-        qp.B[:, :n, :] = dt * np.eye(n)
-        qp.B[:, n:, :] = np.eye(n)
+        qp = self.qp = StageQp(N, 2 * n, n, nw=n)  # the v-part of z_{k+1} is v_k
+        qp.A[:] = np.eye(n)  # q_{k+1} = q_k + dt v_k
+        qp.B[:] = dt * np.eye(n)
         acc = 2.0 * self.Q_a / dt**2  # Q_a ‖(v_k − v_{k−1})/dt‖²
         qp.R[:] = np.diag(2.0 * self.Q_d + acc)
         qp.S[:, :, n:] = np.diag(-acc)

@@ -38,7 +38,7 @@ from hmpc_cli.qp.riccati_kernels import (
 from hmpc_cli.qp.stage import StageQp
 
 if njit is not None:
-    from hmpc_cli.qp.riccati_kernels import solve_stagewise
+    from hmpc_cli.qp.riccati_kernels import shift_warm_start, solve_stagewise
 
 STATUS = {
     SOLVED: "Solved",
@@ -79,13 +79,14 @@ class RiccatiSolver:
         self.lam = np.zeros((2, self.nz))  # the bounds' multipliers (kernel layout), 0: none to start from
         self.x = np.zeros((data.N, data.nx))
         self.u = np.zeros((data.N, data.nu))
+        self._warm = False  # whether u_start and lam hold the last solution, moved on
 
     def solve(self) -> tuple[str, bool, int]:
         """(status, solved, iterations); the solution in ``self.x`` (x_1..x_N) and ``self.u``."""
         d = self.data
         if not self.dual_warm_start:
             self.lam[:] = 0.0
-        warm = bool(self.lam.any() or self.u_start.any())
+        warm = self._warm
         cap = min(self.max_iter, self.WARM_ITERATIONS) if warm else self.max_iter
         status, iterations = solve_stagewise(*d.arrays, self.u_start, self.lam, self.tolerance, cap, self.x, self.u)
         if status != SOLVED and warm:  # a warm start that led nowhere: once more from the cold start
@@ -97,22 +98,17 @@ class RiccatiSolver:
             iterations += more
         solved = status == SOLVED
         if self.warm_start and solved:
-            self.u_start[:-1] = self.u[1:]
-            self.u_start[-1] = self.u[-1]
-            X = (d.N + 1) * d.nx  # the multipliers moved on by a stage too
-            for side in self.lam:
-                xs, us = side[:X].reshape(d.N + 1, d.nx), side[X:].reshape(d.N, d.nu)
-                xs[:-1] = xs[1:].copy()
-                us[:-1] = us[1:].copy()
+            shift_warm_start(self.u, self.u_start, self.lam, d.nx)
         elif not solved:
             self.u_start[:] = 0.0
             self.lam[:] = 0.0
+        self._warm = self.warm_start and solved
         return STATUS[status], solved, int(iterations)
 
 
 def warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) on a two-stage problem, so that no
-    timed step pays for it."""
+    timed step pays for it: the solver's, the data check's and the recentring's."""
     if njit is None:
         return
     qp = StageQp(2, 2, 1)
@@ -122,6 +118,8 @@ def warm_up() -> None:
     qp.R[:] = 1.0
     qp.lu[:], qp.uu[:] = -1.0, 1.0
     qp.x0[:] = [1.0, 0.0]
+    qp.finite()
+    qp.recentre(np.zeros((3, 2)), np.zeros((2, 1)))
     RiccatiSolver(qp).solve()
 
 

@@ -28,6 +28,14 @@ if njit is not None:
             out[i] = s
 
     @njit(cache=True, error_model="numpy")
+    def _a_v_add(A, v, out):
+        for i in range(A.shape[0]):
+            s = 0.0
+            for k in range(A.shape[1]):
+                s += A[i, k] * v[k]
+            out[i] += s
+
+    @njit(cache=True, error_model="numpy")
     def _at_v(A, v, out):
         out[:] = 0.0
         for k in range(A.shape[0]):
@@ -72,82 +80,148 @@ if njit is not None:
             v[i] = s / L[i, i]
 
     @njit(cache=True, error_model="numpy")
-    def _factor(A, B, Q, S, R, Dx, Du, P, K, L, col, Y, Rb, Sb, X, T):
+    def _factor(Ay, By, Q, S, R, Dx, Du, Pyy, Pyw, Pww, K, L, Y, Z, Rb, Sby, G, T, X):
         """The Riccati recursion's matrices for the Hessian with the barrier's diagonals Dx, Du:
-        P_k (cost-to-go), K_k (feedback), L_k (Cholesky factor of the input Hessian). The products
-        are BLAS calls into preallocated buffers (twice as fast as loops at these sizes, as
-        measured: 8.6 against 20 µs a stage at nx = 18, nu = 6). False if an input Hessian is not
-        positive definite."""
-        N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
-        P[N] = Q[N]
-        for i in range(nx):
-            P[N, i, i] += Dx[N, i]
+        P_k (cost-to-go, in the blocks of y and w, see ``solve_stagewise``), K_k (feedback), L_k
+        (Cholesky factor of the input Hessian). With w_{k+1} = u_k the recursion is that of the
+        y-states alone plus a few nu-sized terms: B'ᵀP'B' = (Bᵀ P_yy + P_wy) B + Bᵀ P_yw + P_ww,
+        B'ᵀP'A' = [(Bᵀ P_yy + P_wy) A, 0], A'ᵀP'A' = [[Aᵀ P_yy A, 0], [0, 0]]. Then with
+        G = L⁻¹ S̄ (S̄ = S + B'ᵀP'A'), K = −L⁻ᵀ G and P = Q + D + A'ᵀP'A' − Gᵀ G. The products
+        are BLAS calls into preallocated buffers; the triangular solves run along rows of nx.
+        False if an input Hessian is not positive definite."""
+        N, ny, nu = By.shape[0], By.shape[1], By.shape[2]
+        nx = Q.shape[1]
+        nw = nx - ny
+        QN = Q[N]
+        for i in range(ny):
+            for j in range(ny):
+                Pyy[N, i, j] = QN[i, j]
+            for j in range(nw):
+                Pyw[N, i, j] = QN[i, ny + j]
+            Pyy[N, i, i] += Dx[N, i]
+        for i in range(nw):
+            for j in range(nw):
+                Pww[N, i, j] = QN[ny + i, ny + j]
+            Pww[N, i, i] += Dx[N, ny + i]
         for k in range(N - 1, -1, -1):
-            Pn = P[k + 1]
-            np.dot(B[k].T, Pn, Y)  # Bᵀ P
-            np.dot(Y, B[k], Rb)  # R + Bᵀ P B + D
-            Rb += R[k]
+            np.dot(By[k].T, Pyy[k + 1], Y)  # Y = Bᵀ P_yy + P_wy
+            if nw:
+                Pn = Pyw[k + 1]
+                for i in range(nu):
+                    for j in range(ny):
+                        Y[i, j] += Pn[j, i]
+                np.dot(By[k].T, Pn, Z)  # Z = Bᵀ P_yw + P_ww
+                Pw = Pww[k + 1]
+                for i in range(nu):
+                    for j in range(nw):
+                        Z[i, j] += Pw[i, j]
+            np.dot(Y, By[k], Rb)  # R̄ = R + D + Y B + Z
+            Rk = R[k]
             for i in range(nu):
+                for j in range(nu):
+                    Rb[i, j] += Rk[i, j]
                 Rb[i, i] += Du[k, i]
-            np.dot(Y, A[k], Sb)  # S + Bᵀ P A
-            Sb += S[k]
-            if not _cholesky(Rb, L[k]):
+            if nw:
+                for i in range(nu):
+                    for j in range(nw):
+                        Rb[i, j] += Z[i, j]
+            np.dot(Y, Ay[k], Sby)  # S̄ = [S_y + Y A, S_w]
+            Lk = L[k]
+            if not _cholesky(Rb, Lk):
                 return False
-            for j in range(nx):  # K = −Rb⁻¹ Sb, column by column
-                for i in range(nu):
-                    col[i] = -Sb[i, j]
-                _chol_solve(L[k], col)
-                for i in range(nu):
-                    K[k, i, j] = col[i]
+            Sk = S[k]
+            for i in range(nu):  # G = L⁻¹ S̄, row by row
+                for j in range(ny):
+                    G[i, j] = Sby[i, j] + Sk[i, j]
+                for j in range(nw):
+                    G[i, ny + j] = Sk[i, ny + j]
+                for m in range(i):
+                    a = Lk[i, m]
+                    for j in range(nx):
+                        G[i, j] -= a * G[m, j]
+                a = 1.0 / Lk[i, i]
+                for j in range(nx):
+                    G[i, j] *= a
+            Kk = K[k]
+            for i in range(nu - 1, -1, -1):  # K = −L⁻ᵀ G
+                for j in range(nx):
+                    Kk[i, j] = -G[i, j]
+                for m in range(i + 1, nu):
+                    a = Lk[m, i]
+                    for j in range(nx):
+                        Kk[i, j] -= a * Kk[m, j]
+                a = 1.0 / Lk[i, i]
+                for j in range(nx):
+                    Kk[i, j] *= a
             if k > 0:
-                Pk = P[k]
-                np.dot(A[k].T, Pn, X)  # Q + Aᵀ P A + D + Sbᵀ K
-                np.dot(X, A[k], Pk)
-                np.dot(Sb.T, K[k], T)
-                Pk += T
-                Pk += Q[k]
-                for i in range(nx):
+                Pk = Pyy[k]
+                np.dot(Ay[k].T, Pyy[k + 1], X)  # P_yy = Q_yy + D + Aᵀ P_yy A − G_yᵀ G_y
+                np.dot(X, Ay[k], Pk)
+                np.dot(G.T, G, T)
+                Qk = Q[k]
+                for i in range(ny):
+                    for j in range(ny):
+                        Pk[i, j] += Qk[i, j] - T[i, j]
                     Pk[i, i] += Dx[k, i]
-                for i in range(nx):  # symmetric in exact arithmetic: kept so
-                    for j in range(i + 1, nx):
+                for i in range(ny):  # symmetric in exact arithmetic: kept so
+                    for j in range(i + 1, ny):
                         v = 0.5 * (Pk[i, j] + Pk[j, i])
                         Pk[i, j] = v
                         Pk[j, i] = v
+                if nw:
+                    Pk = Pyw[k]
+                    for i in range(ny):
+                        for j in range(nw):
+                            Pk[i, j] = Qk[i, ny + j] - T[i, ny + j]
+                    Pk = Pww[k]
+                    for i in range(nw):
+                        for j in range(nw):
+                            Pk[i, j] = Qk[ny + i, ny + j] - 0.5 * (T[ny + i, ny + j] + T[ny + j, ny + i])
+                        Pk[i, i] += Dx[k, ny + i]
         return True
 
     @njit(cache=True, error_model="numpy")
-    def _direction(A, B, P, K, L, gx, gu, d, dx, du, p, Pd, rb, tmp):
+    def _direction(Ay, By, Pyy, Pyw, Pww, K, L, gx, gu, d, dx, du, p, Pd, rb, tmp):
         """The LQ step for gradients gx, gu and dynamics defects d with the factors of ``_factor``:
         the backward pass of the affine terms, then the forward rollout from Δx_0 = 0."""
-        N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+        N, ny, nu = By.shape[0], By.shape[1], By.shape[2]
+        nw = Pww.shape[1]
+        nx = ny + nw
         kff = du  # the feed-forward terms, overwritten by the forward pass
         p[:] = gx[N]
         for k in range(N - 1, -1, -1):
-            _a_v(P[k + 1], d[k], Pd)
+            dk = d[k]
+            _at_v(Pyy[k + 1], dk[:ny], Pd[:ny])  # P d + p (P symmetric)
+            if nw:
+                _a_v_add(Pyw[k + 1], dk[ny:], Pd[:ny])
+                _at_v(Pyw[k + 1], dk[:ny], Pd[ny:])
+                _a_v_add(Pww[k + 1], dk[ny:], Pd[ny:])
             for i in range(nx):
                 Pd[i] += p[i]
-            _at_v(B[k], Pd, rb)
+            _at_v(By[k], Pd[:ny], rb)  # r̄ = B'ᵀ (P d + p) + g_u
             for i in range(nu):
-                rb[i] += gu[k, i]
+                rb[i] += gu[k, i] + (Pd[ny + i] if nw else 0.0)
             for i in range(nu):
                 kff[k, i] = -rb[i]
             _chol_solve(L[k], kff[k])
             if k > 0:
-                _at_v(A[k], Pd, tmp)
-                for i in range(nx):
-                    s = gx[k, i] + tmp[i]
-                    for m in range(nu):
-                        s += K[k, m, i] * rb[m]
-                    p[i] = s
+                _at_v(Ay[k], Pd[:ny], tmp[:ny])
+                _at_v(K[k], rb, p)
+                for i in range(ny):
+                    p[i] += gx[k, i] + tmp[i]
+                for i in range(ny, nx):
+                    p[i] += gx[k, i]
         dx[0] = 0.0
         for k in range(N):
             _a_v(K[k], dx[k], rb)
             for i in range(nu):
                 du[k, i] += rb[i]
-            _a_v(A[k], dx[k], tmp)
-            _a_v(B[k], du[k], dx[k + 1])
-            for i in range(nx):
+            _a_v(Ay[k], dx[k, :ny], tmp[:ny])
+            _a_v(By[k], du[k], dx[k + 1, :ny])
+            for i in range(ny):
                 dx[k + 1, i] += tmp[i] + d[k, i]
+            for i in range(nw):
+                dx[k + 1, ny + i] = du[k, i] + d[k, ny + i]
 
     @njit(cache=True, error_model="numpy")
     def _max_step(s, ds, lam, dlam, mask, alpha):
@@ -164,11 +238,27 @@ if njit is not None:
         return alpha
 
     @njit(cache=True, error_model="numpy")
+    def _step(Ay, By, bk, x, u, out, tmp):
+        """out = A' x + B' u + b: the y-states by A and B, the w-states (if any) the input."""
+        ny, nu = By.shape[0], By.shape[1]
+        _a_v(Ay, x[:ny], out[:ny])
+        _a_v(By, u, tmp[:ny])
+        for i in range(ny):
+            out[i] += tmp[i] + bk[i]
+        for i in range(out.size - ny):
+            out[ny + i] = u[i] + bk[ny + i]
+
+    @njit(cache=True, error_model="numpy")
     def solve_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, u_start, lam_start, tol, max_iter, x_out, u_out):
-        """The interior-point iterations; returns (status, iterations). ``lam_start`` (2 × (N+1)·nx +
-        N·nu: the lower then the upper bounds' multipliers over [x_0..x_N, u_0..u_{N−1}]) starts the
-        multipliers where positive (1 elsewhere) and receives the solution's."""
-        N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+        """The interior-point iterations; returns (status, iterations). The data as ``StageQp``'s:
+        A and B over the first ny states, the other nx − ny (0 or nu) the previous input, which the
+        recursion carries in closed form. ``lam_start`` (2 × (N+1)·nx + N·nu: the lower then the
+        upper bounds' multipliers over [x_0..x_N, u_0..u_{N−1}]) starts the multipliers where
+        positive (1 elsewhere) and receives the solution's. Q and R are taken as symmetric."""
+        N, ny, nu = B.shape[0], B.shape[1], B.shape[2]
+        nx = Q.shape[1]
+        nw = nx - ny
+        Ay, By = A, B
         # the bounds present, flattened: states x_1..x_N then inputs (row 0 of the state arrays unused)
         nz = (N + 1) * nx + N * nu
         lo = np.empty(nz)
@@ -206,10 +296,7 @@ if njit is not None:
                 us[k, i] = v
         tmp = np.empty(nx)
         for k in range(N):
-            _a_v(A[k], xs[k], xs[k + 1])
-            _a_v(B[k], us[k], tmp)
-            for i in range(nx):
-                xs[k + 1, i] += tmp[i] + b[k, i]
+            _step(Ay[k], By[k], b[k], xs[k], us[k], xs[k + 1], tmp)
         # slacks and multipliers; where a bound is absent they stay 0 (slack 1) and count for nothing
         sl = np.ones(nz)
         su = np.ones(nz)
@@ -237,15 +324,18 @@ if njit is not None:
         gu_flat = gu.reshape(-1)
         rdu = np.zeros((N, nu))
         d = np.zeros((N, nx))
-        P = np.zeros((N + 1, nx, nx))
+        Pyy = np.zeros((N + 1, ny, ny))
+        Pyw = np.zeros((N + 1, ny, nw))
+        Pww = np.zeros((N + 1, nw, nw))
         K = np.zeros((N, nu, nx))
         L = np.zeros((N, nu, nu))
-        X = np.zeros((nx, nx))
-        Y = np.zeros((nu, nx))
+        X = np.zeros((ny, ny))
+        Y = np.zeros((nu, ny))
+        Z = np.zeros((nu, nw))
         Rb = np.zeros((nu, nu))
-        Sb = np.zeros((nu, nx))
+        Sby = np.zeros((nu, ny))
+        G = np.zeros((nu, nx))
         T = np.zeros((nx, nx))
-        col = np.zeros(nu)
         Dz = np.zeros(nz)
         Dx = Dz[: (N + 1) * nx].reshape(N + 1, nx)
         Du = Dz[(N + 1) * nx :].reshape(N, nu)
@@ -270,12 +360,12 @@ if njit is not None:
         while True:
             # the cost's gradient and the input-gradient residual (costates by the backward recursion)
             for k in range(1, N + 1):
-                _a_v(Q[k], xs[k], gx[k])
+                _at_v(Q[k], xs[k], gx[k])  # Q symmetric
                 for i in range(nx):
                     gx[k, i] += q[k, i]
             f = 0.0  # the objective, from the gradients: ½ zᵀ(∇f + linear term), x_0's cross term whole
             for k in range(N):
-                _a_v(R[k], us[k], gu[k])
+                _at_v(R[k], us[k], gu[k])  # R symmetric
                 _a_v(S[k], xs[k], tmp_u)
                 for i in range(nu):
                     gu[k, i] += tmp_u[i] + r[k, i]
@@ -296,17 +386,17 @@ if njit is not None:
                 pi[i] = gx[N, i] - ll[N * nx + i] + lh[N * nx + i]
             res_d = 0.0
             for k in range(N - 1, -1, -1):
-                _at_v(B[k], pi, tmp_u)
+                _at_v(By[k], pi[:ny], tmp_u)  # B'ᵀ π
                 for i in range(nu):
                     j = (N + 1) * nx + k * nu + i
-                    v = gu[k, i] + tmp_u[i] - ll[j] + lh[j]
+                    v = gu[k, i] + tmp_u[i] - ll[j] + lh[j] + (pi[ny + i] if nw else 0.0)
                     rdu[k, i] = v
                     res_d = max(res_d, abs(v))
                 if k > 0:
-                    _at_v(A[k], pi, tmp)
+                    _at_v(Ay[k], pi[:ny], tmp[:ny])  # A'ᵀ π
                     for i in range(nx):
                         j = k * nx + i
-                        pi[i] = gx[k, i] + tmp[i] - ll[j] + lh[j]
+                        pi[i] = gx[k, i] + (tmp[i] if i < ny else 0.0) - ll[j] + lh[j]
             res_p = 0.0
             gap = 0.0
             for i in range(nx, nz):
@@ -319,10 +409,9 @@ if njit is not None:
                     res_p = max(res_p, abs(rpu[i]))
                     gap += su[i] * lh[i]
             for k in range(N):  # the dynamics' defects (zero up to rounding from the exact start)
-                _a_v(A[k], xs[k], tmp)
-                _a_v(B[k], us[k], d[k])
+                _step(Ay[k], By[k], b[k], xs[k], us[k], d[k], tmp)
                 for i in range(nx):
-                    d[k, i] += tmp[i] + b[k, i] - xs[k + 1, i]
+                    d[k, i] -= xs[k + 1, i]
                     res_p = max(res_p, abs(d[k, i]))
             if not (math.isfinite(res_d) and math.isfinite(res_p) and math.isfinite(gap)):
                 return NON_FINITE, it
@@ -340,7 +429,7 @@ if njit is not None:
                     Dz[i] += ll[i] / sl[i]
                 if has_hi[i]:
                     Dz[i] += lh[i] / su[i]
-            if not _factor(A, B, Q, S, R, Dx, Du, P, K, L, col, Y, Rb, Sb, X, T):
+            if not _factor(Ay, By, Q, S, R, Dx, Du, Pyy, Pyw, Pww, K, L, Y, Z, Rb, Sby, G, T, X):
                 return NOT_CONVEX, it
             sigma_mu = 0.0
             for corrector in range(2):
@@ -359,7 +448,7 @@ if njit is not None:
                         c = sigma_mu - (dsu[i] * dlh[i] if corrector else 0.0)
                         v += c / su[i] - lh[i] / su[i] * rpu[i]
                     gt[i] = v
-                _direction(A, B, P, K, L, gtx, gtu, d, dzx, dzu, p, Pd, rb, tmp)
+                _direction(Ay, By, Pyy, Pyw, Pww, K, L, gtx, gtu, d, dzx, dzu, p, Pd, rb, tmp)
                 for i in range(nz):
                     if has_lo[i]:
                         c = sigma_mu - (dsl[i] * dll[i] if corrector else 0.0)
@@ -412,8 +501,10 @@ if njit is not None:
     @njit(cache=True, error_model="numpy")
     def recentre_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, x_bar, u_bar):
         """``StageQp.recentre`` in place (see there)."""
-        N, nx, nu = B.shape[0], B.shape[1], B.shape[2]
+        N, ny, nu = B.shape[0], B.shape[1], B.shape[2]
+        nx = Q.shape[1]
         tx = np.empty(nx)
+        t2 = np.empty(nx)
         tu = np.empty(nu)
         for k in range(N):
             _a_v(R[k], u_bar[k], tu)
@@ -422,12 +513,9 @@ if njit is not None:
             _a_v(S[k], x_bar[k], tu)
             for i in range(nu):
                 r[k, i] += tu[i]
-            _a_v(A[k], x_bar[k], tx)
+            _step(A[k], B[k], b[k], x_bar[k], u_bar[k], tx, t2)
             for i in range(nx):
-                b[k, i] += tx[i] - x_bar[k + 1, i]
-            _a_v(B[k], u_bar[k], tx)
-            for i in range(nx):
-                b[k, i] += tx[i]
+                b[k, i] = tx[i] - x_bar[k + 1, i]
             if k > 0:
                 _at_v(S[k], u_bar[k], tx)
                 for i in range(nx):
@@ -450,3 +538,35 @@ if njit is not None:
                     lu[k, i] -= u_bar[k, i]
                 if abs(uu[k, i]) < INFINITY:
                     uu[k, i] -= u_bar[k, i]
+
+    @njit(cache=True, error_model="numpy")
+    def all_finite(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu):
+        """Whether every value of the stage-wise QP's data is finite (``StageQp.finite``)."""
+        for a in (A.ravel(), B.ravel(), Q.ravel(), S.ravel(), R.ravel()):
+            for v in a:
+                if not math.isfinite(v):
+                    return False
+        for a in (b.ravel(), q.ravel(), r.ravel(), x0, lx.ravel(), ux.ravel(), lu.ravel(), uu.ravel()):
+            for v in a:
+                if not math.isfinite(v):
+                    return False
+        return True
+
+    @njit(cache=True, error_model="numpy")
+    def shift_warm_start(u, u_start, lam, nx):
+        """The next tick's start: the solution's inputs and its bounds' multipliers (``lam``, in the
+        kernel's layout) moved on by a stage, the last stage repeated."""
+        N, nu = u.shape[0], u.shape[1]
+        for k in range(N - 1):
+            for i in range(nu):
+                u_start[k, i] = u[k + 1, i]
+        for i in range(nu):
+            u_start[N - 1, i] = u[N - 1, i]
+        X = (N + 1) * nx
+        for side in range(2):
+            lam_s = lam[side]
+            for j in range(N * nx):
+                lam_s[j] = lam_s[j + nx]
+            for j in range((N - 1) * nu):
+                lam_s[X + j] = lam_s[X + j + nu]
+

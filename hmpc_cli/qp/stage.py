@@ -6,9 +6,17 @@ The problem (``StageQp``), over the inputs u_0..u_{N−1} and the states x_1..x_
               + ½ x_Nᵀ Q_N x_N + q_Nᵀ x_N
     subject to  x_{k+1} = A_k x_k + B_k u_k + b_k,   lu_k ≤ u_k ≤ uu_k,   lx_k ≤ x_k ≤ ux_k  (k ≥ 1),
 
-every bound a box (one-sided or absent where it is ±``INFINITY``). Its data are per-stage arrays
-that a controller writes in place each tick, as it does ``QpData``'s; ``dense`` gives the same
-problem as a ``QpData`` for the general solvers.
+every bound a box (one-sided or absent where it is ±``INFINITY``), Q_k and R_k symmetric.
+
+The state may end in ``nw`` = nu states that are the previous input: x = [y; w] with
+
+    y_{k+1} = A_k y_k + B_k u_k + b_k,   w_{k+1} = u_k + b_k (its w part),
+
+so that a cost on the input's rate, (u_k − w_k)ᵀ W (u_k − w_k), is a stage cost. Then ``A`` and
+``B`` hold the y rows and columns alone (ny = nx − nw of them), and the riccati solver's recursion
+runs on y with a few nu-sized terms for w instead of on the whole state (``dense`` writes the
+whole matrices for the other solvers). The data are per-stage arrays that a controller writes in
+place each tick, as it does ``QpData``'s; ``dense`` gives the same problem as a ``QpData``.
 """
 
 from __future__ import annotations
@@ -20,18 +28,21 @@ import numpy as np
 from hmpc_cli.qp.riccati_kernels import INFINITY, njit
 
 if njit is not None:
-    from hmpc_cli.qp.riccati_kernels import recentre_stagewise
+    from hmpc_cli.qp.riccati_kernels import all_finite, recentre_stagewise
 
 
 class StageQp:
     """The stage-wise QP's data (see the module docstring), zero costs and no bounds to start with."""
 
-    def __init__(self, N: int, nx: int, nu: int) -> None:
+    def __init__(self, N: int, nx: int, nu: int, nw: int = 0) -> None:
         if N < 1 or nx < 1 or nu < 1:
             raise ValueError("a stage-wise QP needs N, nx, nu ≥ 1")
-        self.N, self.nx, self.nu = N, nx, nu
-        self.A = np.zeros((N, nx, nx))
-        self.B = np.zeros((N, nx, nu))
+        if nw not in (0, nu) or nw >= nx:
+            raise ValueError("nw (the states that are the previous input) must be 0 or nu, and below nx")
+        self.N, self.nx, self.nu, self.nw = N, nx, nu, nw
+        self.ny = ny = nx - nw
+        self.A = np.zeros((N, ny, ny))  # the y-states' dynamics (all the states' when nw = 0)
+        self.B = np.zeros((N, ny, nu))
         self.b = np.zeros((N, nx))
         self.Q = np.zeros((N + 1, nx, nx))  # Q_0 and q_0 only add a constant: never read
         self.S = np.zeros((N, nu, nx))
@@ -52,7 +63,9 @@ class StageQp:
 
     def finite(self) -> bool:
         """Whether every value is finite (the bounds' ±INFINITY are finite)."""
-        return all(math.isfinite(float(a.sum())) for a in self.arrays)
+        if njit is None:  # pragma: no cover - numba is a core dependency
+            return all(math.isfinite(float(a.sum())) for a in self.arrays)
+        return bool(all_finite(*self.arrays))
 
     @property
     def n(self) -> int:
@@ -72,10 +85,24 @@ class StageQp:
     def rollout(self, u: np.ndarray) -> np.ndarray:
         """The states x_1..x_N that the inputs ``u`` (N × nu) give from x_0."""
         x = np.empty((self.N, self.nx))
-        prev = self.x0
+        ny, prev = self.ny, self.x0
         for k in range(self.N):
-            prev = x[k] = self.A[k] @ prev + self.B[k] @ u[k] + self.b[k]
+            x[k, :ny] = self.A[k] @ prev[:ny] + self.B[k] @ u[k] + self.b[k, :ny]
+            if self.nw:
+                x[k, ny:] = u[k] + self.b[k, ny:]
+            prev = x[k]
         return x
+
+    def whole_dynamics(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Stage k's A and B over the whole state (the w rows: w_{k+1} = u_k)."""
+        ny = self.ny
+        A = np.zeros((self.nx, self.nx))
+        B = np.zeros((self.nx, self.nu))
+        A[:ny, :ny] = self.A[k]
+        B[:ny] = self.B[k]
+        if self.nw:
+            B[ny:] = np.eye(self.nw)
+        return A, B
 
     def objective(self, x: np.ndarray, u: np.ndarray) -> float:
         """The cost of states x_1..x_N (N × nx) and inputs u (N × nu)."""
@@ -101,22 +128,23 @@ class StageQp:
         C = np.zeros((X, X + U))
         rhs = np.zeros(X)
         for k in range(N):
+            A_k, B_k = self.whole_dynamics(k)
             xs, us = slice(k * nx, (k + 1) * nx), slice(X + k * nu, X + (k + 1) * nu)
             H[us, us] = self.R[k]
             g[us] = self.r[k]
             H[xs, xs] = self.Q[k + 1]
             g[xs] = self.q[k + 1]
             C[xs, xs] = np.eye(nx)
-            C[xs, us] = -self.B[k]
+            C[xs, us] = -B_k
             rhs[xs] = self.b[k]
             if k == 0:
                 g[us] += self.S[0] @ self.x0
-                rhs[xs] += self.A[0] @ self.x0
+                rhs[xs] += A_k @ self.x0
             else:
                 prev = slice((k - 1) * nx, k * nx)
                 H[us, prev] = self.S[k]
                 H[prev, us] = self.S[k].T
-                C[xs, prev] = -self.A[k]
+                C[xs, prev] = -A_k
         qp = QpData(sparse.csc_matrix(np.triu(np.ones_like(H))), sparse.csc_matrix(np.ones_like(C)))
         iu = np.triu_indices(X + U)
         qp.P_data[qp.positions("P", *iu)] = H[iu]

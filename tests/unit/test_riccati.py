@@ -10,13 +10,17 @@ from hmpc_cli.qp.clarabel import TIGHT_CLARABEL
 from hmpc_cli.qp.riccati import RiccatiSolver
 
 
-def random_qp(seed: int, N: int = 8, nx: int = 4, nu: int = 2, state_box: float = 3.0, input_box: float = 0.5):
-    """A convex stage-wise QP with cross terms, affine dynamics and boxes on u and x."""
+def random_qp(
+    seed: int, N: int = 8, nx: int = 4, nu: int = 2, state_box: float = 3.0, input_box: float = 0.5, nw: int = 0
+):
+    """A convex stage-wise QP with cross terms, affine dynamics and boxes on u and x; with nw = nu
+    the last nu states are the previous input (their w_{k+1} = u_k + b_w)."""
     rng = np.random.default_rng(seed)
-    qp = StageQp(N, nx, nu)
+    qp = StageQp(N, nx, nu, nw)
+    ny = nx - nw
     for k in range(N):
-        qp.A[k] = np.eye(nx) + 0.1 * rng.normal(size=(nx, nx))
-        qp.B[k] = rng.normal(size=(nx, nu))
+        qp.A[k] = np.eye(ny) + 0.1 * rng.normal(size=(ny, ny))
+        qp.B[k] = rng.normal(size=(ny, nu))
         qp.b[k] = 0.1 * rng.normal(size=nx)
         M = rng.normal(size=(nx + nu, nx + nu))
         H = M @ M.T / (nx + nu) + 0.01 * np.eye(nx + nu)
@@ -56,9 +60,12 @@ def check_feasible(qp: StageQp, x: np.ndarray, u: np.ndarray, tol: float = 1e-7)
     assert np.all(x >= qp.lx[1:] - tol) and np.all(x <= qp.ux[1:] + tol)
 
 
+@pytest.mark.parametrize("nw", [0, 2], ids=["general", "previous-input states"])
 @pytest.mark.parametrize("seed", range(8))
-def test_random_problems_with_active_bounds_reach_clarabels_optimum(seed):
-    qp = random_qp(seed)
+def test_random_problems_with_active_bounds_reach_clarabels_optimum(seed, nw):
+    """Also with the state ending in the previous input (the recursion's closed form for w, the
+    rate term's structure), against Clarabel on the whole matrices (``StageQp.dense``)."""
+    qp = random_qp(seed, nx=4 + nw, nw=nw, state_box=5.0 if nw else 3.0)
     solver, status, solved, iterations = solve(qp)
     assert solved, status
     x_ref, u_ref, f_ref = reference(qp)
