@@ -139,12 +139,13 @@ class KinematicMpc(RecedingHorizon):
 
     def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """Per stage s = 1..N the task cost's Hessian 2ĴᵀWĴ (N × n × n) and linear term (N × n) in x_s."""
-        J = self.J_nom[1:]  # (N, m, n)
+        J = self.J_nom[1:]  # (N, m, n); batched products (einsum takes twice as long at these sizes)
         WJ = J * self.w[None, :, None]
-        target = np.einsum("smi,si->sm", J, self.q_nom[1:])
+        target = np.matmul(J, self.q_nom[1:, :, None])  # (N, m, 1)
         if self.config.keep_residual:
-            target = target + self.residual_nom[1:]
-        return 2.0 * np.einsum("smi,smj->sij", J, WJ), -2.0 * np.einsum("smi,sm->si", WJ, target)
+            target += self.residual_nom[1:, :, None]
+        WJ_T = WJ.transpose(0, 2, 1)
+        return 2.0 * np.matmul(WJ_T, J), -2.0 * np.matmul(WJ_T, target)[:, :, 0]
 
     def _build_stagewise(self, i: int, q: np.ndarray, dq: np.ndarray) -> StageQp:
         """The stage-wise QP of tick i, recentred on the nominal (its positions and their finite

@@ -19,21 +19,29 @@ SOLVED, MAX_ITER, NOT_CONVEX, INFEASIBLE_BOX, NON_FINITE = 0, 1, 2, 3, 4
 
 if njit is not None:
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _dot(a, v, n):
+        """Σ a[k] v[k] over k < n, in four running sums (the sums' chains overlap; fixed order)."""
+        s0 = s1 = s2 = s3 = 0.0
+        m = n - n % 4
+        for k in range(0, m, 4):
+            s0 += a[k] * v[k]
+            s1 += a[k + 1] * v[k + 1]
+            s2 += a[k + 2] * v[k + 2]
+            s3 += a[k + 3] * v[k + 3]
+        for k in range(m, n):
+            s0 += a[k] * v[k]
+        return (s0 + s1) + (s2 + s3)
+
     @njit(cache=True, error_model="numpy")
     def _a_v(A, v, out):
         for i in range(A.shape[0]):
-            s = 0.0
-            for k in range(A.shape[1]):
-                s += A[i, k] * v[k]
-            out[i] = s
+            out[i] = _dot(A[i], v, A.shape[1])
 
     @njit(cache=True, error_model="numpy")
     def _a_v_add(A, v, out):
         for i in range(A.shape[0]):
-            s = 0.0
-            for k in range(A.shape[1]):
-                s += A[i, k] * v[k]
-            out[i] += s
+            out[i] += _dot(A[i], v, A.shape[1])
 
     @njit(cache=True, error_model="numpy")
     def _at_v(A, v, out):
@@ -539,18 +547,30 @@ if njit is not None:
                 if abs(uu[k, i]) < INFINITY:
                     uu[k, i] -= u_bar[k, i]
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _zero_if_finite(a):
+        """0 if every value of the flat array is finite, NaN otherwise (v·0 is NaN for ±inf and NaN)."""
+        s0 = s1 = s2 = s3 = 0.0
+        n = a.size
+        m = n - n % 4
+        for k in range(0, m, 4):
+            s0 += a[k] * 0.0
+            s1 += a[k + 1] * 0.0
+            s2 += a[k + 2] * 0.0
+            s3 += a[k + 3] * 0.0
+        for k in range(m, n):
+            s0 += a[k] * 0.0
+        return s0 + s1 + s2 + s3
+
     @njit(cache=True, error_model="numpy")
     def all_finite(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu):
         """Whether every value of the stage-wise QP's data is finite (``StageQp.finite``)."""
-        for a in (A.ravel(), B.ravel(), Q.ravel(), S.ravel(), R.ravel()):
-            for v in a:
-                if not math.isfinite(v):
-                    return False
-        for a in (b.ravel(), q.ravel(), r.ravel(), x0, lx.ravel(), ux.ravel(), lu.ravel(), uu.ravel()):
-            for v in a:
-                if not math.isfinite(v):
-                    return False
-        return True
+        s = _zero_if_finite(A.ravel()) + _zero_if_finite(B.ravel()) + _zero_if_finite(Q.ravel())
+        s += _zero_if_finite(S.ravel()) + _zero_if_finite(R.ravel()) + _zero_if_finite(b.ravel())
+        s += _zero_if_finite(q.ravel()) + _zero_if_finite(r.ravel()) + _zero_if_finite(x0)
+        s += _zero_if_finite(lx.ravel()) + _zero_if_finite(ux.ravel()) + _zero_if_finite(lu.ravel())
+        s += _zero_if_finite(uu.ravel())
+        return s == 0.0
 
     @njit(cache=True, error_model="numpy")
     def shift_warm_start(u, u_start, lam, nx):
