@@ -232,17 +232,13 @@ if njit is not None:
                 dx[k + 1, ny + i] = du[k, i] + d[k, ny + i]
 
     @njit(cache=True, error_model="numpy")
-    def _max_step(s, ds, lam, dlam, mask, alpha):
-        for i in range(s.size):
-            if mask[i]:
-                if ds[i] < 0.0:
-                    a = -s[i] / ds[i]
-                    if a < alpha:
-                        alpha = a
-                if dlam[i] < 0.0:
-                    a = -lam[i] / dlam[i]
-                    if a < alpha:
-                        alpha = a
+    def _max_step(v, dv, mask, alpha):
+        """The longest step (at most alpha) along dv that keeps the masked entries of v ≥ 0."""
+        for i in range(v.size):
+            if mask[i] and dv[i] < 0.0:
+                a = -v[i] / dv[i]
+                if a < alpha:
+                    alpha = a
         return alpha
 
     @njit(cache=True, error_model="numpy")
@@ -470,28 +466,39 @@ if njit is not None:
                         dl = (c - su[i] * lh[i] - lh[i] * ds) / su[i]
                         dsu[i] = ds
                         dlh[i] = dl
-                alpha = _max_step(sl, dsl, ll, dll, has_lo, 1.0)
-                alpha = _max_step(su, dsu, lh, dlh, has_hi, alpha)
+                # the longest steps that keep the slacks (primal) and the multipliers (dual)
+                # positive, taken apart: the multipliers of bounds far from binding shrink by the
+                # affine step's −λ, which alone would hold one common step at 99.5 % of 1 and
+                # leave 1/200 of every residual (one iteration per factor 200 where no bound
+                # binds). The predictor's are at most 1; the corrector's may exceed it, so that
+                # 99.5 % of them is still a full step where nothing comes near its boundary.
+                cap = 1.0 if corrector == 0 else 1.0 / 0.995
+                alpha_p = _max_step(su, dsu, has_hi, _max_step(sl, dsl, has_lo, cap))
+                alpha_d = _max_step(lh, dlh, has_hi, _max_step(ll, dll, has_lo, cap))
                 if corrector == 0:
                     if m == 0:
                         break
                     gap_aff = 0.0
                     for i in range(nz):
                         if has_lo[i]:
-                            gap_aff += (sl[i] + alpha * dsl[i]) * (ll[i] + alpha * dll[i])
+                            gap_aff += (sl[i] + alpha_p * dsl[i]) * (ll[i] + alpha_d * dll[i])
                         if has_hi[i]:
-                            gap_aff += (su[i] + alpha * dsu[i]) * (lh[i] + alpha * dlh[i])
+                            gap_aff += (su[i] + alpha_p * dsu[i]) * (lh[i] + alpha_d * dlh[i])
                     sigma = (gap_aff / gap) ** 3
                     sigma_mu = sigma * mu
-            alpha = 1.0 if m == 0 else min(1.0, 0.995 * alpha)
+            if m == 0:
+                alpha_p = alpha_d = 1.0
+            else:
+                alpha_p = min(1.0, 0.995 * alpha_p)
+                alpha_d = min(1.0, 0.995 * alpha_d)
             for i in range(nz):
-                z[i] += alpha * dz[i]
+                z[i] += alpha_p * dz[i]
                 if has_lo[i]:
-                    sl[i] += alpha * dsl[i]
-                    ll[i] += alpha * dll[i]
+                    sl[i] += alpha_p * dsl[i]
+                    ll[i] += alpha_d * dll[i]
                 if has_hi[i]:
-                    su[i] += alpha * dsu[i]
-                    lh[i] += alpha * dlh[i]
+                    su[i] += alpha_p * dsu[i]
+                    lh[i] += alpha_d * dlh[i]
             xs[0] = x0  # Δx_0 = 0: kept exact
             dsl[:] = 0.0
             dsu[:] = 0.0
