@@ -321,7 +321,7 @@ class KinematicMpcConfig(_MpcConfig):
         "auto",
         description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity rows); stagewise: state "
         "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati; "
-        "auto: stagewise from horizon 40 on (with solver: auto), else sparse",
+        "auto: stagewise from horizon 20 on (with solver: auto), else sparse",
     )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
@@ -349,7 +349,7 @@ class KinematicMpcConfig(_MpcConfig):
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
 
     DENSE_FORMULATION: ClassVar[str] = "sparse"
-    STAGEWISE_FROM: ClassVar[int] = 40  # hmpc bench configs/singularity.yaml -c kinematic_mpc (docs/measurements)
+    STAGEWISE_FROM: ClassVar[int] = 20  # hmpc bench configs/singularity.yaml -c kinematic_mpc (docs/performance.md)
 
     @classmethod
     def _auto_solver(cls, data: dict) -> str:
@@ -404,7 +404,7 @@ class DynamicMpcConfig(_MpcConfig):
         description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; with daqp "
         "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N); "
         "stagewise: the same problem as per-stage matrices for solver: riccati (a Riccati recursion per "
-        "iteration, time linear in N); auto: stagewise from horizon 40 on (with solver: auto), else condensed",
+        "iteration, time linear in N); auto: stagewise from horizon 20 on (with solver: auto), else condensed",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(
@@ -454,7 +454,7 @@ class DynamicMpcConfig(_MpcConfig):
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
 
     DENSE_FORMULATION: ClassVar[str] = "condensed"
-    STAGEWISE_FROM: ClassVar[int] = 40  # hmpc bench configs/payload.yaml -c dynamic_mpc (docs/measurements)
+    STAGEWISE_FROM: ClassVar[int] = 20  # hmpc bench configs/payload.yaml -c dynamic_mpc (docs/performance.md)
 
     @classmethod
     def _auto_solver(cls, data: dict) -> str:

@@ -5,6 +5,10 @@ get slacks and multipliers, and each iteration's Newton system is, after elimina
 equality-constrained LQ problem whose Hessian only gains diagonal terms (λ/s). That problem is solved
 by one backward Riccati recursion (a Cholesky factorisation of an nu×nu matrix per stage), whose
 factors serve the predictor and the corrector alike; time is linear in N (the dense forms cost N³).
+States that are the previous input (``StageQp.nw``, the torque-rate term's) are carried in closed
+form, so the recursion's matrices are those of the other states. The primal (slacks) and dual
+(multipliers) step lengths are taken apart: one common step would be held at 99.5 % by the
+multipliers of bounds far from binding, which the affine step sends towards zero.
 The dynamics' multipliers never appear: the costates of each iterate are the backward recursion
 π_N = ∇ₓℓ_N, π_k = ∇ₓℓ_k + A_kᵀ π_{k+1} of the Lagrangian's state gradient, so the only dual
 residual is the input gradient R u + S x + r + Bᵀπ − λₗ + λᵤ.
@@ -56,8 +60,9 @@ def available() -> bool:
 class RiccatiSolver:
     """Solves a ``StageQp``'s current values. Warm start (default): the last solution's inputs and
     its bounds' multipliers moved on by a stage (the states those inputs give, the slacks they
-    leave); closed loop on configs/ci/payload_short.yaml at N = 10 that takes 1.9 iterations a tick
-    on average against 5.5 from the cold start (inputs zero, multipliers one). A warm start that does
+    leave); closed loop on configs/ci/payload_short.yaml at N = 10 that takes 1.37 iterations a tick
+    on average against 5.1 from the cold start (inputs zero, multipliers one), and many ticks none
+    (the shifted solution already meets the tolerance). A warm start that does
     not converge is retried cold in the same call, so it costs time, never a failed tick."""
 
     WARM_ITERATIONS = 20  # a warm start still short of the optimum after these is given up (closed loop: ≤ 11)
