@@ -78,7 +78,6 @@ class RiccatiSolver:
         self.tolerance = float(tolerance)
         self.max_iter = int(max_iter)
         self.warm_start = bool(warm_start)
-        self.dual_warm_start = self.warm_start
         self.u_start = np.zeros((data.N, data.nu))
         self.nz = (data.N + 1) * data.nx + data.N * data.nu
         self.lam = np.zeros((2, self.nz))  # the bounds' multipliers (kernel layout), 0: none to start from
@@ -89,7 +88,7 @@ class RiccatiSolver:
     def solve(self) -> tuple[str, bool, int]:
         """(status, solved, iterations); the solution in ``self.x`` (x_1..x_N) and ``self.u``."""
         d = self.data
-        if not self.dual_warm_start:
+        if not self.warm_start:  # the kernel leaves the last solution's multipliers in lam
             self.lam[:] = 0.0
         warm = self._warm
         cap = min(self.max_iter, self.WARM_ITERATIONS) if warm else self.max_iter

@@ -262,7 +262,6 @@ if njit is not None:
         N, ny, nu = B.shape[0], B.shape[1], B.shape[2]
         nx = Q.shape[1]
         nw = nx - ny
-        Ay, By = A, B
         # the bounds present, flattened: states x_1..x_N then inputs (row 0 of the state arrays unused)
         nz = (N + 1) * nx + N * nu
         lo = np.empty(nz)
@@ -300,7 +299,7 @@ if njit is not None:
                 us[k, i] = v
         tmp = np.empty(nx)
         for k in range(N):
-            _step(Ay[k], By[k], b[k], xs[k], us[k], xs[k + 1], tmp)
+            _step(A[k], B[k], b[k], xs[k], us[k], xs[k + 1], tmp)
         # slacks and multipliers; where a bound is absent they stay 0 (slack 1) and count for nothing
         sl = np.ones(nz)
         su = np.ones(nz)
@@ -390,14 +389,14 @@ if njit is not None:
                 pi[i] = gx[N, i] - ll[N * nx + i] + lh[N * nx + i]
             res_d = 0.0
             for k in range(N - 1, -1, -1):
-                _at_v(By[k], pi[:ny], tmp_u)  # B'ᵀ π
+                _at_v(B[k], pi[:ny], tmp_u)  # B'ᵀ π
                 for i in range(nu):
                     j = (N + 1) * nx + k * nu + i
                     v = gu[k, i] + tmp_u[i] - ll[j] + lh[j] + (pi[ny + i] if nw else 0.0)
                     rdu[k, i] = v
                     res_d = max(res_d, abs(v))
                 if k > 0:
-                    _at_v(Ay[k], pi[:ny], tmp[:ny])  # A'ᵀ π
+                    _at_v(A[k], pi[:ny], tmp[:ny])  # A'ᵀ π
                     for i in range(nx):
                         j = k * nx + i
                         pi[i] = gx[k, i] + (tmp[i] if i < ny else 0.0) - ll[j] + lh[j]
@@ -413,7 +412,7 @@ if njit is not None:
                     res_p = max(res_p, abs(rpu[i]))
                     gap += su[i] * lh[i]
             for k in range(N):  # the dynamics' defects (zero up to rounding from the exact start)
-                _step(Ay[k], By[k], b[k], xs[k], us[k], d[k], tmp)
+                _step(A[k], B[k], b[k], xs[k], us[k], d[k], tmp)
                 for i in range(nx):
                     d[k, i] -= xs[k + 1, i]
                     res_p = max(res_p, abs(d[k, i]))
@@ -433,7 +432,7 @@ if njit is not None:
                     Dz[i] += ll[i] / sl[i]
                 if has_hi[i]:
                     Dz[i] += lh[i] / su[i]
-            if not _factor(Ay, By, Q, S, R, Dx, Du, Pyy, Pyw, Pww, K, L, Y, Z, Rb, Sby, G, T, X):
+            if not _factor(A, B, Q, S, R, Dx, Du, Pyy, Pyw, Pww, K, L, Y, Z, Rb, Sby, G, T, X):
                 return NOT_CONVEX, it
             sigma_mu = 0.0
             for corrector in range(2):
@@ -452,7 +451,7 @@ if njit is not None:
                         c = sigma_mu - (dsu[i] * dlh[i] if corrector else 0.0)
                         v += c / su[i] - lh[i] / su[i] * rpu[i]
                     gt[i] = v
-                _direction(Ay, By, Pyy, Pyw, Pww, K, L, gtx, gtu, d, dzx, dzu, p, Pd, rb, tmp)
+                _direction(A, B, Pyy, Pyw, Pww, K, L, gtx, gtu, d, dzx, dzu, p, Pd, rb, tmp)
                 for i in range(nz):
                     if has_lo[i]:
                         c = sigma_mu - (dsl[i] * dll[i] if corrector else 0.0)
