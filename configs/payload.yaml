@@ -80,15 +80,20 @@ controllers:
   osc:
     svd_threshold: 1e-4
   dynamic_mpc:              # paper Sec. III with the paper's weights: Q_e = 10 (mpc_weight), Q_d = 1e-4
-    horizon: 10             # (on the normalised-time velocity), no Q_u; impedance gains: joint_impedance
+    horizon: 40             # (on the normalised-time velocity), no Q_u; impedance gains: joint_impedance.
+                            # 40 steps, where the paper's laptop managed 10: the default, see below
     damping_weight: 1e-4
     torque_weight: 0.0
     keep_residual: true     # hmpc's improvement over eq. (5); false: the paper's form
     # and, by default, where hmpc departs from the paper by measurement (docs/models.md): the model's
     # Euler step semi-implicit as the plant's (discretization), each task's own Jacobian in the cost
     # (task_jacobians: full), small weights on the torque rate and on the deviation from the OSC torque
-    # (torque_rate_weight, nominal_torque_weight: 1e-9). The paper's own: discretization=explicit
-    # task_jacobians=projected torque_rate_weight=0 nominal_torque_weight=0 (its torque rings at 500 Hz)
+    # (torque_rate_weight, nominal_torque_weight: 1e-9), a weight on the rate of the plan's correction of
+    # the OSC torque (correction_rate_weight: a real loop's one-tick delay and its encoders do not set
+    # the torque ringing between its limits; it needs the 40-step horizon) and 2 % of each torque limit
+    # kept in reserve (torque_limit_margin: 0.98). The paper's own: discretization=explicit
+    # task_jacobians=projected torque_rate_weight=0 nominal_torque_weight=0 correction_rate_weight=0
+    # torque_limit_margin=1 horizon=10 (its torque rings at 500 Hz, and limit-cycles on a real loop)
   kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario

@@ -105,7 +105,8 @@ def plot(path: Path, rows: list[dict]) -> None:
     metrics = [
         ("accumulated_position_error_m", "Σ‖e_pos‖ [m]"),
         ("accumulated_orientation_error_rad", "Σ‖e_ori‖ [rad]"),
-        ("torque_step_mean_ratio", "mean |Δτ| / τ_max"),
+        ("torque_hf_ratio", "HF τ / τ_max (RMS > ~40 Hz)"),
+        ("torque_limit_share", "ticks with τ at a limit"),
     ]
     axis_label = {
         "delay": "actuation delay [ticks]",
@@ -131,7 +132,7 @@ def plot(path: Path, rows: list[dict]) -> None:
             for i, (key, _) in enumerate(metrics):
                 ax = axes[i, j]
                 x = [p[0] for p in series]
-                y = [max(p[1][key], 1e-12) for p in series]
+                y = [max(p[1][key], 1e-5) for p in series]
                 (line,) = ax.plot(x, y, marker="o", ms=3, label=name)
                 bad = [(xv, yv) for xv, yv, p in zip(x, y, series) if not math.isnan(p[1]["diverged_at_s"])]
                 if bad:
@@ -177,14 +178,15 @@ def _diverged(r: dict) -> str:
 
 def table(rows: list[dict]) -> str:
     lines = [
-        "| effect | level | controller | Σ‖e_pos‖ m | Σ‖e_ori‖ rad | max ‖e_pos‖ m | mean Δτ/τ_max | chatter % "
-        "| failed QPs | diverged at s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| effect | level | controller | Σ‖e_pos‖ m | Σ‖e_ori‖ rad | max ‖e_pos‖ m | HF τ/τ_max | τ at limit % "
+        "| mean Δτ/τ_max | chatter % | failed QPs | diverged at s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['effect']} | {r['label']} | {r['controller']} | {r['accumulated_position_error_m']:.4g} "
             f"| {r['accumulated_orientation_error_rad']:.4g} | {r['max_position_error_m']:.3g} "
+            f"| {r['torque_hf_ratio']:.3g} | {100 * r['torque_limit_share']:.2f} "
             f"| {r['torque_step_mean_ratio']:.3g} | {100 * r['chatter_share']:.2f} | {r['solver_failures']} "
             f"| {_diverged(r)} |"
         )
@@ -200,7 +202,8 @@ def collect(tasks, futures, copy: list[str]) -> list[dict]:
         rows.append({"effect": effect, "label": label, "level": level, "overrides": " ".join(shown), **m})
         print(
             f"{effect:9s} {label:28s} {name:24s} Σ‖e_pos‖ {m['accumulated_position_error_m']:10.4g} "
-            f"Σ‖e_ori‖ {m['accumulated_orientation_error_rad']:10.4g} chatter {100 * m['chatter_share']:5.2f} %",
+            f"Σ‖e_ori‖ {m['accumulated_orientation_error_rad']:10.4g} HF {m['torque_hf_ratio']:.3g} "
+            f"at limit {100 * m['torque_limit_share']:5.2f} %",
             flush=True,
         )
     return rows

@@ -575,6 +575,8 @@ def _print_summary(console, rows: list[dict]) -> None:
         ("saturated", "saturated_steps", "{}"),
         ("Δτ/limit mean", "torque_step_mean_ratio", "{:.3g}"),
         ("chatter", "chatter_share", "{:.2%}"),
+        ("HF τ/limit", "torque_hf_ratio", "{:.3g}"),
+        ("τ at limit", "torque_limit_share", "{:.2%}"),
         ("max q̇/limit", "max_velocity_ratio", "{:.3g}"),
         ("fault", "velocity_fault", "{}"),
         ("median [ms]", "compute_time_median_ms", "{:.3f}"),

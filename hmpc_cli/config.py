@@ -70,6 +70,14 @@ class RobotConfig(_Strict):
         "fingers; mimic joints are locked too, at their parent's locked position (or 0) x multiplier + offset",
     )
     initial_q_rad: list[float] | None = None
+    loop_delay_steps: int = Field(
+        0,
+        ge=0,
+        le=100,
+        description="the robot's own, known loop delay d (ticks): a command computed at tick k acts from tick "
+        "k + d. The plant delays every command by it (plus plant.actuation_delay_steps, a delay nobody knows) and "
+        "the dynamic MPC compensates it unless its delay_compensation_steps says otherwise",
+    )
     torque_limits_nm: PosList | None = Field(None, description="default: the URDF's effort limits")
     velocity_limits_rad_s: PosList | None = Field(None, description="default: the URDF's limits")
     acceleration_limits_rad_s2: PosList | None = Field(None, description="default: built-in facts")
@@ -361,7 +369,14 @@ class DynamicMpcConfig(_MpcConfig):
     task's ``mpc_weight``, the impedance gains from the scenario's ``joint_impedance``."""
 
     kind: Literal["dynamic_mpc"] = "dynamic_mpc"
-    horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead (the paper's n_p)")
+    horizon: int = Field(
+        40,
+        ge=1,
+        le=1000,
+        description="steps of dt planned ahead (the paper's n_p; its experiments used 10, its laptop's real-time "
+        "limit): 40 by default, as a plan whose correction is smoothed (correction_rate_weight) must see the "
+        "correction through, and below ~20 steps it cannot both smooth it and stay stable (docs/measurements)",
+    )
     damping_weight: PerJoint = Field(1e-4, description="Q_d on the joint velocity")
     nominal_position_weight: PerJoint = Field(
         1e-3,
@@ -381,6 +396,16 @@ class DynamicMpcConfig(_MpcConfig):
         description="weight on the torque rate u_k - u_k-1 in N.m per tick (u_-1: the torque applied at the last "
         "tick): no bang-bang switching under saturation; 0: none. Much more and a short horizon cannot follow "
         "a fast motion (docs/measured.md)",
+    )
+    correction_rate_weight: PerJoint = Field(
+        2.5e-10,
+        description="weight on the rate of the plan's correction of the nominal torque, (u_k - u^_k) - (u_k-1 - "
+        "u^_k-1), in N.m per tick (u_-1: the torque sent at the last tick, u^_-1 the nominal's torque then): the "
+        "plan may depart from the nominal OSC torque by any amount, but not change that departure from one "
+        "tick to the next, so measurement noise and a loop delay do not ring in the torque, and the nominal's "
+        "own torque changes pass unhindered. Read, as Q_d, in the horizon's normalised time (normalized_time: "
+        "x N^2 per tick: 4e-7 at N = 40); 0: none (a feedback MPC of near-deadbeat gain, which a one-tick delay "
+        "or a quantised encoder sets ringing between the torque limits)",
     )
     nominal_torque_weight: PerJoint = Field(
         1e-9,
@@ -420,13 +445,14 @@ class DynamicMpcConfig(_MpcConfig):
         "anchor further than anchor_tolerance_rad from the measured q falls back to the measured state)",
     )
     anchor_tolerance_rad: float = Field(0.001, gt=0)
-    delay_compensation_steps: int = Field(
-        0,
+    delay_compensation_steps: int | None = Field(
+        None,
         ge=0,
         le=100,
         description="the actuation delay d (ticks) the controller allows for: it plans from the state its model "
         "predicts d ticks ahead under the torques it has sent and the robot has not yet received, for the tick "
-        "its torque will act at (plant.actuation_delay_steps is the plant's own, unknown to the controller)",
+        "its torque will act at. Default: robot.loop_delay_steps (the known delay; plant.actuation_delay_steps "
+        "is the plant's own, unknown to the controller)",
     )
     observer: ObserverConfig | None = Field(
         None,
@@ -443,11 +469,12 @@ class DynamicMpcConfig(_MpcConfig):
         "6-joint arm with a full pose task",
     )
     torque_limit_margin: float = Field(
-        1.0,
+        0.98,
         gt=0,
         le=1,
-        description="the plan's torques stay within this share of the limits; the impedance feedback "
-        "is added on top and the sum clipped at the limits",
+        description="the plan's torques stay within this share of the limits (a drive at its current limit has "
+        "nothing left for what the model does not know); the impedance feedback is added on top and the sum "
+        "clipped at the limits; 1: the plan may ride the limits",
     )
     velocity_limit_margin: float = Field(0.95, gt=0, le=1)
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
@@ -503,6 +530,19 @@ class ScenarioConfig(_Strict):
         if len(set(kinds)) != len(kinds):
             raise ValueError(f"each task kind may appear once, got {kinds}")
         return tasks
+
+
+def resolve_delays(config: ScenarioConfig) -> ScenarioConfig:
+    """The scenario with every dynamic MPC's ``delay_compensation_steps`` left open set to the robot's
+    known loop delay (``robot.loop_delay_steps``)."""
+    known = config.robot.loop_delay_steps
+    controllers = {
+        name: c.model_copy(update={"delay_compensation_steps": known})
+        if isinstance(c, DynamicMpcConfig) and c.delay_compensation_steps is None
+        else c
+        for name, c in config.controllers.items()
+    }
+    return config.model_copy(update={"controllers": controllers})
 
 
 def to_plain(config: ScenarioConfig) -> dict:

@@ -15,7 +15,14 @@
   ``torque_step_max_ratio`` its maximum; ``chatter_share`` the share of ticks where some joint's
   torque step reverses sign with both steps above ``CHATTER_STEP_RATIO`` of its limit (bang-bang
   ringing at the sampling rate: 1.0; a smooth signal: 0); ``torque_at_limit_share`` the share of ticks
-  where some joint's *demanded* torque is at least ``AT_LIMIT_RATIO`` of its limit.
+  where some joint's *demanded* torque is at least ``AT_LIMIT_RATIO`` of its limit (the plan rides
+  its limits).
+- Oscillation at any period (chatter_share sees only reversals from one tick to the next):
+  ``torque_hf_ratio`` per joint the RMS over the run of the applied τ/limit minus its centred
+  ``HF_WINDOW``-tick moving average (what is left is the content above ~1/(window dt): ~40 Hz at
+  1 kHz), max over joints (a ±limit square wave at 100 Hz: ~0.95; a slow ramp or a single step: ~0);
+  ``torque_limit_share`` the share of ticks where some joint's *applied* |τ| is at least
+  ``LIMIT_SHARE_RATIO`` of its limit (a limit cycle between the limits sits there half the time).
 - ``acceleration_chatter_share``: the same reversal test on the measured joint acceleration (the
   finite difference of q̇, each step over 10 % of the acceleration limit, or of the run's largest
   |q̈| on that joint when the robot has none): joints that buzz.
@@ -58,6 +65,8 @@ METRIC_COLUMNS = [
     "torque_step_max_ratio",
     "chatter_share",
     "torque_at_limit_share",
+    "torque_hf_ratio",
+    "torque_limit_share",
     "acceleration_chatter_share",
     "compute_time_median_ms",
     "compute_time_p99_ms",
@@ -80,6 +89,8 @@ METRIC_COLUMNS = [
 PHASES = ("nominal", "linearization", "build", "solve")
 CHATTER_STEP_RATIO = 0.1  # a torque step counts towards chatter above this share of the limit
 AT_LIMIT_RATIO = 0.999
+HF_WINDOW = 25  # ticks of the centred moving average that torque_hf_ratio subtracts (odd: centred)
+LIMIT_SHARE_RATIO = 0.99
 
 
 def step_ratios(signal: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -98,6 +109,27 @@ def chatter_share(signal: np.ndarray, scale: np.ndarray, ratio: float = CHATTER_
     return float(reversal.any(axis=1).mean())
 
 
+def high_frequency_ratio(signal: np.ndarray, scale: np.ndarray, window: int = HF_WINDOW) -> float:
+    """Max over joints of the RMS of signal/scale minus its centred ``window``-tick moving average,
+    over the ticks where the whole window lies inside the run (NaN when there are none). A linear
+    signal is its own centred average, so a ramp scores 0; the content left is that above about
+    1 / (window dt)."""
+    K = len(signal)
+    if K < window:
+        return float("nan")
+    x = np.asarray(signal, dtype=float) / scale
+    c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
+    mean = (c[window:] - c[:-window]) / window  # the mean of ticks j .. j + window − 1
+    half = window // 2
+    residual = x[half : half + len(mean)] - mean
+    return float(np.sqrt(np.mean(residual**2, axis=0)).max())
+
+
+def limit_share(signal: np.ndarray, scale: np.ndarray, ratio: float = LIMIT_SHARE_RATIO) -> float:
+    """Share of ticks where some joint's |signal| is at least ``ratio`` × ``scale``."""
+    return _nan_if_empty((np.abs(signal) >= ratio * scale).any(axis=1), np.mean)
+
+
 def smoothness(r: Rollout) -> dict:
     """The torque and acceleration smoothness figures (see the module docstring)."""
     limit = r.limits["torque_nm"]
@@ -105,7 +137,9 @@ def smoothness(r: Rollout) -> dict:
         "torque_step_mean_ratio": float("nan"),
         "torque_step_max_ratio": float("nan"),
         "chatter_share": chatter_share(r.tau_applied, limit),
-        "torque_at_limit_share": _nan_if_empty((np.abs(r.tau_demanded) >= AT_LIMIT_RATIO * limit).any(axis=1), np.mean),
+        "torque_at_limit_share": limit_share(r.tau_demanded, limit, AT_LIMIT_RATIO),
+        "torque_hf_ratio": high_frequency_ratio(r.tau_applied, limit),
+        "torque_limit_share": limit_share(r.tau_applied, limit),
         "acceleration_chatter_share": float("nan"),
     }
     if r.steps > 1:

@@ -25,10 +25,10 @@ def _per_joint(value: float | list[float], n: int) -> np.ndarray:
 
 
 class Plant:
-    def __init__(self, config: PlantConfig, n: int, dt_s: float) -> None:
+    def __init__(self, config: PlantConfig, n: int, dt_s: float, loop_delay_steps: int = 0) -> None:
         self.config = config
         self.n = n
-        self.delay = config.actuation_delay_steps
+        self.delay = loop_delay_steps + config.actuation_delay_steps  # the robot's known delay, and the unknown
         self._queue: deque = deque()
         f = config.torque_bandwidth_hz
         self.alpha = None if f is None else 1.0 - float(np.exp(-2.0 * np.pi * f * dt_s))  # per tick

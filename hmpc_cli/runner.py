@@ -146,7 +146,7 @@ def simulate(
     gc.freeze()
     gc_was_enabled = gc.isenabled()
     gc.disable()
-    plant = Plant(config.plant, n, dt)
+    plant = Plant(config.plant, n, dt, config.robot.loop_delay_steps)
     try:
         # a blown-up nominal or state overflows in numpy: handled where it matters (a non-finite QP is a
         # counted failure, a non-finite state or torque ends the run as diverged), so not printed per tick

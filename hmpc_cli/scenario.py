@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from hmpc_cli import yamlio
-from hmpc_cli.config import CONTROLLER_KINDS, CONTROLLER_MODELS, MAX_STEPS, ScenarioConfig
+from hmpc_cli.config import CONTROLLER_KINDS, CONTROLLER_MODELS, MAX_STEPS, ScenarioConfig, resolve_delays
 from hmpc_cli.errors import ConfigError, SolverError
 
 
@@ -205,7 +205,7 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         raise ConfigError(
             f"{path}: joint_impedance: required by the dynamic MPC '{needs_impedance[0]}' (kp, kd per joint)"
         )
-    return config
+    return resolve_delays(config)
 
 
 def check_solver_settings(config: ScenarioConfig, path: Path) -> None:

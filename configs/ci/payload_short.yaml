@@ -45,7 +45,7 @@ controllers:
     damping_weight: 1e-4
     acceleration_weight: 1e-10  # Q_a on q'' in rad/s^2 (hmpc's; 1e-9 already dragged the 1 kg path: sum|e_ori| 0.84 vs 0.23 rad)
   dynamic_mpc:
-    horizon: 10
+    horizon: 40
     damping_weight: 1e-4     # the paper's Q_d (on the normalised-time velocity); Q_e = 10 is each task's mpc_weight
     torque_weight: 0.0       # no Q_u
     keep_residual: true

@@ -37,4 +37,4 @@ controllers:
   osc: {}
   hierarchical_ik: {}
   kinematic_mpc: {horizon: 10, damping_weight: 1e-4, acceleration_weight: 1e-10}
-  dynamic_mpc: {horizon: 10, damping_weight: 1e-4}   # defaults: condensed, solver auto (daqp), Q_p 1e-3
+  dynamic_mpc: {horizon: 40, damping_weight: 1e-4}   # defaults: stagewise, solver auto (riccati), Q_p 1e-3

@@ -102,7 +102,14 @@ class DynamicMpc(RecedingHorizon):
         self.Q_p = per_joint(config.nominal_position_weight, n)  # on q_s − q̂_s
         self._posture_weighted = bool(np.any(self.Q_p))
         self.Q_u = per_joint(config.torque_weight, n)
-        self.Q_r = per_joint(config.torque_rate_weight, n)  # on u_k − u_{k−1}
+        # the rate terms: Q_t on u_k − u_{k−1}, Q_c on the correction's (u_k − û_k) − (u_{k−1} − û_{k−1}).
+        # Together (Q_t + Q_c)‖Δu_k‖² − 2 Q_c ρ_kᵀ Δu_k + const., ρ_k = û_k − û_{k−1} the nominal's own rate:
+        # one Hessian (Q_r = Q_t + Q_c) and a linear term (``rate_reference``)
+        # the correction's rate is read, as Q_d, in the horizon's normalised time (σ d/dt = N Δ per tick)
+        self.Q_c = per_joint(config.correction_rate_weight, n) * (N**2 if config.normalized_time else 1.0)
+        self.Q_r = per_joint(config.torque_rate_weight, n) + self.Q_c
+        self._correction_weighted = bool(np.any(self.Q_c))
+        self._u_hat_prev: np.ndarray | None = None  # the nominal's torque at the last tick (û_{−1})
         self.Q_n = per_joint(config.nominal_torque_weight, n)  # on u_k − û_k
         self.semi_implicit = config.discretization == "semi_implicit"
         self.full_jacobians = config.task_jacobians == "full"
@@ -148,7 +155,7 @@ class DynamicMpc(RecedingHorizon):
         self.form = FORMS[config.formulation](self)  # the QP, in the formulation asked for
         self.qp = self.form.qp
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
-        self.delay = config.delay_compensation_steps
+        self.delay = config.delay_compensation_steps or 0  # None (a config built in code): the robot's, 0
         self._in_flight: list[np.ndarray] = []  # the torques sent and not yet acting (delay compensation)
         self.observer = config.observer
         self._estimate: tuple[np.ndarray, np.ndarray] | None = None  # the observer's (q, q̇), None: none yet
@@ -229,6 +236,18 @@ class DynamicMpc(RecedingHorizon):
         if self._posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
             lin.P_q[s].flat[:: self.n + 1] += 2.0 * self.Q_p  # its diagonal
             lin.lin_q[s] -= 2.0 * self.Q_p * q_hat
+
+    def rate_reference(self) -> np.ndarray | None:
+        """2 Q_c ρ_k per stage k = 0..N−1 (ρ_k = û_k − û_{k−1}, û_{−1} the nominal's torque at the last
+        tick): the correction-rate term's linear part is −(this)ᵀ Δu_k; None without that term."""
+        if not self._correction_weighted:
+            return None
+        u_hat = self.lin.u[: self.N]
+        rho = np.empty_like(u_hat)
+        rho[0] = u_hat[0] - (self._u_hat_prev if self._u_hat_prev is not None else u_hat[0])
+        np.subtract(u_hat[1:], u_hat[:-1], out=rho[1:])
+        rho *= 2.0 * self.Q_c
+        return rho
 
     def task_terms(self) -> tuple[np.ndarray, np.ndarray]:
         """Per stage s = 1..N: the q-block of P and the q part of the linear term."""
@@ -320,6 +339,7 @@ class DynamicMpc(RecedingHorizon):
         self.anchor = np.concatenate([state.q, state.dq])
         self.rollout_fresh(0, self.anchor)
         self.tau_prev = np.clip(self.lin.u[0], -self.tau_max, self.tau_max)
+        self._u_hat_prev = self.tau_prev.copy()
         self.plans.left = 0
         self.last_stats = StepStats()
 
@@ -340,6 +360,7 @@ class DynamicMpc(RecedingHorizon):
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.tau_prev = tau
+        self._u_hat_prev = self.lin.u[0].copy()
         if self.delay:  # the oldest torque in flight reaches the drive now; this one joins the queue
             self._acting = self._in_flight[0]
             self._in_flight = [*self._in_flight[1:], tau]

@@ -176,6 +176,10 @@ class SparseForm(Form):
             qu = qp.q[nx:].reshape(N, n)
             qu[:] = -2.0 * m.Q_n * lin.u[:N]
             qu[0] -= 2.0 * m.Q_r * m.tau_prev
+            rho = m.rate_reference()
+            if rho is not None:  # −ρ_kᵀ (u_k − u_{k−1})
+                qu -= rho
+                qu[:-1] += rho[1:]
         # bounds on z
         lo_x, hi_x = m.state_bounds()
         qp.lb[:nx] = lo_x.reshape(-1)
@@ -240,6 +244,10 @@ class StagewiseForm(Form):
         qp.q[:] = 0.0
         np.multiply(lin_q, c, out=qp.q[1:, :n])
         np.multiply(lin.u[:N], -2.0 * m.Q_n * c, out=qp.r)
+        rho = m.rate_reference()
+        if rho is not None:  # −ρ_kᵀ (u_k − w_k)
+            qp.r -= c * rho
+            qp.q[:N, 2 * n :] += c * rho
         x_bar = self._stage_centre
         x_bar[:, : 2 * n] = lin.x
         qp.x0[: 2 * n] = x0
@@ -414,6 +422,9 @@ class CondensedForm(Form):
                 w[0] = u_bar[0] - m.tau_prev
                 np.subtract(u_bar[1:], u_bar[:-1], out=w[1:])
                 w *= m._Q_r2_scaled
+                rho = m.rate_reference()
+                if rho is not None:
+                    w -= m.cost_scale * rho
                 grad += w
                 grad[:-1] -= w[1:]
             qp.q += grad.reshape(-1)

@@ -29,7 +29,7 @@ def summarise(sweep_dir: Path, definition: SweepDefinition, jobs: list[Job]):
 
 def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) -> list[Path]:
     """Per axis: compute time (median, p99, with the real-time line), accumulated errors and the
-    applied torque's smoothness (mean step over the limit; chatter share) against it."""
+    applied torque's oscillation (``torque_hf_ratio``; the share of ticks at a limit) against it."""
     from hmpc_cli.plots import pyplot
 
     plt = pyplot()
@@ -49,19 +49,18 @@ def write_sweep_plots(sweep_dir: Path, summary, axes: list[str], dt_s: float) ->
             a_time.plot(x, rows["compute_time_p99_ms"], "s--", alpha=0.6, label=f"{label} p99")
             a_pos.plot(x, rows["accumulated_position_error_m"], "o-", label=label)
             a_ori.plot(x, rows["accumulated_orientation_error_rad"], "o-", label=label)
-            (line,) = a_smooth.plot(x, rows["torque_step_mean_ratio"], "o-", label=f"{label} mean |Δτ|/limit")
-            a_chatter.plot(x, 100 * rows["chatter_share"], "x:", color=line.get_color(), label=f"{label} chatter")
+            (line,) = a_smooth.plot(x, rows["torque_hf_ratio"], "o-", label=f"{label} HF τ/limit")
+            a_chatter.plot(x, 100 * rows["torque_limit_share"], "x:", color=line.get_color(), label=f"{label} at limit")
         a_time.axhline(dt_s * 1e3, color="r", ls="--", lw=1, label="real time (dt)")
-        a_chatter.axhline(0.5, color="r", ls="--", lw=1, label="0.5 % chatter")
         a_chatter.set_ylim(bottom=0)
-        a_chatter.set_ylabel("chatter share [%] (x, dotted)")
+        a_chatter.set_ylabel("ticks with a torque at its limit [%] (x, dotted)")
         for a, column in ((a_pos, "accumulated_position_error_m"), (a_ori, "accumulated_orientation_error_rad")):
             if (summary[column] > 0).all():
                 a.set_yscale("log")
         a_time.set_ylabel("compute time per step [ms]")
         a_pos.set_ylabel("Σ‖e_pos‖ [m]")
         a_ori.set_ylabel("Σ‖e_ori‖ [rad]")
-        a_smooth.set_ylabel("applied torque: mean |Δτ| / limit (o, solid)")
+        a_smooth.set_ylabel("applied torque: RMS above ~40 Hz / limit (o, solid)")
         for a in (a_time, a_pos, a_ori, a_smooth):
             a.set_xlabel(axis)
             a.grid(alpha=0.3)

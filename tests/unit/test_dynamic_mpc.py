@@ -90,7 +90,19 @@ TORQUE_TERMS = [
         "controllers.dynamic_mpc.nominal_position_weight=10",
     ],
     ["controllers.dynamic_mpc.torque_rate_weight=0", "controllers.dynamic_mpc.discretization=explicit"],
+    [  # the correction's rate, with and without the torque's own rate beside it
+        "controllers.dynamic_mpc.correction_rate_weight=1e-8",
+        "controllers.dynamic_mpc.torque_rate_weight=0",
+    ],
+    ["controllers.dynamic_mpc.correction_rate_weight=1e-8", "controllers.dynamic_mpc.torque_rate_weight=1e-7"],
 ]
+
+
+def same_rate_terms(mpc, like):
+    """The rate terms' previous torques as ``like``'s, the nominal's one set apart from the applied one
+    (so the correction's rate at the first stage is not zero)."""
+    mpc.tau_prev = like.tau_prev.copy()
+    mpc._u_hat_prev = like.tau_prev + np.linspace(-3.0, 3.0, like.n)
 
 
 @pytest.mark.parametrize("terms", TORQUE_TERMS)
@@ -100,8 +112,8 @@ def test_sparse_and_condensed_give_the_same_first_torque(terms):
     tick = 300
     state = moving_state(sparse_mpc, tick)
     x0 = np.concatenate([state.q, state.dq])
-    condensed_mpc.tau_prev = sparse_mpc.tau_prev.copy()  # the torque-rate term's last applied torque
     for mpc in (sparse_mpc, condensed_mpc):
+        same_rate_terms(mpc, sparse_mpc)  # the rate terms' last applied torque and nominal torque
         mpc.rollout_fresh(tick, x0)
         mpc.build_qp(x0)
         result = mpc.solver.solve()
@@ -282,7 +294,11 @@ def test_a_blown_up_nominal_is_a_counted_failure_then_rolled_out_afresh():
     assert mpc.last_stats.status == "Solved" and mpc.last_stats.nominal_rollout
 
 
-@pytest.mark.parametrize("overrides", [[], ["payload.mass_kg=30"]], ids=["payload", "saturating"])
+@pytest.mark.parametrize(
+    "overrides",
+    [[], ["payload.mass_kg=30"], ["controllers.dynamic_mpc.correction_rate_weight=1e-8", "payload.mass_kg=30"]],
+    ids=["payload", "saturating", "correction-rate"],
+)
 def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
     """Same state, same nominal: the stage-wise form (rate term as an augmented state) solved by
     riccati plans what Clarabel finds on the sparse form, with the torque limits binding or not."""
@@ -298,7 +314,7 @@ def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
     x0 = np.concatenate([state.q, state.dq])
     plans = []
     for mpc, solver, settings in ((sparse_mpc, "clarabel", {"tolerance": 1e-10}), (stage_mpc, "riccati", {})):
-        mpc.tau_prev = sparse_mpc.tau_prev.copy()  # the rate term's u_-1: the same for both
+        same_rate_terms(mpc, sparse_mpc)  # the rate terms' u_-1 and û_-1: the same for both
         mpc.rollout_fresh(tick, x0)
         mpc.build_qp(x0)
         result = QpSolver(mpc.qp, solver, **settings).solve()
@@ -306,7 +322,7 @@ def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
         plans.append(mpc.unpack(result.x, x0))
     (x_ref, u_ref), (x_st, u_st) = plans
     assert np.all(np.abs(u_st) <= stage_mpc.u_max + 1e-7)
-    if overrides:  # the limits bind in this plan
+    if overrides == ["payload.mass_kg=30"]:  # the limits bind in this plan
         assert np.isclose(np.abs(u_ref), sparse_mpc.u_max, rtol=1e-6).any()
     np.testing.assert_allclose(u_st[0], u_ref[0], atol=1e-2)
     np.testing.assert_allclose(x_st, x_ref, atol=1e-5)

@@ -145,3 +145,53 @@ def test_acceleration_chatter_of_buzzing_joints():
     assert compute_metrics(r)["acceleration_chatter_share"] == pytest.approx(1.0)
     r.dq[:, 0] = np.linspace(0, 1, K)
     assert compute_metrics(r)["acceleration_chatter_share"] == 0.0
+
+
+# -- oscillation at any period: torque_hf_ratio and torque_limit_share (issue 27) ----------------------
+def _one_joint(tau: np.ndarray, limit: float = 10.0):
+    """A rollout whose first joint's applied torque is ``tau`` (the second rests at 0)."""
+    return compute_metrics(_torque_rollout(np.column_stack([tau, np.zeros(len(tau))]), limit=(limit, 5.0)))
+
+
+def test_a_100_hz_square_wave_between_the_limits_is_high_frequency_and_at_the_limit():
+    k = np.arange(2000)
+    square = 10.0 * np.where((k // 5) % 2 == 0, 1.0, -1.0)  # 10 ticks a period: 100 Hz at 1 kHz
+    m = _one_joint(square)
+    assert m["torque_hf_ratio"] > 0.85  # the RMS of a ±1 square wave less its 25-tick mean (2.5 periods)
+    assert m["torque_limit_share"] == pytest.approx(1.0)
+    assert m["chatter_share"] < 0.25  # what chatter_share alone misses: reversals only every 5th tick
+
+
+def test_a_two_tick_oscillation_is_high_frequency():
+    k = np.arange(1000)
+    m = _one_joint(5.0 * (-1.0) ** k)  # half the limit, flipping every tick
+    assert m["torque_hf_ratio"] == pytest.approx(0.5 * (1 - 1 / 25), rel=1e-6)  # its 25-tick mean is ±1/25 of it
+    assert m["torque_limit_share"] == 0.0
+
+
+def test_a_slow_ramp_and_a_single_step_are_not_oscillation():
+    K = 3000
+    ramp = np.linspace(-9.5, 9.5, K)  # across 95 % of the range, never at the limit
+    m = _one_joint(ramp)
+    assert m["torque_hf_ratio"] < 1e-12 and m["torque_limit_share"] == 0.0
+    step = np.where(np.arange(K) < K // 2, 0.0, 9.0)
+    m = _one_joint(step)
+    # one step of 0.9 of the limit: what is left of it lies in the 25 ticks around the step alone
+    assert 0.0 < m["torque_hf_ratio"] < 0.05
+    ramp_to_limit = np.clip(np.linspace(0.0, 20.0, K), None, 10.0)  # 99 % of the limit at 49.5 % of the run, then held
+    assert _one_joint(ramp_to_limit)["torque_limit_share"] == pytest.approx(0.505, abs=1e-3)  # from 99 % of it
+
+
+def test_the_limit_share_reads_the_applied_torque_and_the_hf_ratio_the_worst_joint():
+    K = 400
+    applied = np.zeros((K, 2))
+    applied[:, 1] = 4.95 * np.where(np.arange(K) % 2 == 0, 1.0, -1.0)  # 99 % of joint 2's 5 N·m limit
+    demanded = applied.copy()
+    demanded[:, 1] *= 1.5  # demanded past the limit, clipped by the actuator: the applied torque is what counts
+    m = compute_metrics(_torque_rollout(applied, demanded))
+    assert m["torque_limit_share"] == pytest.approx(1.0)
+    assert m["torque_hf_ratio"] == pytest.approx(0.99 * (1 - 1 / 25), rel=1e-6)  # joint 2's, over its own limit
+
+
+def test_a_run_shorter_than_the_window_has_no_hf_ratio():
+    assert np.isnan(_one_joint(np.zeros(10))["torque_hf_ratio"])

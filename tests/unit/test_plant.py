@@ -181,6 +181,40 @@ def test_delay_compensation_undoes_a_known_delay_on_a_plant_that_is_the_model():
     assert np.abs(uncompensated.q - ideal.q).max() > 1e-6
 
 
+def test_the_robots_known_loop_delay_reaches_the_plant_and_the_dynamic_mpcs_compensation():
+    """robot.loop_delay_steps is one fact read twice: the plant delays every command by it (plus its own
+    unknown actuation_delay_steps), and a dynamic MPC that does not say otherwise compensates it."""
+    from hmpc_cli.errors import ConfigError
+    from hmpc_cli.runner import simulate
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    known = load_scenario(path, ["robot.loop_delay_steps=2", "simulation.duration_s=0.05"])
+    assert known.controllers["dynamic_mpc"].delay_compensation_steps == 2
+    assert load_scenario(path).controllers["dynamic_mpc"].delay_compensation_steps == 0
+    told_otherwise = load_scenario(path, ["robot.loop_delay_steps=2", "controllers.dynamic_mpc.delay_compensation_steps=1"])
+    assert told_otherwise.controllers["dynamic_mpc"].delay_compensation_steps == 1
+    plant = Plant(known.plant.model_copy(update={"actuation_delay_steps": 1}), 6, DT, known.robot.loop_delay_steps)
+    assert plant.delay == 3
+    # the OSC, which compensates nothing: its demanded torque is the one it computed two ticks before
+    rollout = simulate(known, "osc")
+    np.testing.assert_array_equal(rollout.tau_demanded[0], rollout.tau_demanded[2])
+    assert not np.array_equal(rollout.tau_demanded[2], rollout.tau_demanded[3])
+    for bad in ("-1", "1.5", "101"):
+        with pytest.raises(ConfigError, match="robot.loop_delay_steps"):
+            load_scenario(path, [f"robot.loop_delay_steps={bad}"])
+
+
+@pytest.mark.slow
+def test_a_known_loop_delay_compensated_by_default_is_the_ideal_run_on_a_plant_that_is_the_model():
+    from hmpc_cli.runner import simulate
+
+    path = CONFIGS / "ci" / "payload_short.yaml"
+    base = ["simulation.duration_s=0.5"]
+    ideal = simulate(load_scenario(path, base), "dynamic_mpc")
+    known = simulate(load_scenario(path, [*base, "robot.loop_delay_steps=1"]), "dynamic_mpc")
+    np.testing.assert_allclose(known.q, ideal.q, atol=1e-9)
+
+
 def test_the_observers_gains_are_checked_when_the_file_is_read():
     from hmpc_cli.errors import ConfigError
 
