@@ -12,7 +12,8 @@ wherever the plant delays. The effects (``plant:`` keys, README *Scenario files*
 - ``noise``: white noise on the measured state, 0, 1, 3, 10 × (1e-5 rad, 1e-3 rad/s);
 - ``encoder``: the measured position rounded to an encoder of 2^b counts per joint revolution,
   b = 20, 16, 14, 12 (off first);
-- ``together``: 1 tick, 200 Hz, 10 % friction and 1 × noise at once (issue 18's question).
+- ``together``: 1 tick, 200 Hz, 10 % friction and 1 × noise at once (issue 18's question), and the plant
+  of ``configs/payload_realistic.yaml`` (1 tick, 200 Hz, 2 N·m Coulomb friction, 1 × noise; issue 27).
 
 Writes ``<results>/robustness/<scenario>/<stamp>/``: ``metrics.csv`` (one row per point and controller,
 every metric of ``hmpc run``, and the point's overrides, so any run can be repeated with ``hmpc run
@@ -69,6 +70,9 @@ def points(torque_nm, velocity_rad_s) -> list[tuple[str, str, float, list[str], 
     together = ["plant.actuation_delay_steps=1", "plant.torque_bandwidth_hz=200"]
     together += _friction(0.1, torque_nm, velocity_rad_s) + _noise(1)
     out.append(("together", "1 tick + 200 Hz + 10 % + 1 x", 1.0, together, 1))
+    # configs/payload_realistic.yaml's plant (issue 27): 1 tick, 200 Hz, 1 x noise, 2 N.m Coulomb friction
+    realistic = ["plant.actuation_delay_steps=1", "plant.torque_bandwidth_hz=200", "plant.friction_nm=2", *_noise(1)]
+    out.append(("together", "1 tick + 200 Hz + 2 N.m + 1 x", 2.0, realistic, 1))
     return out
 
 

@@ -378,6 +378,13 @@ class DynamicMpcConfig(_MpcConfig):
         "correction through, and below ~20 steps it cannot both smooth it and stay stable (docs/measurements)",
     )
     damping_weight: PerJoint = Field(1e-4, description="Q_d on the joint velocity")
+    damping_reference: Literal["rest", "nominal"] = Field(
+        "nominal",
+        description="what Q_d damps the plan's joint velocity towards: rest (the paper's q_dot^T Q_d q_dot) or the "
+        "nominal's velocity ((q_dot - q_dot^)^T Q_d (q_dot - q_dot^): the plan's departure from its nominal is damped, "
+        "the motion itself is not dragged; with Q_d read in normalised time a 40-step horizon's damping is 16 x a "
+        "10-step one's, and towards rest it made the Panda track 0.65 % worse than its nominal OSC)",
+    )
     nominal_position_weight: PerJoint = Field(
         1e-3,
         description="Q_p on the joint-position deviation q_s - q^_s from the nominal, per rad^2 (the task "

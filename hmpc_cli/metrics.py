@@ -20,7 +20,8 @@
 - Oscillation at any period (chatter_share sees only reversals from one tick to the next):
   ``torque_hf_ratio`` per joint the RMS over the run of the applied τ/limit minus its centred
   ``HF_WINDOW``-tick moving average (what is left is the content above ~1/(window dt): ~40 Hz at
-  1 kHz), max over joints (a ±limit square wave at 100 Hz: ~0.95; a slow ramp or a single step: ~0);
+  1 kHz), max over joints (a ±limit square wave at 100 Hz: ~0.9; a slow ramp or a single step: ~0);
+  ``torque_hf_peak_ratio`` the same RMS over the worst 1 s of the run (a burst the whole run dilutes);
   ``torque_limit_share`` the share of ticks where some joint's *applied* |τ| is at least
   ``LIMIT_SHARE_RATIO`` of its limit (a limit cycle between the limits sits there half the time).
 - ``acceleration_chatter_share``: the same reversal test on the measured joint acceleration (the
@@ -66,6 +67,7 @@ METRIC_COLUMNS = [
     "chatter_share",
     "torque_at_limit_share",
     "torque_hf_ratio",
+    "torque_hf_peak_ratio",
     "torque_limit_share",
     "acceleration_chatter_share",
     "compute_time_median_ms",
@@ -90,6 +92,8 @@ PHASES = ("nominal", "linearization", "build", "solve")
 CHATTER_STEP_RATIO = 0.1  # a torque step counts towards chatter above this share of the limit
 AT_LIMIT_RATIO = 0.999
 HF_WINDOW = 25  # ticks of the centred moving average that torque_hf_ratio subtracts (odd: centred)
+HF_PEAK_SPAN = 1000  # ticks of the stretch peak_high_frequency_ratio takes the worst of, by default
+HF_PEAK_SPAN_S = 1.0  # the stretch of torque_hf_peak_ratio, in seconds
 LIMIT_SHARE_RATIO = 0.99
 
 
@@ -109,20 +113,42 @@ def chatter_share(signal: np.ndarray, scale: np.ndarray, ratio: float = CHATTER_
     return float(reversal.any(axis=1).mean())
 
 
-def high_frequency_ratio(signal: np.ndarray, scale: np.ndarray, window: int = HF_WINDOW) -> float:
-    """Max over joints of the RMS of signal/scale minus its centred ``window``-tick moving average,
-    over the ticks where the whole window lies inside the run (NaN when there are none). A linear
-    signal is its own centred average, so a ramp scores 0; the content left is that above about
-    1 / (window dt)."""
-    K = len(signal)
-    if K < window:
-        return float("nan")
-    x = np.asarray(signal, dtype=float) / scale
+def _moving_sums(x: np.ndarray, window: int) -> np.ndarray:
+    """Σ of x over ticks j .. j + window − 1, for every j (rows) and column."""
     c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
-    mean = (c[window:] - c[:-window]) / window  # the mean of ticks j .. j + window − 1
+    return c[window:] - c[:-window]
+
+
+def high_frequency_residual(signal: np.ndarray, scale: np.ndarray, window: int = HF_WINDOW) -> np.ndarray:
+    """signal/scale minus its centred ``window``-tick moving average, over the ticks where the whole
+    window lies inside the run (a linear signal is its own centred average: a ramp leaves 0; what is
+    left is the content above about 1 / (window dt))."""
+    x = np.asarray(signal, dtype=float) / scale
+    if len(x) < window:
+        return np.zeros((0, x.shape[1]))
+    mean = _moving_sums(x, window) / window  # the mean of ticks j .. j + window − 1
     half = window // 2
-    residual = x[half : half + len(mean)] - mean
+    return x[half : half + len(mean)] - mean
+
+
+def high_frequency_ratio(signal: np.ndarray, scale: np.ndarray, window: int = HF_WINDOW) -> float:
+    """Max over joints of the RMS of ``high_frequency_residual`` over the run (NaN when the run is
+    shorter than the window)."""
+    residual = high_frequency_residual(signal, scale, window)
+    if not len(residual):
+        return float("nan")
     return float(np.sqrt(np.mean(residual**2, axis=0)).max())
+
+
+def peak_high_frequency_ratio(
+    signal: np.ndarray, scale: np.ndarray, span: int = HF_PEAK_SPAN, window: int = HF_WINDOW
+) -> float:
+    """The same RMS over the worst ``span``-tick stretch of the run (max over joints and stretches):
+    a burst of oscillation that the whole run's RMS would dilute (NaN when the run is too short)."""
+    residual = high_frequency_residual(signal, scale, window)
+    if len(residual) < span:
+        return float("nan")
+    return float(np.sqrt(_moving_sums(residual**2, span).max() / span))
 
 
 def limit_share(signal: np.ndarray, scale: np.ndarray, ratio: float = LIMIT_SHARE_RATIO) -> float:
@@ -139,6 +165,7 @@ def smoothness(r: Rollout) -> dict:
         "chatter_share": chatter_share(r.tau_applied, limit),
         "torque_at_limit_share": limit_share(r.tau_demanded, limit, AT_LIMIT_RATIO),
         "torque_hf_ratio": high_frequency_ratio(r.tau_applied, limit),
+        "torque_hf_peak_ratio": peak_high_frequency_ratio(r.tau_applied, limit, int(round(HF_PEAK_SPAN_S / r.dt))),
         "torque_limit_share": limit_share(r.tau_applied, limit),
         "acceleration_chatter_share": float("nan"),
     }

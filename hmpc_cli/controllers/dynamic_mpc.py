@@ -99,6 +99,7 @@ class DynamicMpc(RecedingHorizon):
         self.nominal_step = 0
         sigma = N * dt_s if config.normalized_time else 1.0
         self.Q_d = per_joint(config.damping_weight, n) * sigma**2
+        self._damped_to_nominal = config.damping_reference == "nominal"  # (q̇ − q̂̇)ᵀ Q_d (q̇ − q̂̇)
         self.Q_p = per_joint(config.nominal_position_weight, n)  # on q_s − q̂_s
         self._posture_weighted = bool(np.any(self.Q_p))
         self.Q_u = per_joint(config.torque_weight, n)
@@ -237,6 +238,11 @@ class DynamicMpc(RecedingHorizon):
             lin.P_q[s].flat[:: self.n + 1] += 2.0 * self.Q_p  # its diagonal
             lin.lin_q[s] -= 2.0 * self.Q_p * q_hat
 
+    def damping_target(self) -> np.ndarray | None:
+        """The velocities Q_d damps stages 1..N towards: the nominal's (``damping_reference: nominal``),
+        else None (rest)."""
+        return self.lin.x[1 : self.N + 1, self.n :] if self._damped_to_nominal else None
+
     def rate_reference(self) -> np.ndarray | None:
         """2 Q_c ρ_k per stage k = 0..N−1 (ρ_k = û_k − û_{k−1}, û_{−1} the nominal's torque at the last
         tick): the correction-rate term's linear part is −(this)ᵀ Δu_k; None without that term."""
@@ -360,7 +366,8 @@ class DynamicMpc(RecedingHorizon):
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = np.clip(tau, -self.tau_max, self.tau_max)
         self.tau_prev = tau
-        self._u_hat_prev = self.lin.u[0].copy()
+        u_hat = self.lin.u[0]  # a blown-up nominal's is no reference for the next tick's correction
+        self._u_hat_prev = u_hat.copy() if np.isfinite(u_hat).all() else tau.copy()
         if self.delay:  # the oldest torque in flight reaches the drive now; this one joins the queue
             self._acting = self._in_flight[0]
             self._in_flight = [*self._in_flight[1:], tau]

@@ -172,6 +172,9 @@ class SparseForm(Form):
         qp.q[:] = 0.0
         qx = qp.q[:nx].reshape(N, 2 * n)
         qx[:, :n] = lin_q
+        target = m.damping_target()
+        if target is not None:
+            qx[:, n:] = -2.0 * m.Q_d * target
         if m._torque_weighted:  # deviation from the nominal torques, and the rate from the last applied
             qu = qp.q[nx:].reshape(N, n)
             qu[:] = -2.0 * m.Q_n * lin.u[:N]
@@ -243,6 +246,9 @@ class StagewiseForm(Form):
         np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
         qp.q[:] = 0.0
         np.multiply(lin_q, c, out=qp.q[1:, :n])
+        target = m.damping_target()
+        if target is not None:
+            np.multiply(target, -2.0 * m.Q_d * c, out=qp.q[1:, n : 2 * n])
         np.multiply(lin.u[:N], -2.0 * m.Q_n * c, out=qp.r)
         rho = m.rate_reference()
         if rho is not None:  # −ρ_kᵀ (u_k − w_k)
@@ -411,7 +417,8 @@ class CondensedForm(Form):
         P_q, lin_q = m.task_terms()
         g = np.empty((N, 2 * n))
         g[:, :n] = np.matmul(P_q, xs[:, :n, None])[:, :, 0] + lin_q
-        g[:, n:] = 2.0 * m.Q_d * xs[:, n:]
+        target = m.damping_target()
+        g[:, n:] = 2.0 * m.Q_d * (xs[:, n:] if target is None else xs[:, n:] - target)
         g *= m.cost_scale
         np.matmul(self.G.T, g.reshape(-1), out=qp.q)
         if m._torque_weighted:  # the torque terms' gradient at δ = 0 (the deviation term's is zero)

@@ -32,6 +32,9 @@ CASES = {
     "ur5": (None, [], ALL),
     # a redundant arm: Franka's Panda (example-robot-data, fingers locked), the shipped example
     "panda": (CONFIGS / "examples" / "panda.yaml", [], ALL),
+    # the payload path on a real digital loop (one tick of delay nobody is told of, a 200 Hz torque loop,
+    # noise, unknown friction): its first 20 s, two parcel cycles and a half (issue 27)
+    "realistic": (CONFIGS / "payload_realistic.yaml", ["simulation.duration_s=20"], ["osc", "dynamic_mpc", "kinematic_mpc"]),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")

@@ -10,6 +10,12 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
 - 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, the redundant
   Panda with its fingers locked: the kinematic MPC only, see docs/measured.md; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
+- a real loop (configs/payload_realistic.yaml: one tick of delay the controllers are not told of, a
+  200 Hz torque loop, noise, unknown friction; issue 27): the dynamic MPC's torque content above ~40 Hz
+  (``torque_hf_ratio``, over the run and over its worst second) within 2 × OSC's, at a limit on at most
+  0.5 % of ticks more than OSC, with half OSC's Σ‖e_pos‖ and a tenth of its Σ‖e_ori‖; the kinematic
+  MPC's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
+  say so;
 - singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass (outside
   ±0.5 s of the IK's closest approach to q5 = 0) it tracks within 2 × of the IK in position and
   orientation (measured: 1.1 ×, 1.7 ×).
@@ -19,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+from hmpc_cli.metrics import compute_metrics
 
 from tests.regression.cases import CASES, metrics, rollout
 
@@ -102,6 +110,45 @@ def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
     path, _, _ = CASES["payload_short"]
     d = "controllers.dynamic_mpc."
     paper = [f"{d}discretization=explicit", f"{d}task_jacobians=projected", f"{d}torque_rate_weight=0"]
+    paper += [f"{d}correction_rate_weight=0", f"{d}horizon=10", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
     config = load_scenario(path, ["simulation.duration_s=1.0", f"{d}nominal_torque_weight=0", *paper])
     m = compute_metrics(simulate(config, "dynamic_mpc"))
     assert m["chatter_share"] > 0.5 and m["torque_step_mean_ratio"] > 1.0
+
+
+def _loop_bounds(mpc: dict, osc: dict) -> list[str]:
+    """What a real loop asks of a torque (issue 27), as the failures found."""
+    failed = []
+    for key in ("torque_hf_ratio", "torque_hf_peak_ratio"):
+        if not mpc[key] <= 2.0 * osc[key]:
+            failed.append(f"{key} {mpc[key]:.3g} > 2 x OSC's {osc[key]:.3g}")
+    if not mpc["torque_limit_share"] <= osc["torque_limit_share"] + 0.005:
+        failed.append(f"at a limit on {mpc['torque_limit_share']:.2%} of ticks, OSC {osc['torque_limit_share']:.2%}")
+    return failed
+
+
+def test_a_real_loop_does_not_set_the_dynamic_mpc_ringing():
+    mpc, osc = metrics("realistic", "dynamic_mpc"), metrics("realistic", "osc")
+    assert not _loop_bounds(mpc, osc), _loop_bounds(mpc, osc)
+    (pos, ori), (pos_osc, ori_osc) = _errors("realistic", "dynamic_mpc"), _errors("realistic", "osc")
+    assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc, f"{pos:.4g} / {ori:.4g} against {pos_osc:.4g} / {ori_osc:.4g}"
+    assert mpc["solver_failures"] == 0 and np.isnan(mpc["diverged_at_s"])
+    kinematic = metrics("realistic", "kinematic_mpc")
+    assert kinematic["torque_hf_ratio"] <= 2.0 * osc["torque_hf_ratio"]
+
+
+def test_the_settings_before_issue_27_limit_cycle_on_a_real_loop_and_the_bounds_see_it():
+    """The controller of commit 83d1675 (a 10-step horizon, no correction-rate weight, no torque
+    reserve) on the same loop: the wrist torques swing between their limits at ~100 Hz from ~2 s on."""
+    from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
+
+    path, _, _ = CASES["realistic"]
+    d = "controllers.dynamic_mpc."
+    old = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+    window = ["simulation.duration_s=5"]
+    mpc = compute_metrics(simulate(load_scenario(path, [*window, *old]), "dynamic_mpc"))
+    osc = compute_metrics(simulate(load_scenario(path, window), "osc"))
+    failed = _loop_bounds(mpc, osc)
+    assert len(failed) == 3, failed  # every bound: the run's HF, its worst second's, the share at a limit
+    assert mpc["torque_hf_peak_ratio"] > 0.3  # a large share of the limit, not a marginal excess

@@ -24,6 +24,7 @@ MUTATIONS = {
     "dynamic MPC damping weight x2": (["controllers.dynamic_mpc.damping_weight=2e-4"], "dynamic_mpc"),
     "kinematic MPC acceleration weight x2": (["controllers.kinematic_mpc.acceleration_weight=2e-10"], "kinematic_mpc"),
     "kinematic MPC horizon +1": (["controllers.kinematic_mpc.horizon=11"], "kinematic_mpc"),
+    "dynamic MPC correction rate weight x2": (["controllers.dynamic_mpc.correction_rate_weight=5e-10"], "dynamic_mpc"),
     "dynamic MPC keep_residual off": (["controllers.dynamic_mpc.keep_residual=false"], "dynamic_mpc"),
     "kinematic MPC keep_residual on": (["controllers.kinematic_mpc.keep_residual=true"], "kinematic_mpc"),
     "kinematic MPC nominal fresh": (["controllers.kinematic_mpc.nominal=fresh"], "kinematic_mpc"),

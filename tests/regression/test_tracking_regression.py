@@ -40,6 +40,8 @@ FIGURES = [
     "torque_step_max_ratio",
     "chatter_share",
     "torque_at_limit_share",
+    "torque_hf_ratio",
+    "torque_limit_share",
     "solver_failures",
     "saturated_steps",
     "velocity_fault",

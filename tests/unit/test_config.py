@@ -130,9 +130,13 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
     clarabel = "controllers.dynamic_mpc.solver=clarabel"
     config = load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     assert config.controllers["dynamic_mpc"].solver_settings == {"iterative_refinement_enable": True}
-    # solver: auto (daqp for this condensed form) checks the settings against the solver it picks
-    with pytest.raises(ConfigError, match="daqp rejects these settings"):
+    # solver: auto (riccati for this horizon's stage-wise form, daqp for a short one's condensed form)
+    # checks the settings against the solver it picks
+    with pytest.raises(ConfigError, match="riccati has no setting iterative_refinement_enable"):
         load_scenario(path, ["controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
+    short = "controllers.dynamic_mpc.horizon=10"
+    with pytest.raises(ConfigError, match="daqp rejects these settings"):
+        load_scenario(path, [short, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     with pytest.raises(ConfigError) as err:
         load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.refinement=true"])
     msg = str(err.value)
@@ -151,10 +155,12 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
 
 def test_solver_auto_picks_by_formulation_and_records_the_choice():
     path = CONFIGS / "payload.yaml"
-    config = load_scenario(path, [])
+    config = load_scenario(path, ["controllers.dynamic_mpc.horizon=10"])
     assert config.controllers["dynamic_mpc"].formulation == "condensed"
     assert config.controllers["dynamic_mpc"].solver == "daqp"
     assert config.controllers["kinematic_mpc"].solver == "daqp"
+    shipped = load_scenario(path).controllers["dynamic_mpc"]  # 40 steps: the stage-wise form with riccati
+    assert (shipped.formulation, shipped.solver) == ("stagewise", "riccati")
     sparse = load_scenario(
         path, ["controllers.dynamic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=auto"]
     )

@@ -14,8 +14,13 @@ from tests.conftest import CONFIGS, build_from_scenario
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
 
 
-# the tests below name the form and solver they test against these (the defaults are condensed + daqp)
-SPARSE_CLARABEL = ["controllers.dynamic_mpc.formulation=sparse", "controllers.dynamic_mpc.solver=clarabel"]
+# the tests below name the form and solver they test against these; at the paper's 10 steps (the
+# shipped 40 would make the dense forms with Clarabel take seconds a tick, and test the same algebra)
+SPARSE_CLARABEL = [
+    "controllers.dynamic_mpc.formulation=sparse",
+    "controllers.dynamic_mpc.solver=clarabel",
+    "controllers.dynamic_mpc.horizon=10",
+]
 
 
 def make_mpc(overrides=()):
@@ -89,7 +94,12 @@ TORQUE_TERMS = [
         "controllers.dynamic_mpc.torque_weight=1e-9",
         "controllers.dynamic_mpc.nominal_position_weight=10",
     ],
-    ["controllers.dynamic_mpc.torque_rate_weight=0", "controllers.dynamic_mpc.discretization=explicit"],
+    [  # the paper's: damping towards rest, explicit Euler, no torque terms
+        "controllers.dynamic_mpc.torque_rate_weight=0",
+        "controllers.dynamic_mpc.correction_rate_weight=0",
+        "controllers.dynamic_mpc.discretization=explicit",
+        "controllers.dynamic_mpc.damping_reference=rest",
+    ],
     [  # the correction's rate, with and without the torque's own rate beside it
         "controllers.dynamic_mpc.correction_rate_weight=1e-8",
         "controllers.dynamic_mpc.torque_rate_weight=0",
@@ -208,7 +218,8 @@ def test_osqp_on_the_ill_conditioned_dynamic_qp_fails_honestly():
 
     if "osqp" not in available_solvers():
         pytest.skip("osqp not installed")
-    mpc, state, _ = make_mpc()
+    paper = ["controllers.dynamic_mpc.correction_rate_weight=0", "controllers.dynamic_mpc.damping_reference=rest"]
+    mpc, state, _ = make_mpc(paper)  # the paper's torque and damping terms
     state = moving_state(mpc, 300)
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(300, x0)
@@ -296,8 +307,13 @@ def test_a_blown_up_nominal_is_a_counted_failure_then_rolled_out_afresh():
 
 @pytest.mark.parametrize(
     "overrides",
-    [[], ["payload.mass_kg=30"], ["controllers.dynamic_mpc.correction_rate_weight=1e-8", "payload.mass_kg=30"]],
-    ids=["payload", "saturating", "correction-rate"],
+    [
+        [],
+        ["payload.mass_kg=30"],
+        ["controllers.dynamic_mpc.correction_rate_weight=1e-8", "payload.mass_kg=30"],
+        ["controllers.dynamic_mpc.damping_reference=rest"],
+    ],
+    ids=["payload", "saturating", "correction-rate", "damping-to-rest"],
 )
 def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
     """Same state, same nominal: the stage-wise form (rate term as an augmented state) solved by

@@ -195,3 +195,14 @@ def test_the_limit_share_reads_the_applied_torque_and_the_hf_ratio_the_worst_joi
 
 def test_a_run_shorter_than_the_window_has_no_hf_ratio():
     assert np.isnan(_one_joint(np.zeros(10))["torque_hf_ratio"])
+
+
+def test_a_burst_of_oscillation_shows_in_the_peak_ratio_that_the_whole_run_dilutes():
+    K = 20000  # 20 s at 1 kHz
+    tau = np.zeros(K)
+    burst = slice(8000, 8500)  # half a second of a ±limit flip every tick
+    tau[burst] = 10.0 * (-1.0) ** np.arange(500)
+    m = _one_joint(tau)
+    assert m["torque_hf_ratio"] < 0.2  # diluted over the run: ~0.96 sqrt(0.5 / 20)
+    assert m["torque_hf_peak_ratio"] == pytest.approx(0.96 * np.sqrt(0.5), rel=0.02)  # the worst second holds it
+    assert np.isnan(_one_joint(np.zeros(500))["torque_hf_peak_ratio"])  # shorter than a second

@@ -228,10 +228,11 @@ def test_the_observers_gains_are_checked_when_the_file_is_read():
 
 @pytest.mark.slow
 def test_the_observer_keeps_the_velocity_noise_out_of_the_torque_and_changes_nothing_without_it():
-    """On the parcel with 3 × the noise of issue 18 (3e-5 rad, 3e-3 rad/s) the feedback MPC's wrist
-    torques ring (chatter well above 0.5 %); with the model-based observer they do not, at the same
-    tracking. On a plant that is the model the observer's estimate is the measured state, and the run
-    is the plain one."""
+    """On the parcel with 3 × the noise of issue 18 (3e-5 rad, 3e-3 rad/s) the feedback MPC of 83d1675
+    (10 steps, no correction-rate weight) rings at the wrist (chatter well above 0.5 %); with the
+    model-based observer it does not, at the same tracking. The shipped MPC does not ring either way.
+    On a plant that is the model the observer's estimate is the measured state, and the run is the
+    plain one."""
     from hmpc_cli.metrics import compute_metrics
     from hmpc_cli.runner import simulate
 
@@ -242,8 +243,11 @@ def test_the_observer_keeps_the_velocity_noise_out_of_the_torque_and_changes_not
     def run(overrides):
         return compute_metrics(simulate(load_scenario(path, overrides), "dynamic_mpc"))
 
-    raw, filtered = run(noise), run([*noise, *observed])
+    d = "controllers.dynamic_mpc."
+    before = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+    raw, filtered = run([*noise, *before]), run([*noise, *before, *observed])
     assert raw["chatter_share"] > 0.05 and filtered["chatter_share"] <= 0.005
+    assert run(noise)["chatter_share"] <= 0.005
     assert filtered["torque_step_mean_ratio"] < 0.5 * raw["torque_step_mean_ratio"]
     assert filtered["accumulated_position_error_m"] < 1.2 * raw["accumulated_position_error_m"]
     ideal, ideal_observed = run(["simulation.duration_s=0.5"]), run(["simulation.duration_s=0.5", *observed])
@@ -262,8 +266,11 @@ def test_the_observers_disturbance_estimate_keeps_it_unbiased_under_unknown_fric
     path = CONFIGS / "ci" / "payload_short.yaml"
     friction = ["simulation.duration_s=2", "plant.friction_nm=[23.9, 23.9, 12.45, 3.2, 4.096, 2.56]"]
 
+    d = "controllers.dynamic_mpc."  # the MPC of 83d1675, which reads the raw measurement at a high gain
+    before = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+
     def orientation(overrides):
-        m = compute_metrics(simulate(load_scenario(path, [*friction, *overrides]), "dynamic_mpc"))
+        m = compute_metrics(simulate(load_scenario(path, [*friction, *before, *overrides]), "dynamic_mpc"))
         return m["accumulated_orientation_error_rad"]
 
     plain = orientation([])
