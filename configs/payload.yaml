@@ -91,9 +91,11 @@ controllers:
     # (torque_rate_weight, nominal_torque_weight: 1e-9), a weight on the rate of the plan's correction of
     # the OSC torque (correction_rate_weight: a real loop's one-tick delay and its encoders do not set
     # the torque ringing between its limits; it needs the 40-step horizon) and 2 % of each torque limit
-    # kept in reserve (torque_limit_margin: 0.98). The paper's own: discretization=explicit
+    # kept in reserve (torque_limit_margin: 0.98); Q_d damps the plan's departure from the nominal's
+    # velocity, not the motion (damping_reference: nominal). The paper's own: discretization=explicit
     # task_jacobians=projected torque_rate_weight=0 nominal_torque_weight=0 correction_rate_weight=0
-    # torque_limit_margin=1 horizon=10 (its torque rings at 500 Hz, and limit-cycles on a real loop)
+    # torque_limit_margin=1 horizon=10 damping_reference=rest (its torque rings at 500 Hz, and
+    # limit-cycles on a real loop)
   kinematic_mpc:            # the RS007N as a position-controlled robot (joint loop: computed torque);
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario

@@ -543,8 +543,11 @@ def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
 
 def _print_table(console, table, columns: list[tuple[str, str, str]], rows: list[dict]) -> None:
     """Columns (header, key, format) of ``rows`` into a rich table; NaN cells stay empty."""
-    for header, _, _ in columns:
-        table.add_column(header, justify="right")
+    from rich.markup import escape
+
+    for i, (header, _, _) in enumerate(columns):  # the first column names the row: never cut
+        # escaped: "[m]" would be read as rich markup and vanish
+        table.add_column(escape(header), justify="right", no_wrap=i == 0, min_width=None if i else 8)
     for row in rows:
         cells = []
         for _, key, fmt in columns:
@@ -559,7 +562,7 @@ def _console(quiet: bool):
 
     console = Console(stderr=True, quiet=quiet)
     if not console.is_terminal:
-        console.width = 150
+        console.width = 170
     return console
 
 
@@ -571,13 +574,13 @@ def _print_summary(console, rows: list[dict]) -> None:
         ("controller", "controller", "{}"),
         ("Σ‖e_pos‖ [m]", "accumulated_position_error_m", "{:.4g}"),
         ("Σ‖e_ori‖ [rad]", "accumulated_orientation_error_rad", "{:.4g}"),
-        ("max τ/limit", "max_torque_ratio", "{:.3g}"),
+        ("max τ/lim", "max_torque_ratio", "{:.3g}"),
         ("saturated", "saturated_steps", "{}"),
-        ("Δτ/limit mean", "torque_step_mean_ratio", "{:.3g}"),
+        ("Δτ/lim mean", "torque_step_mean_ratio", "{:.3g}"),
         ("chatter", "chatter_share", "{:.2%}"),
-        ("HF τ/limit", "torque_hf_ratio", "{:.3g}"),
-        ("τ at limit", "torque_limit_share", "{:.2%}"),
-        ("max q̇/limit", "max_velocity_ratio", "{:.3g}"),
+        ("HF τ/lim", "torque_hf_ratio", "{:.3g}"),
+        ("at limit", "torque_limit_share", "{:.2%}"),
+        ("max q̇/lim", "max_velocity_ratio", "{:.3g}"),
         ("fault", "velocity_fault", "{}"),
         ("median [ms]", "compute_time_median_ms", "{:.3f}"),
         ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),

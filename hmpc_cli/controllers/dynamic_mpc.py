@@ -10,12 +10,19 @@ feedback MPC re-planning from the measured state rang at the sampling rate). Eit
 r_k = x̂_{k+1} − A_k x̂_k − B_k û_k, so the model is exact on the nominal. A shifted nominal needs
 fresh derivatives for its new last stage only.
 
-Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + q̇_sᵀ Q_d q̇_s + (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
+Cost: Σ_{s=1..N} ‖ρ_s + Ĵ_s (q̂_s − q_s)‖²_W + (q̇_s − v_s)ᵀ Q_d (q̇_s − v_s) + (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
 + Σ_{s=0..N−1} u_sᵀ Q_u u_s
-+ (u_s − û_s)ᵀ Q_n (u_s − û_s) + (u_s − u_{s−1})ᵀ Q_r (u_s − u_{s−1}), with Ĵ_s the stacked task
++ (u_s − û_s)ᵀ Q_n (u_s − û_s) + (u_s − u_{s−1})ᵀ Q_r (u_s − u_{s−1})
++ (δu_s − δu_{s−1})ᵀ Q_c (δu_s − δu_{s−1}), δu = u − û, with v_s the nominal's velocity
+(``damping_reference: nominal``, the default) or 0 (``rest``, the paper's), Q_c the rate of the
+plan's correction of the nominal torque (``correction_rate_weight``: the plan may depart from OSC's
+torque by any amount, not change that departure from one tick to the next; without it the plan,
+re-made from the measurement every tick, is a feedback of near-deadbeat gain that one tick of delay
+or a quantised encoder sets ringing between the torque limits), Ĵ_s the stacked task
 Jacobians at the nominal (each task's own by default; the projected J^(j|pre) of the nominal OSC
 with ``task_jacobians: projected``), ρ_s the nominal's task residual (kept only with
-``keep_residual``), û the nominal's OSC torques and u_{−1} the torque applied at the last tick.
+``keep_residual``), û the nominal's OSC torques, u_{−1} the torque applied at the last tick and
+û_{−1} the nominal's torque then.
 Q_p (``nominal_position_weight``, small) is not the paper's: the task rows see only the task space,
 so on a redundant arm nothing else holds the plan's null space to the nominal's, and the plan's
 self-motion, unstable under gravity, drifted away from the nominal's (which the nominal OSC damps).

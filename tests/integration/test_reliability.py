@@ -407,8 +407,10 @@ def test_workers_exit_when_the_sweep_is_killed(scenario, tmp_path):
 
 @pytest.mark.slow
 def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario, tmp_path):
+    # four points one after the other: the signal lands while some are left (with two, the second
+    # 0.3 s point could finish before the poll saw the first)
     process = _hmpc(
-        "sweep", scenario, "payload.mass_kg=0,1", "simulation.duration_s=0.3", "--jobs", "1", "--no-plots",
+        "sweep", scenario, "payload.mass_kg=0,1,2,3", "simulation.duration_s=0.3", "--jobs", "1", "--no-plots",
         "--results-dir", tmp_path / "res", cwd=tmp_path,
     )  # fmt: skip
     _wait_for(lambda: list((tmp_path / "res").glob("small/sweeps/*/payload.mass_kg-*/metrics.csv")))
@@ -420,7 +422,7 @@ def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario,
     assert "Traceback" not in err
     assert not list(sweep_dir.glob(".partial-*"))
     result = _invoke("sweep", "--resume", sweep_dir, "-q")
-    assert result.exit_code == 0 and len(pd.read_csv(sweep_dir / "summary.csv")) == 2
+    assert result.exit_code == 0 and len(pd.read_csv(sweep_dir / "summary.csv")) == 4
 
 
 @pytest.mark.slow
