@@ -110,8 +110,9 @@ def plot(path: Path, rows: list[dict]) -> None:
         ("accumulated_position_error_m", "Σ‖e_pos‖ [m]"),
         ("accumulated_orientation_error_rad", "Σ‖e_ori‖ [rad]"),
         ("torque_hf_ratio", "HF τ / τ_max (RMS > ~40 Hz)"),
-        ("torque_limit_share", "ticks with τ at a limit"),
+        ("torque_limit_share", "ticks with τ ≥ 99 % of a limit [%]"),
     ]
+    linear = {"torque_limit_share": 100.0}  # a share, drawn in percent on a linear axis (it is often 0)
     axis_label = {
         "delay": "actuation delay [ticks]",
         "bandwidth": "torque bandwidth [Hz] (∞ = ideal)",
@@ -136,14 +137,18 @@ def plot(path: Path, rows: list[dict]) -> None:
             for i, (key, _) in enumerate(metrics):
                 ax = axes[i, j]
                 x = [p[0] for p in series]
-                y = [max(p[1][key], 1e-5) for p in series]
+                y = [100.0 * p[1][key] if key in linear else max(p[1][key], 1e-12) for p in series]
                 (line,) = ax.plot(x, y, marker="o", ms=3, label=name)
                 bad = [(xv, yv) for xv, yv, p in zip(x, y, series) if not math.isnan(p[1]["diverged_at_s"])]
                 if bad:
                     ax.plot(*zip(*bad), "x", color=line.get_color(), ms=9, mew=2)
-        for i, (_, label) in enumerate(metrics):
+        for i, (key, label) in enumerate(metrics):
             ax = axes[i, j]
-            ax.set_yscale("log")
+            if key in linear:  # the row shares its y axis: one range for all of it
+                top = max((linear[key] * r[key] for r in rows if r[key] == r[key]), default=1.0)
+                ax.set_ylim(0.0, 1.1 * top if top > 0 else 1.0)
+            else:
+                ax.set_yscale("log")
             ax.grid(True, which="both", alpha=0.3)
             if j == 0:
                 ax.set_ylabel(label)
