@@ -323,7 +323,12 @@ def test_triage_tells_intact_points_from_damaged_ones(tmp_path):
 
 # -- signals ---------------------------------------------------------------------------------------------------
 def _hmpc(*args, cwd: Path) -> subprocess.Popen:
-    code = "import sys; from hmpc_cli.cli import main; sys.argv = ['hmpc', *sys.argv[1:]]; main()"
+    # Ctrl-C's handler as a terminal gives it: a suite started in the background (a shell's `&`) passes
+    # its processes SIGINT ignored, and the signal tests would then test nothing
+    code = (
+        "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+        "from hmpc_cli.cli import main; sys.argv = ['hmpc', *sys.argv[1:]]; main()"
+    )
     return subprocess.Popen(
         [sys.executable, "-c", code, *map(str, args)],
         cwd=cwd,
