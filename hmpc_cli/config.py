@@ -154,10 +154,17 @@ class WaypointConfig(_Strict):
 
 
 class TrajectoryConfig(_Strict):
-    """Rest-to-rest moves from the initial pose through the waypoints: cubic time scaling of the
-    position (straight line) and quaternion slerp of the orientation along each move."""
+    """Rest-to-rest moves from the initial pose through the waypoints: a time scaling (time_scaling) of
+    the position along a straight line and of the orientation's quaternion slerp along each move."""
 
     start_dwell_s: float = Field(0.0, ge=0)
+    time_scaling: Literal["cubic", "quintic", "minimum_jerk", "septic"] = Field(
+        "cubic",
+        description="the profile s(t/T) of every move: cubic (the paper's 'cubic spline': zero velocity at both ends, "
+        "an acceleration step at each, so every controller's torque steps there), quintic (zero velocity and "
+        "acceleration at both ends; minimum_jerk is the same polynomial), septic (zero jerk too). The same "
+        "durations ask 1.25 x (quintic) and 1.46 x (septic) the cubic's peak speed",
+    )
     waypoints: Annotated[list[WaypointConfig], Field(min_length=1)]
 
 

@@ -42,7 +42,7 @@ def build_path(config: ScenarioConfig, model: RobotModel, q0: np.ndarray) -> Pos
             p = np.array(wp.position_m) if wp.position_m is not None else p
             R = rpy_to_matrix(wp.rpy_rad) if wp.rpy_rad is not None else R
         targets.append((p, R, wp.duration_s, wp.dwell_s))
-    return PosePath.from_poses(p0, R0, targets, config.trajectory.start_dwell_s)
+    return PosePath.from_poses(p0, R0, targets, config.trajectory.start_dwell_s, config.trajectory.time_scaling)
 
 
 def steps_of(config: ScenarioConfig, path: PosePath) -> int:

@@ -1,9 +1,11 @@
 """Reference trajectories of the task frame.
 
 A trajectory is a sequence of rest-to-rest moves between poses, with dwell times. Along a move of
-duration T the position follows a straight line with the cubic time scaling s(τ) = 3τ² − 2τ³
-(zero velocity at both ends; the paper's "cubic spline" between two poses) and the orientation a
-quaternion slerp with the same s, i.e. R(s) = R_a exp(s log(R_aᵀ R_b)), the shortest rotation. The
+duration T the position follows a straight line with a time scaling s(τ), τ = t / T (``TIME_SCALINGS``:
+the paper's cubic 3τ² − 2τ³, zero velocity at both ends but an acceleration step at each; the quintic
+10τ³ − 15τ⁴ + 6τ⁵, zero velocity and acceleration at both ends, which is also the rest-to-rest
+minimum-jerk profile; the septic, zero jerk at both ends too) and the orientation a quaternion slerp
+with the same s, i.e. R(s) = R_a exp(s log(R_aᵀ R_b)), the shortest rotation. The
 whole reference is sampled once on the simulation grid (``Reference``), so controllers index
 arrays in the hot loop and the MPCs can read ahead over their horizon.
 """
@@ -14,6 +16,27 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+
+def _cubic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return 3 * tau**2 - 2 * tau**3, 6 * tau - 6 * tau**2, 6 - 12 * tau
+
+
+def _quintic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t2 = tau**2
+    return t2 * tau * (10 - 15 * tau + 6 * t2), 30 * t2 * (1 - tau) ** 2, 60 * tau * (1 - tau) * (1 - 2 * tau)
+
+
+def _septic(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    t3 = tau**3
+    s = t3 * tau * (35 - 84 * tau + 70 * tau**2 - 20 * t3)
+    ds = 140 * t3 * (1 - tau) ** 3
+    dds = 420 * tau**2 * (1 - tau) ** 2 * (1 - 2 * tau)
+    return s, ds, dds
+
+
+# name -> s(τ), ds/dτ, d²s/dτ² on [0, 1]; peak |ds/dτ|: cubic 1.5, quintic 1.875, septic 2.1875
+TIME_SCALINGS = {"cubic": _cubic, "quintic": _quintic, "minimum_jerk": _quintic, "septic": _septic}
 
 
 @dataclass(frozen=True)
@@ -34,6 +57,7 @@ class PosePath:
     p_end: np.ndarray
     R_end: np.ndarray
     duration: float
+    time_scaling: str = "cubic"  # a name of TIME_SCALINGS
 
     @classmethod
     def from_poses(
@@ -42,8 +66,12 @@ class PosePath:
         R0: np.ndarray,
         targets: list[tuple[np.ndarray, np.ndarray, float, float]],
         start_dwell_s: float = 0.0,
+        time_scaling: str = "cubic",
     ) -> PosePath:
-        """``targets``: (position, rotation, move duration, dwell after arrival) per waypoint."""
+        """``targets``: (position, rotation, move duration, dwell after arrival) per waypoint;
+        ``time_scaling``: the profile of every move (``TIME_SCALINGS``)."""
+        if time_scaling not in TIME_SCALINGS:
+            raise ValueError(f"time_scaling {time_scaling!r} is not one of {', '.join(TIME_SCALINGS)}")
         moves = []
         t = start_dwell_s
         p_a, R_a = np.asarray(p0, float), np.asarray(R0, float)
@@ -52,7 +80,7 @@ class PosePath:
             moves.append(Move(t, duration, p_a, np.asarray(p_b, float), R_a, rotvec))
             t += duration + dwell
             p_a, R_a = np.asarray(p_b, float), np.asarray(R_b, float)
-        return cls(tuple(moves), p_a, R_a, t)
+        return cls(tuple(moves), p_a, R_a, t, time_scaling)
 
     def sample(self, times: np.ndarray) -> Reference:
         times = np.asarray(times, float)
@@ -63,6 +91,7 @@ class PosePath:
         rot = np.repeat(self.R_end[None, :, :], K, axis=0)
         omega = np.zeros((K, 3))
         domega = np.zeros((K, 3))
+        scaling = TIME_SCALINGS[self.time_scaling]
         first = self.moves[0]
         before = times < first.t_start
         pos[before] = first.p_from
@@ -74,9 +103,9 @@ class PosePath:
                 continue
             tau = np.clip((times[sel] - mv.t_start) / mv.duration, 0.0, 1.0)
             moving = (times[sel] - mv.t_start) < mv.duration
-            s = 3 * tau**2 - 2 * tau**3
-            ds = np.where(moving, (6 * tau - 6 * tau**2) / mv.duration, 0.0)
-            dds = np.where(moving, (6 - 12 * tau) / mv.duration**2, 0.0)
+            s, ds, dds = scaling(tau)
+            ds = np.where(moving, ds / mv.duration, 0.0)
+            dds = np.where(moving, dds / mv.duration**2, 0.0)
             delta = mv.p_to - mv.p_from
             pos[sel] = mv.p_from + s[:, None] * delta
             vel[sel] = ds[:, None] * delta

@@ -72,3 +72,54 @@ def test_make_continuous_flips_signs():
     q = np.array([[0, 0, 0, 1.0], [0, 0, 0, -1.0], [0, 0, 0.1, -0.995]])
     out = make_continuous(q)
     assert out[1, 3] == 1.0 and out[2, 3] > 0
+
+
+@pytest.mark.parametrize("name", ["cubic", "quintic", "septic"])
+def test_each_time_scaling_goes_rest_to_rest_with_its_own_derivatives(name):
+    from hmpc_cli.trajectories import TIME_SCALINGS
+
+    tau = np.linspace(0.0, 1.0, 20001)
+    s, ds, dds = TIME_SCALINGS[name](tau)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(1.0, abs=1e-12)
+    assert ds[0] == 0.0 and ds[-1] == pytest.approx(0.0, abs=1e-12) and np.all(np.diff(s) >= -1e-12)
+    h = tau[1] - tau[0]
+    np.testing.assert_allclose(np.gradient(s, h)[1:-1], ds[1:-1], atol=1e-6)
+    np.testing.assert_allclose(np.gradient(ds, h)[1:-1], dds[1:-1], atol=1e-6)
+    if name != "cubic":  # C2: no acceleration step where a move starts or ends
+        assert dds[0] == 0.0 and dds[-1] == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["quintic", "septic"])
+def test_a_c2_path_is_continuous_in_acceleration_across_waypoints(name):
+    """Position, velocity and acceleration of the position and of the orientation (the slerp's angular
+    acceleration too) without a step anywhere, waypoints and dwells included: the largest change of
+    the acceleration in one tick is that of the smooth profile's jerk, not a jump."""
+    R0 = rpy_to_matrix([np.pi, 0, 0])
+    targets = [
+        (np.array([0.3, 0.2, 0.5]), rpy_to_matrix([np.pi, 0.4, 1.5]), 1.0, 0.3),
+        (np.array([0.0, 0.5, 0.3]), rpy_to_matrix([np.pi, 0.0, -2.5]), 0.7, 0.0),  # no dwell: move to move
+    ]
+    c2 = PosePath.from_poses(np.array([0.0, 0.55, 0.4]), R0, targets, 0.2, name)
+    cubic = PosePath.from_poses(np.array([0.0, 0.55, 0.4]), R0, targets, 0.2, "cubic")
+    t = np.arange(0, c2.duration + 0.2, DT)
+    ref, ref_cubic = c2.sample(t), cubic.sample(t)
+    for quantity in ("acceleration", "angular_acceleration"):
+        step = np.abs(np.diff(getattr(ref, quantity), axis=0)).max()
+        step_cubic = np.abs(np.diff(getattr(ref_cubic, quantity), axis=0)).max()
+        assert step < 0.05 * step_cubic, (quantity, step, step_cubic)  # the cubic's jumps at every edge
+    # the derivatives are those of the sampled path (the velocity at the waypoints too; the acceleration
+    # two ticks away from them, where the jerk steps and a central difference sees ~jerk·dt/4)
+    np.testing.assert_allclose(ref.velocity[1:-1], np.gradient(ref.position, DT, axis=0)[1:-1], atol=2e-5)
+    inner = np.ones(len(t), bool)
+    inner[[0, -1]] = False
+    for mv in c2.moves:
+        for edge in (mv.t_start, mv.t_start + mv.duration):
+            inner &= np.abs(t - edge) > 2.5 * DT
+    np.testing.assert_allclose(ref.acceleration[inner], np.gradient(ref.velocity, DT, axis=0)[inner], atol=2e-3)
+    np.testing.assert_allclose(
+        ref.angular_acceleration[inner], np.gradient(ref.angular_velocity, DT, axis=0)[inner], atol=2e-3
+    )
+    omega_fd = Rotation.from_matrix(ref.rotation[1:] @ np.transpose(ref.rotation[:-1], (0, 2, 1))).as_rotvec() / DT
+    # (the mean of two ticks' ω against the rotation between them: second order in dt, ~3e-5 at the
+    # septic's peak angular acceleration on this 2.6 rad turn)
+    np.testing.assert_allclose(omega_fd, 0.5 * (ref.angular_velocity[1:] + ref.angular_velocity[:-1]), atol=1e-4)
