@@ -92,7 +92,6 @@ PHASES = ("nominal", "linearization", "build", "solve")
 CHATTER_STEP_RATIO = 0.1  # a torque step counts towards chatter above this share of the limit
 AT_LIMIT_RATIO = 0.999
 HF_WINDOW = 25  # ticks of the centred moving average that torque_hf_ratio subtracts (odd: centred)
-HF_PEAK_SPAN = 1000  # ticks of the stretch peak_high_frequency_ratio takes the worst of, by default
 HF_PEAK_SPAN_S = 1.0  # the stretch of torque_hf_peak_ratio, in seconds
 LIMIT_SHARE_RATIO = 0.99
 
@@ -140,9 +139,7 @@ def high_frequency_ratio(signal: np.ndarray, scale: np.ndarray, window: int = HF
     return float(np.sqrt(np.mean(residual**2, axis=0)).max())
 
 
-def peak_high_frequency_ratio(
-    signal: np.ndarray, scale: np.ndarray, span: int = HF_PEAK_SPAN, window: int = HF_WINDOW
-) -> float:
+def peak_high_frequency_ratio(signal: np.ndarray, scale: np.ndarray, span: int, window: int = HF_WINDOW) -> float:
     """The same RMS over the worst ``span``-tick stretch of the run (max over joints and stretches):
     a burst of oscillation that the whole run's RMS would dilute (NaN when the run is too short)."""
     residual = high_frequency_residual(signal, scale, window)

@@ -10,6 +10,12 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs"
+# the dynamic MPC's settings before issue 27 (commit 83d1675): the paper's 10 steps, no correction-rate
+# weight, no torque reserve, damping towards rest; the tests that show what it did on a real loop use them
+DYNAMIC_MPC_BEFORE_ISSUE_27 = [
+    f"controllers.dynamic_mpc.{key}"
+    for key in ("horizon=10", "correction_rate_weight=0", "torque_limit_margin=1", "damping_reference=rest")
+]
 
 
 def pytest_configure(config):

@@ -113,8 +113,8 @@ class DynamicMpc(RecedingHorizon):
         # the rate terms: Q_t on u_k − u_{k−1}, Q_c on the correction's (u_k − û_k) − (u_{k−1} − û_{k−1}).
         # Together (Q_t + Q_c)‖Δu_k‖² − 2 Q_c ρ_kᵀ Δu_k + const., ρ_k = û_k − û_{k−1} the nominal's own rate:
         # one Hessian (Q_r = Q_t + Q_c) and a linear term (``rate_reference``)
-        # the correction's rate is read, as Q_d, in the horizon's normalised time (σ d/dt = N Δ per tick)
-        self.Q_c = per_joint(config.correction_rate_weight, n) * (N**2 if config.normalized_time else 1.0)
+        # the correction's rate is read, as Q_d, in the horizon's normalised time (σ d/dt = (σ/dt) Δ per tick)
+        self.Q_c = per_joint(config.correction_rate_weight, n) * (sigma / dt_s) ** 2
         self.Q_r = per_joint(config.torque_rate_weight, n) + self.Q_c
         self._correction_weighted = bool(np.any(self.Q_c))
         self._u_hat_prev: np.ndarray | None = None  # the nominal's torque at the last tick (û_{−1})

@@ -28,6 +28,7 @@ import pytest
 
 from hmpc_cli.metrics import compute_metrics
 
+from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
 from tests.regression.cases import CASES, metrics, rollout
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
@@ -110,7 +111,7 @@ def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
     path, _, _ = CASES["payload_short"]
     d = "controllers.dynamic_mpc."
     paper = [f"{d}discretization=explicit", f"{d}task_jacobians=projected", f"{d}torque_rate_weight=0"]
-    paper += [f"{d}correction_rate_weight=0", f"{d}horizon=10", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+    paper += DYNAMIC_MPC_BEFORE_ISSUE_27
     config = load_scenario(path, ["simulation.duration_s=1.0", f"{d}nominal_torque_weight=0", *paper])
     m = compute_metrics(simulate(config, "dynamic_mpc"))
     assert m["chatter_share"] > 0.5 and m["torque_step_mean_ratio"] > 1.0
@@ -144,10 +145,8 @@ def test_the_settings_before_issue_27_limit_cycle_on_a_real_loop_and_the_bounds_
     from hmpc_cli.scenario import load_scenario
 
     path, _, _ = CASES["realistic"]
-    d = "controllers.dynamic_mpc."
-    old = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
     window = ["simulation.duration_s=5"]
-    mpc = compute_metrics(simulate(load_scenario(path, [*window, *old]), "dynamic_mpc"))
+    mpc = compute_metrics(simulate(load_scenario(path, [*window, *DYNAMIC_MPC_BEFORE_ISSUE_27]), "dynamic_mpc"))
     osc = compute_metrics(simulate(load_scenario(path, window), "osc"))
     failed = _loop_bounds(mpc, osc)
     assert len(failed) == 3, failed  # every bound: the run's HF, its worst second's, the share at a limit

@@ -9,7 +9,7 @@ import pytest
 from hmpc_cli.config import PlantConfig
 from hmpc_cli.plant import Plant
 from hmpc_cli.scenario import load_scenario
-from tests.conftest import CONFIGS
+from tests.conftest import CONFIGS, DYNAMIC_MPC_BEFORE_ISSUE_27
 
 DT = 1e-3
 
@@ -243,8 +243,7 @@ def test_the_observer_keeps_the_velocity_noise_out_of_the_torque_and_changes_not
     def run(overrides):
         return compute_metrics(simulate(load_scenario(path, overrides), "dynamic_mpc"))
 
-    d = "controllers.dynamic_mpc."
-    before = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+    before = DYNAMIC_MPC_BEFORE_ISSUE_27
     raw, filtered = run([*noise, *before]), run([*noise, *before, *observed])
     assert raw["chatter_share"] > 0.05 and filtered["chatter_share"] <= 0.005
     assert run(noise)["chatter_share"] <= 0.005
@@ -266,8 +265,7 @@ def test_the_observers_disturbance_estimate_keeps_it_unbiased_under_unknown_fric
     path = CONFIGS / "ci" / "payload_short.yaml"
     friction = ["simulation.duration_s=2", "plant.friction_nm=[23.9, 23.9, 12.45, 3.2, 4.096, 2.56]"]
 
-    d = "controllers.dynamic_mpc."  # the MPC of 83d1675, which reads the raw measurement at a high gain
-    before = [f"{d}horizon=10", f"{d}correction_rate_weight=0", f"{d}torque_limit_margin=1", f"{d}damping_reference=rest"]
+    before = DYNAMIC_MPC_BEFORE_ISSUE_27  # the MPC of 83d1675, which reads the raw measurement at a high gain
 
     def orientation(overrides):
         m = compute_metrics(simulate(load_scenario(path, [*friction, *before, *overrides]), "dynamic_mpc"))
