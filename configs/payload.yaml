@@ -32,50 +32,51 @@ joint_impedance:
 simulation:
   dt_s: 1e-3
 trajectory:
+  time_scaling: quintic   # the default, said here: no acceleration step at a waypoint (the paper: cubic)
   start_dwell_s: 0.5
   waypoints:
     # cycle 1: conveyor -> pallet spot A (turned 90 deg about the vertical)
-    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.8, dwell_s: 0.3}
-    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.6}
-    - {position_m: [0.55, 0.05, 0.60], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 1.2}
-    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.6, dwell_s: 0.3}
-    - {position_m: [0.55, 0.05, 0.60], duration_s: 0.5}
-    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.0}
-    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.9, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.65}
+    - {position_m: [0.55, 0.05, 0.60], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 1.3}
+    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.65, dwell_s: 0.3}
+    - {position_m: [0.55, 0.05, 0.60], duration_s: 0.55}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.1}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.55, dwell_s: 0.3}
     # cycle 2: conveyor -> spot B, tilted 0.4 rad to slide the parcel against a wall
-    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.5}
-    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.4, 1.5707963267948966], duration_s: 1.1}
-    - {position_m: [0.45, -0.30, 0.35], duration_s: 0.5, dwell_s: 0.3}
-    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.5}
-    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.0}
-    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.55}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.4, 1.5707963267948966], duration_s: 1.2}
+    - {position_m: [0.45, -0.30, 0.35], duration_s: 0.55, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.55}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1.1}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.55, dwell_s: 0.3}
     # cycle 3: conveyor -> spot C on the other side
-    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.5}
-    - {position_m: [-0.55, 0.15, 0.60], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 1.0}
-    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.5, dwell_s: 0.3}
-    - {position_m: [-0.55, 0.15, 0.60], duration_s: 0.5}
-    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.9}
-    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.5, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.60], duration_s: 0.55}
+    - {position_m: [-0.55, 0.15, 0.60], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 1.1}
+    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.55, dwell_s: 0.3}
+    - {position_m: [-0.55, 0.15, 0.60], duration_s: 0.55}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 1}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.55, dwell_s: 0.3}
     # cycle 4: the rush order - spot A again, faster
-    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.4}
-    - {position_m: [0.55, 0.05, 0.65], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 0.75}
-    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.4, dwell_s: 0.3}
-    - {position_m: [0.55, 0.05, 0.65], duration_s: 0.4}
-    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.75}
-    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.45}
+    - {position_m: [0.55, 0.05, 0.65], rpy_rad: [3.141592653589793, 0.0, 1.5707963267948966], duration_s: 0.8}
+    - {position_m: [0.55, 0.05, 0.30], duration_s: 0.45, dwell_s: 0.3}
+    - {position_m: [0.55, 0.05, 0.65], duration_s: 0.45}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.8}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.45, dwell_s: 0.3}
     # cycle 5: spot B, tilted further (0.6 rad), fastest: the wrist and elbow hit their limits
-    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.35}
-    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.7}
-    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.35, dwell_s: 0.3}
-    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.35}
-    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.7}
-    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.4, dwell_s: 0.3}
-    # cycle 6: spot C, fast, and back to the conveyor's waiting pose
     - {position_m: [0.0, 0.55, 0.65], duration_s: 0.4}
-    - {position_m: [-0.55, 0.15, 0.65], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 0.75}
-    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.4, dwell_s: 0.3}
-    - {position_m: [-0.55, 0.15, 0.65], duration_s: 0.4}
-    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.8, dwell_s: 4.0}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.75}
+    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.4}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.75}
+    - {position_m: [0.0, 0.55, 0.30], duration_s: 0.45, dwell_s: 0.3}
+    # cycle 6: spot C, fast, and back to the conveyor's waiting pose
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.45}
+    - {position_m: [-0.55, 0.15, 0.65], rpy_rad: [3.141592653589793, 0.0, -1.5707963267948966], duration_s: 0.8}
+    - {position_m: [-0.55, 0.15, 0.30], duration_s: 0.45, dwell_s: 0.3}
+    - {position_m: [-0.55, 0.15, 0.65], duration_s: 0.45}
+    - {position_m: [0.0, 0.55, 0.60], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.9, dwell_s: 4.0}
 controllers:
   osc:
     svd_threshold: 1e-4
@@ -100,3 +101,7 @@ controllers:
     horizon: 10             # it knows nothing of torques, so under the payload its joint loop saturates
     damping_weight: 1e-4    # the paper's Q_d of this scenario
     acceleration_weight: 1e-10  # Q_a on q'' in rad/s^2 (hmpc's; 1e-9 already dragged the 1 kg path: sum|e_ori| 0.84 vs 0.23 rad)
+    acceleration_limits: false  # this path is built to saturate the torques of a 12 kg parcel: it asks J2 and J3
+                                # for several times the RS007N's catalogue accelerations on most ticks (docs/
+                                # measurements/2026-12-17-acceleration-limits.md); held to them, this 10 ms plan
+                                # hands the position task to the wrist and the arm flails. The paper's QP has none.

@@ -159,11 +159,12 @@ class TrajectoryConfig(_Strict):
 
     start_dwell_s: float = Field(0.0, ge=0)
     time_scaling: Literal["cubic", "quintic", "minimum_jerk", "septic"] = Field(
-        "cubic",
-        description="the profile s(t/T) of every move: cubic (the paper's 'cubic spline': zero velocity at both ends, "
-        "an acceleration step at each, so every controller's torque steps there), quintic (zero velocity and "
-        "acceleration at both ends; minimum_jerk is the same polynomial), septic (zero jerk too). The same "
-        "durations ask 1.25 x (quintic) and 1.46 x (septic) the cubic's peak speed",
+        "quintic",
+        description="the profile s(t/T) of every move: quintic (the default: zero velocity and acceleration at both "
+        "ends, so the reference a robot follows has no acceleration step; minimum_jerk is the same polynomial), "
+        "cubic (the paper's 'cubic spline': zero velocity at both ends, an acceleration step at each, so every "
+        "controller's torque steps there), septic (zero jerk too). The same durations ask 1.25 x (quintic) and "
+        "1.46 x (septic) the cubic's peak speed",
     )
     waypoints: Annotated[list[WaypointConfig], Field(min_length=1)]
 
@@ -331,11 +332,20 @@ class KinematicMpcConfig(_MpcConfig):
         "(it then outweighs Q_e on millimetre errors and drags every plan: docs/models.md)",
     )
     acceleration_weight: PerJoint = Field(0.0, description="Q_a on the finite-difference joint acceleration")
+    terminal_bandwidth_rad_s: float = Field(
+        10.0,
+        ge=0,
+        description="a terminal cost on the plan's last state (its position and velocity departures from the "
+        "nominal's), the cost-to-go of re-converging at this bandwidth (the LQR value of a double integrator, "
+        "in each task's own weight): what a plan shorter than the time to brake needs to brake for, once "
+        "acceleration limits bind (without it a 10 ms plan accelerates into every overshoot); 0: none (the paper's)",
+    )
     solver: Solver = Field("auto", description=_SOLVER_HELP)
     formulation: Literal["auto", "sparse", "stagewise"] = Field(
         "auto",
-        description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity rows); stagewise: state "
-        "(q_k, q'_k-1), input q'_k (the finite-difference velocity, so its limits are boxes) for solver: riccati; "
+        description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity and acceleration rows); "
+        "stagewise: state (q_k, q'_k-1), input dt q''_k (the finite-difference velocity's increment, so that velocity "
+        "and acceleration limits are boxes) for solver: riccati; "
         "auto: stagewise from horizon 20 on (with solver: auto), else sparse",
     )
     nominal: Literal["shifted", "fresh"] = Field(
@@ -360,6 +370,15 @@ class KinematicMpcConfig(_MpcConfig):
     task_jacobians: TaskJacobians = _task_jacobians("projected")
     svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
+    acceleration_limits: bool = Field(
+        True,
+        description="bound the planned finite-difference joint acceleration by the robot's acceleration limits "
+        "(times acceleration_limit_margin) on every stage; absent where the robot has none; false: the paper's "
+        "QP (position and velocity limits only)",
+    )
+    acceleration_limit_margin: float = Field(
+        0.95, gt=0, le=1, description="plan the acceleration within this share of the limits"
+    )
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
 

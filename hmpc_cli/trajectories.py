@@ -57,7 +57,7 @@ class PosePath:
     p_end: np.ndarray
     R_end: np.ndarray
     duration: float
-    time_scaling: str = "cubic"  # a name of TIME_SCALINGS
+    time_scaling: str = "quintic"  # a name of TIME_SCALINGS
 
     @classmethod
     def from_poses(
@@ -66,7 +66,7 @@ class PosePath:
         R0: np.ndarray,
         targets: list[tuple[np.ndarray, np.ndarray, float, float]],
         start_dwell_s: float = 0.0,
-        time_scaling: str = "cubic",
+        time_scaling: str = "quintic",
     ) -> PosePath:
         """``targets``: (position, rotation, move duration, dwell after arrival) per waypoint;
         ``time_scaling``: the profile of every move (``TIME_SCALINGS``)."""

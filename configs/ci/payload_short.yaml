@@ -28,14 +28,15 @@ joint_impedance:
 simulation:
   dt_s: 1e-3
 trajectory:
+  time_scaling: quintic   # the default, said here: no acceleration step at a waypoint (the paper: cubic)
   start_dwell_s: 0.2
   waypoints:
-    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.5, dwell_s: 0.1}
-    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.35}
-    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.7}
-    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.35, dwell_s: 0.3}
-    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.35}
-    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.7, dwell_s: 1.0}
+    - {position_m: [0.0, 0.55, 0.30], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.55, dwell_s: 0.1}
+    - {position_m: [0.0, 0.55, 0.65], duration_s: 0.4}
+    - {position_m: [0.45, -0.30, 0.65], rpy_rad: [3.141592653589793, 0.6, 1.5707963267948966], duration_s: 0.75}
+    - {position_m: [0.45, -0.30, 0.30], duration_s: 0.4, dwell_s: 0.3}
+    - {position_m: [0.45, -0.30, 0.65], duration_s: 0.4}
+    - {position_m: [0.0, 0.55, 0.65], rpy_rad: [3.141592653589793, 0.0, 0.0], duration_s: 0.75, dwell_s: 1.0}
 controllers:
   osc:
     svd_threshold: 1e-4
@@ -44,6 +45,10 @@ controllers:
     horizon: 10
     damping_weight: 1e-4
     acceleration_weight: 1e-10  # Q_a on q'' in rad/s^2 (hmpc's; 1e-9 already dragged the 1 kg path: sum|e_ori| 0.84 vs 0.23 rad)
+    acceleration_limits: false  # this path is built to saturate the torques of a 12 kg parcel: it asks J2 and J3
+                                # for several times the RS007N's catalogue accelerations on most ticks (docs/
+                                # measurements/2026-12-17-acceleration-limits.md); held to them, this 10 ms plan
+                                # hands the position task to the wrist and the arm flails. The paper's QP has none.
   dynamic_mpc:
     horizon: 40
     damping_weight: 1e-4     # the paper's Q_d (on the normalised-time velocity); Q_e = 10 is each task's mpc_weight

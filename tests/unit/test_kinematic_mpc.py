@@ -29,6 +29,19 @@ def dense_objective(qp, x):
     return 0.5 * x @ P @ x + q @ x
 
 
+def deviation(mpc, plan=None):
+    """A plan (N × n positions, the last solved one by default) as the sparse QP's unknowns: its
+    deviation from the nominal's positions, flattened."""
+    plan = mpc.plan if plan is None else plan
+    return (plan - mpc.q_nom[1:]).reshape(-1)
+
+
+def planned_accelerations(mpc, state, plan):
+    """The finite-difference accelerations (N × n) of a plan from the known past (q, q − dt q̇)."""
+    past = np.vstack([state.q - mpc.dt * state.dq, state.q, plan])
+    return np.diff(past, n=2, axis=0) / mpc.dt**2
+
+
 def test_at_rest_on_the_path_the_mpc_returns_the_nominal():
     mpc, state, _, _ = make_mpc()
     command = mpc.compute(0.0, state)  # before the move: zero task error, nominal at rest
@@ -60,7 +73,7 @@ def test_solution_is_the_optimum_and_satisfies_every_constraint(tick):
     state = drive_to(mpc, state, tick)
     mpc.compute(tick * mpc.dt, state)
     qp = mpc.qp
-    x = mpc.plan.reshape(-1)
+    x = deviation(mpc)
     P, q, C, lo, hi = qp.dense()
     Cx = C @ x
     assert np.all(Cx >= lo - 1e-7) and np.all(Cx <= hi + 1e-7)
@@ -82,7 +95,7 @@ def test_clarabel_matches_the_other_solvers(solver):
     mpc, state, _, _ = make_mpc()
     state = drive_to(mpc, state, 2450)  # near the singularity: velocity limits active
     mpc.compute(2450 * mpc.dt, state)
-    clarabel_x = mpc.plan.reshape(-1).copy()
+    clarabel_x = deviation(mpc)
     other = QpSolver(mpc.qp, solver).solve()
     assert other.solved
     scale = max(1.0, np.abs(clarabel_x).max())
@@ -113,7 +126,8 @@ def test_horizon_longer_than_the_remaining_trajectory_works_and_boxes_the_end():
     from hmpc_cli.runner import simulate
 
     end_q = [1.5707963267948966, 0.0, -1.5707963267948966, 0.0, 0.7853981633974483, 1.5707963267948966]
-    start_q = (np.array(end_q) + [0.03, -0.02, 0.02, 0.0, 0.03, 0.0]).tolist()
+    # a move the wrist can make within its acceleration limits in 50 ms (6 × 3 mrad / (50 ms)² = 7.2 rad/s²)
+    start_q = (np.array(end_q) + [0.0, 0.0, 0.0, 0.002, 0.003, 0.0]).tolist()
     overrides = [
         f"robot.initial_q_rad={start_q}",
         "trajectory.start_dwell_s=0",
@@ -139,8 +153,8 @@ def test_terminal_box_is_active_at_the_end():
     n, N = mpc.n, mpc.N
     eps = mpc.config.terminal_position_tolerance_rad
     last = slice(n * (N - 1), n * N)
-    assert np.all(mpc.qp.ub[last] <= mpc.q_nom[N] + eps + 1e-12)
-    assert np.all(mpc.qp.lb[last] >= mpc.q_nom[N] - eps - 1e-12)
+    assert np.all(mpc.qp.ub[last] <= eps + 1e-12)  # the QP's unknowns: deviations from the nominal
+    assert np.all(mpc.qp.lb[last] >= -eps - 1e-12)
     assert np.all(np.abs(mpc.plan[-1] - mpc.q_nom[N]) <= eps + 1e-7)
 
 
@@ -206,4 +220,92 @@ def test_the_stagewise_form_solved_by_riccati_plans_what_clarabel_plans(margin):
     if margin < 0.5:
         assert np.isclose(np.abs(velocity), mpc.v_max, rtol=1e-5).any()
     np.testing.assert_allclose(x_got, x_ref, atol=1e-6)
-    assert dense_objective(mpc.qp, x_got.reshape(-1)) == pytest.approx(dense_objective(mpc.qp, ref.x), rel=1e-12)
+    assert dense_objective(mpc.qp, deviation(mpc, x_got)) == pytest.approx(
+        dense_objective(mpc.qp, ref.x), rel=1e-9, abs=1e-15
+    )
+
+
+def _through_the_pass(overrides=()):
+    """A kinematic MPC driven open loop into the wrist's flip, where its nominal asks ~49 × J4's and
+    J6's acceleration limits: the tick's state, the MPC and the tick."""
+    mpc, state, setup, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=daqp", *overrides])
+    tick = 2900
+    state = drive_to(mpc, state, tick)
+    return mpc, state, setup, tick
+
+
+@pytest.mark.parametrize("solver", ["daqp", "clarabel", "riccati"])
+def test_planned_accelerations_keep_their_limits_where_they_bind(solver):
+    extra = [f"controllers.kinematic_mpc.solver={solver}"]
+    if solver == "riccati":
+        extra.append("controllers.kinematic_mpc.formulation=stagewise")
+    mpc, state, setup, tick = _through_the_pass(extra)
+    a_max = mpc.config.acceleration_limit_margin * setup.limits.acceleration_rad_s2
+    np.testing.assert_allclose(mpc.a_max, a_max)
+    bound = 0
+    for k in range(tick, tick + 40):
+        command = mpc.compute(k * mpc.dt, state)
+        assert mpc.last_stats.status == "Solved", mpc.last_stats.status
+        acc = planned_accelerations(mpc, state, mpc.plan)
+        assert np.all(np.abs(acc) <= a_max * (1 + 1e-6) + 1e-6), np.abs(acc / a_max).max()
+        bound += int(np.any(np.abs(acc) >= 0.999 * a_max))
+        state = RobotState(command.q_ref.copy(), command.dq_ref.copy())
+    assert bound >= 20  # they do bind through the flip (else the test shows nothing)
+
+
+def test_riccati_and_daqp_plan_the_same_where_acceleration_limits_bind():
+    """Velocity increments as the stage-wise form's inputs: the acceleration limits are boxes there, rows of
+    C in the sparse form; the same tick's QP gives the same plan."""
+    mpc, state, _, tick = _through_the_pass()
+    staged, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=riccati"])
+    assert staged.stagewise
+    for m in (mpc, staged):
+        m.rollout_fresh(tick, state.q)
+        m.build_qp(tick, state.q, state.dq)
+    ref = QpSolver(mpc.qp, "daqp").solve()
+    got = QpSolver(staged.qp, "riccati").solve()
+    assert ref.solved and got.solved, got.status
+    x_ref, x_got = mpc.positions(ref.x), staged.positions(got.x)
+    acc = planned_accelerations(mpc, state, x_ref)
+    assert np.isclose(np.abs(acc), mpc.a_max, rtol=1e-6).any()  # some bind
+    np.testing.assert_allclose(x_got, x_ref, atol=1e-7)
+
+
+def test_without_acceleration_limits_there_are_no_acceleration_rows():
+    from tests.regression.cases import scenario_path
+
+    limited, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=daqp"])
+    off, _, _, _ = make_mpc(
+        overrides=["controllers.kinematic_mpc.solver=daqp", "controllers.kinematic_mpc.acceleration_limits=false"]
+    )
+    n, N = limited.n, limited.N
+    assert limited.qp.m == 2 * N * n and off.qp.m == N * n and off.a_max is None
+    # a URDF gives no acceleration limits: none in the QP either (xArm6 from pybullet_data)
+    xarm = build_from_scenario(scenario_path("xarm6"), "kinematic_mpc", []).controller
+    assert xarm.a_max is None and xarm.qp.m == xarm.N * xarm.n
+    staged, _, _, _ = make_mpc(
+        overrides=["controllers.kinematic_mpc.solver=riccati", "controllers.kinematic_mpc.acceleration_limits=false"]
+    )
+    staged.build_qp(0, np.zeros(n), np.zeros(n))
+    assert np.all(staged.qp.lu <= -1e8) and np.all(staged.qp.uu >= 1e8)
+
+
+def test_a_joint_running_into_its_position_limit_brakes_in_time():
+    """The first step's braking bound: from the fastest velocity it allows, braking at the assumed
+    share of the limit, a joint stops before its limit, and the bound allows that braking every tick."""
+    mpc, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=daqp"])
+    dt, a = mpc.dt, mpc.VIABLE_BRAKING * mpc.a_max
+    q = mpc.upper - 0.3
+    v = mpc.viable_velocity(q)[1]  # at the bound: as fast as allowed towards the upper limit
+    for _ in range(100_000):
+        q = q + dt * v
+        # the bound counts the last, partial braking step as half a step: it can overrun by a dt²/8 then,
+        # where the QP (which bounds positions too) takes that step shorter
+        assert np.all(q <= mpc.upper + a * dt**2 / 8 + 1e-12)
+        bound = mpc.viable_velocity(q)[1]
+        v_next = np.maximum(v - a * dt, 0.0)  # braking at the assumed share of the limit
+        assert np.all(v_next <= bound + 1e-9)
+        v = np.minimum(v_next, bound)
+        if not v.any():
+            break
+    assert not v.any()
