@@ -34,8 +34,8 @@ CONTROLLERS = {
 def built(write_scenario):
     path = write_scenario(small_scenario(controllers=CONTROLLERS, joint_impedance=IMPEDANCE))
 
-    def make(name, reference_change=None):
-        b = build_from_scenario(path, name, reference_change=reference_change)
+    def make(name, reference_change=None, overrides=()):
+        b = build_from_scenario(path, name, overrides, reference_change=reference_change)
         return b.controller, b.state, b.model
 
     return make
@@ -75,8 +75,12 @@ def _rotate_reference(reference):
 
 @pytest.mark.parametrize("name", KINDS)
 def test_lower_task_leaves_the_higher_one_untouched(built, name):
-    base, state, model = built(name)
-    rotated, state2, _ = built(name, _rotate_reference)
+    # a step in the reference at rest asks for an unbounded acceleration: the kinematic MPC's limits bind
+    # and it trades the tasks within them (its unit tests check those); the hierarchy is that of the QP
+    # without binding limits
+    overrides = [f"controllers.{name}.acceleration_limits=false"] if name.startswith("kinematic_mpc") else []
+    base, state, model = built(name, None, overrides)
+    rotated, state2, _ = built(name, _rotate_reference, overrides)
     c1, c2 = base.compute(0.0, state), rotated.compute(0.0, state2)
     model.update(state.q, state.dq)
     if base.mode == "torque":

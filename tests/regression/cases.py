@@ -35,6 +35,8 @@ CASES = {
     # the payload path on a real digital loop (one tick of delay nobody is told of, a 200 Hz torque loop,
     # noise, unknown friction): its first 20 s, two parcel cycles and a half (issue 27)
     "realistic": (CONFIGS / "payload_realistic.yaml", ["simulation.duration_s=20"], ["osc", "dynamic_mpc", "kinematic_mpc"]),
+    # the 1 kg path slow enough for the RS007N's acceleration limits, which the kinematic MPC keeps here (issue 28)
+    "easy_slow": (None, [], ["hierarchical_ik", "kinematic_mpc"]),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
@@ -120,7 +122,26 @@ def ur5_scenario() -> Path:
     return folder / "ur5.yaml"
 
 
-GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario}
+EASY_SLOWDOWN = 3.6  # the CI payload path this much slower: its accelerations within the RS007N's limits
+
+
+@cache
+def easy_slow_scenario() -> Path:
+    """The CI payload path with a 1 kg parcel, every move ``EASY_SLOWDOWN`` × longer, and the kinematic
+    MPC held to the RS007N's acceleration limits (which its shipped file switches off): an easy path on
+    which no limit binds, so the MPC must track as its nominal does (issue 28)."""
+    data = yaml.safe_load((CONFIGS / "ci" / "payload_short.yaml").read_text())
+    data["name"] = "easy_slow"
+    data["payload"]["mass_kg"] = 1.0
+    for waypoint in data["trajectory"]["waypoints"]:
+        waypoint["duration_s"] = round(waypoint["duration_s"] * EASY_SLOWDOWN, 2)
+    data["controllers"]["kinematic_mpc"]["acceleration_limits"] = True
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-easy-slow-"))
+    (folder / "easy_slow.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / "easy_slow.yaml"
+
+
+GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario}
 
 
 def scenario_path(case: str) -> Path:

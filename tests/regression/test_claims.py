@@ -16,9 +16,13 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   0.5 % of ticks more than OSC, with half OSC's Σ‖e_pos‖ and a tenth of its Σ‖e_ori‖; the kinematic
   MPC's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
   say so;
-- singularity: the IK's velocities fault, the kinematic MPC's do not, and away from the pass (outside
-  ±0.5 s of the IK's closest approach to q5 = 0) it tracks within 2 × of the IK in position and
-  orientation (measured: 1.1 ×, 1.7 ×).
+- singularity: the IK's velocities fault, the kinematic MPC's do not; its measured accelerations stay
+  within 1.5 × their limits (the IK's pass 10 ×: issue 28; measured 1.18 × and 49 ×) and come to rest
+  after the pass (no accelerate-into-overshoot cycle); away from the pass (outside ±0.75 s of the IK's
+  closest approach to q5 = 0: the acceleration-limited wrist needs ~0.6 s to finish its flip) it tracks
+  within 2 × of the IK in position and orientation (measured: 1.01 ×, 1.00 ×);
+- an easy path (the CI payload path 3.6 × slower, 1 kg: no limit binds, the kinematic MPC held to the
+  acceleration limits): the kinematic MPC within 2 × of its IK nominal (measured 1.000 ×, 1.0005 ×).
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import pytest
 from hmpc_cli.metrics import compute_metrics
 
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
-from tests.regression.cases import CASES, metrics, rollout
+from tests.regression.cases import ALL, CASES, metrics, rollout
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
 
@@ -62,7 +66,15 @@ def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
     assert mpc["solver_failures"] == 0 and mpc["max_torque_ratio"] <= 1.0 + 1e-12
 
 
-@pytest.mark.parametrize("case", ["payload_short", "easy_short", "xarm6", "ur5", "panda"])
+@pytest.mark.parametrize("controller", ALL)
+def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(controller):
+    """The reference is C2 (quintic moves by default: issue 28), so no waypoint asks any controller for a
+    torque step; with the paper's cubic moves OSC stepped 1.00 of J5's limit in one tick on this path."""
+    m = metrics("payload_short", controller)
+    assert m["torque_step_max_ratio"] <= 0.2, f"{controller}: {m['torque_step_max_ratio']:.3f} of a limit in one tick"
+
+
+@pytest.mark.parametrize("case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda"])
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
@@ -94,11 +106,23 @@ def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
     assert not metrics("singularity", "kinematic_mpc")["velocity_fault"]
     ik, mpc = rollout("singularity", "hierarchical_ik"), rollout("singularity", "kinematic_mpc")
     t_pass = ik.t[np.argmin(np.abs(ik.q[:, 4]))]  # the IK's closest approach to q5 = 0
-    away = np.abs(ik.t - t_pass) > 0.5
+    away = np.abs(ik.t - t_pass) > 0.75
     for quantity in ("position_error", "orientation_error"):
         e_ik = np.linalg.norm(getattr(ik, quantity), axis=1)[away].sum()
         e_mpc = np.linalg.norm(getattr(mpc, quantity), axis=1)[away].sum()
         assert e_mpc <= 2.0 * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
+
+
+def test_kinematic_mpc_keeps_its_acceleration_limits_through_the_singularity():
+    assert metrics("singularity", "hierarchical_ik")["max_acceleration_ratio"] > 10.0  # the paper's baseline
+    assert metrics("singularity", "kinematic_mpc")["max_acceleration_ratio"] <= 1.5
+    mpc = rollout("singularity", "kinematic_mpc")
+    limits = mpc.limits["acceleration_rad_s2"]
+    # the last 0.4 s of the 0.5 s dwell at the end: the arm must be at rest (measured: 1e-4 of a limit;
+    # without the terminal cost, 1.17: it cycles between its acceleration limits)
+    settled = mpc.t[1:] >= mpc.t[-1] - 0.4
+    acc = np.abs(np.diff(mpc.dq, axis=0) / mpc.dt)[settled] / limits
+    assert acc.max() < 0.05, f"still {acc.max():.2f} of a limit in the final dwell: a limit cycle"
 
 
 def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():

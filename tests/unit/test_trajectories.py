@@ -57,8 +57,10 @@ def test_derivatives_match_finite_differences(path):
     np.testing.assert_allclose(ref.acceleration[inner], fd_acc[inner], atol=1e-4)
     # angular velocity: R(t+dt) = exp(omega dt) R(t) in the world frame
     omega_fd = Rotation.from_matrix(ref.rotation[1:] @ np.transpose(ref.rotation[:-1], (0, 2, 1))).as_rotvec() / DT
-    mid = 0.5 * (ref.angular_velocity[1:] + ref.angular_velocity[:-1])
-    np.testing.assert_allclose(omega_fd, mid, atol=1e-5)
+    # against ω at the difference's own instant, the error is θ''' dt²/24: ≤ 1.8e-5 rad/s for the quintic's
+    # jerk on the 2.5 rad, 0.7 s turn (60 Δθ / T³ = 437 rad/s³)
+    mid = path.sample(t[:-1] + 0.5 * DT).angular_velocity
+    np.testing.assert_allclose(omega_fd, mid, atol=2.5e-5)
 
 
 def test_holds_before_and_after(path):
