@@ -12,7 +12,8 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
 - a real loop (configs/payload_realistic.yaml: one tick of delay the controllers are not told of, a
   200 Hz torque loop, noise, unknown friction; issue 27): the dynamic MPC's torque content above ~40 Hz
-  (``torque_hf_ratio``, over the run and over its worst second) within 2 × OSC's, at a limit on at most
+  (``torque_hf_ratio``, over the run and over its worst second) within 2 × OSC's or 2 % of the limit
+  (``HF_FLOOR``: on the C2 reference OSC's fell to 0.2 % of it), at a limit on at most
   0.5 % of ticks more than OSC, with half OSC's Σ‖e_pos‖ and a tenth of its Σ‖e_ori‖; the kinematic
   MPC's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
   say so;
@@ -141,12 +142,19 @@ def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
     assert m["chatter_share"] > 0.5 and m["torque_step_mean_ratio"] > 1.0
 
 
+# HF content a torque may have whatever OSC's: 2 % of the limit (RMS above ~40 Hz). With the cubic
+# reference OSC's own was 0.026 (its waypoint steps), so "2 x OSC's" was the bound; on the C2 reference
+# (issue 28) OSC's fell to 0.0018 and the dynamic MPC's to 0.0068 (0.011 over its worst second, the wrist:
+# no peak, noise through its feedback). A limit cycle reads 0.58 (0.93 over its worst second).
+HF_FLOOR = 0.02
+
+
 def _loop_bounds(mpc: dict, osc: dict) -> list[str]:
     """What a real loop asks of a torque (issue 27), as the failures found."""
     failed = []
     for key in ("torque_hf_ratio", "torque_hf_peak_ratio"):
-        if not mpc[key] <= 2.0 * osc[key]:
-            failed.append(f"{key} {mpc[key]:.3g} > 2 x OSC's {osc[key]:.3g}")
+        if not mpc[key] <= max(2.0 * osc[key], HF_FLOOR):
+            failed.append(f"{key} {mpc[key]:.3g} > 2 x OSC's {osc[key]:.3g} and > {HF_FLOOR:g}")
     if not mpc["torque_limit_share"] <= osc["torque_limit_share"] + 0.005:
         failed.append(f"at a limit on {mpc['torque_limit_share']:.2%} of ticks, OSC {osc['torque_limit_share']:.2%}")
     return failed
@@ -159,7 +167,7 @@ def test_a_real_loop_does_not_set_the_dynamic_mpc_ringing():
     assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc, f"{pos:.4g} / {ori:.4g} against {pos_osc:.4g} / {ori_osc:.4g}"
     assert mpc["solver_failures"] == 0 and np.isnan(mpc["diverged_at_s"])
     kinematic = metrics("realistic", "kinematic_mpc")
-    assert kinematic["torque_hf_ratio"] <= 2.0 * osc["torque_hf_ratio"]
+    assert kinematic["torque_hf_ratio"] <= max(2.0 * osc["torque_hf_ratio"], HF_FLOOR)
 
 
 def test_the_settings_before_issue_27_limit_cycle_on_a_real_loop_and_the_bounds_see_it():
