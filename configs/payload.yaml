@@ -1,6 +1,6 @@
 # Paper Sec. IV-A: an RS007N handling a 12 kg parcel (rated payload: 7 kg) on a suction gripper,
 # under the paper's torque limits, gains and MPC weights. The paper's own trajectory is not
-# published; this ~30 s parcel-handling sequence (conveyor -> three pallet spots -> back) is fast
+# published; this ~32 s parcel-handling sequence (conveyor -> three pallet spots -> back) is fast
 # enough that OSC's demanded torques pass the limits: the actuators clip and the lower-priority
 # orientation task suffers first. The parcel stays on the gripper for the whole run (the return
 # moves carry it too; the plant's payload does not change mid-run).

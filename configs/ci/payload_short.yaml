@@ -1,4 +1,4 @@
-# CI-sized variant of configs/payload.yaml (4.6 s instead of 30 s): the rush cycle to the tilted
+# CI-sized variant of configs/payload.yaml (4.85 s instead of 32 s): the rush cycle to the tilted
 # pallet spot B, where OSC's demanded torques pass the limits. Same robot, payload, gains, limits.
 name: payload_short
 description: CI-sized payload scenario (the saturating cycle of configs/payload.yaml)
