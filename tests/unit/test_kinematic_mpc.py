@@ -24,6 +24,18 @@ def drive_to(mpc, state, tick):
     return state
 
 
+def plans_of_both_forms(sparse_mpc, staged_mpc, state, tick):
+    """The same tick's QP built by both forms from the same nominal and solved by daqp (sparse) and
+    riccati (stage-wise): daqp's result and both plans (N × n positions)."""
+    for m in (sparse_mpc, staged_mpc):
+        m.rollout_fresh(tick, state.q)
+        m.build_qp(tick, state.q, state.dq)
+    ref = QpSolver(sparse_mpc.qp, "daqp").solve()
+    got = QpSolver(staged_mpc.qp, "riccati").solve()
+    assert ref.solved and got.solved, got.status
+    return ref, sparse_mpc.positions(ref.x), staged_mpc.positions(got.x)
+
+
 def dense_objective(qp, x):
     P, q, *_ = qp.dense()
     return 0.5 * x @ P @ x + q @ x
@@ -208,13 +220,7 @@ def test_the_stagewise_form_solved_by_riccati_plans_what_clarabel_plans(margin):
     assert staged.config.formulation == "stagewise"
     tick = 2450  # approaching the wrist singularity
     state = drive_to(mpc, state, tick)
-    for m in (mpc, staged):
-        m.rollout_fresh(tick, state.q)
-        m.build_qp(tick, state.q, state.dq)
-    ref = QpSolver(mpc.qp, "daqp").solve()
-    got = QpSolver(staged.qp, "riccati").solve()
-    assert ref.solved and got.solved, got.status
-    x_ref, x_got = mpc.positions(ref.x), staged.positions(got.x)
+    ref, x_ref, x_got = plans_of_both_forms(mpc, staged, state, tick)
     velocity = np.diff(np.vstack([state.q, x_got]), axis=0) / mpc.dt
     assert np.all(np.abs(velocity) <= mpc.v_max + 1e-6)
     if margin < 0.5:
@@ -259,13 +265,7 @@ def test_riccati_and_daqp_plan_the_same_where_acceleration_limits_bind():
     mpc, state, _, tick = _through_the_pass()
     staged, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=riccati"])
     assert staged.stagewise
-    for m in (mpc, staged):
-        m.rollout_fresh(tick, state.q)
-        m.build_qp(tick, state.q, state.dq)
-    ref = QpSolver(mpc.qp, "daqp").solve()
-    got = QpSolver(staged.qp, "riccati").solve()
-    assert ref.solved and got.solved, got.status
-    x_ref, x_got = mpc.positions(ref.x), staged.positions(got.x)
+    ref, x_ref, x_got = plans_of_both_forms(mpc, staged, state, tick)
     acc = planned_accelerations(mpc, state, x_ref)
     assert np.isclose(np.abs(acc), mpc.a_max, rtol=1e-6).any()  # some bind
     np.testing.assert_allclose(x_got, x_ref, atol=1e-7)
