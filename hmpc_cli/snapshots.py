@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmpc_cli.robots.robot import PAYLOAD_LINK, RobotSetup
+from hmpc_cli.robots.robot import PAYLOAD_LINK, RobotSetup, urdf_joints, urdf_links
 from hmpc_cli.rollout import Rollout
 
 IMAGE_SIZE = (360, 300)  # width, height of each panel in pixels
@@ -48,14 +48,14 @@ def render_urdf(setup: RobotSetup, payload_size_m: list[float] | None = None, pa
     """The plant's URDF with stick visuals on the links that have none (for pictures only)."""
     root = ET.fromstring(setup.plant_urdf)
     children: dict[str, list[np.ndarray]] = {}
-    for joint in root.iter("joint"):
+    for joint in urdf_joints(root):
         parent, origin = joint.find("parent"), joint.find("origin")
         xyz = np.array([float(v) for v in (origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split()])
         if parent is not None:
             children.setdefault(parent.get("link"), []).append(xyz)
     reach = sum(float(np.linalg.norm(x)) for xs in children.values() for x in xs)
     radius = float(np.clip(0.035 * reach, 0.008, 0.06))
-    for link in root.iter("link"):
+    for link in urdf_links(root):
         if link.find("visual") is not None:
             continue
         name = link.get("name")

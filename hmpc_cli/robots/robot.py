@@ -92,7 +92,7 @@ def resolve_meshes(root: ET.Element, urdf_dir: Path, package_dirs: list[str]) ->
     dropped."""
     roots = package_roots(urdf_dir, package_dirs)
     missing = []
-    for link in root.iter("link"):
+    for link in urdf_links(root):
         for element in list(link):
             if element.tag not in ("visual", "collision"):
                 continue
@@ -106,6 +106,18 @@ def resolve_meshes(root: ET.Element, urdf_dir: Path, package_dirs: list[str]) ->
             else:
                 mesh.set("filename", str(found))
     return missing
+
+
+def urdf_joints(root: ET.Element) -> list[ET.Element]:
+    """The URDF's joints: the ``<joint>`` children of ``<robot>``. Not ``urdf_joints(root)``: a
+    ``<transmission>`` (most ROS URDFs carry one per joint) names its joint in a ``<joint>`` element
+    too, and a walk of every descendant would take that for the joint."""
+    return root.findall("joint")
+
+
+def urdf_links(root: ET.Element) -> list[ET.Element]:
+    """The URDF's links: the ``<link>`` children of ``<robot>`` (see ``urdf_joints``)."""
+    return root.findall("link")
 
 
 def _parse(xml: str) -> ET.Element:
@@ -129,7 +141,7 @@ def _check_locked(actuated: list[str], locked: dict[str, float]) -> None:
 def count_actuated_joints(xml: str, locked: dict[str, float] | None = None) -> int:
     """The joints the controllers move: actuated, neither locked nor mimicking another."""
     locked = locked or {}
-    actuated = [j for j in _parse(xml).iter("joint") if j.get("type") in ACTUATED]
+    actuated = [j for j in urdf_joints(_parse(xml)) if j.get("type") in ACTUATED]
     names = [j.get("name") for j in actuated]
     _check_locked(names, locked)
     return sum(1 for j in actuated if j.get("name") not in locked and j.find("mimic") is None)
@@ -169,9 +181,9 @@ def check_inertias(root: ET.Element, source: Path) -> None:
     names it when it has geometry, as a body part rather than a frame would). An inertia tensor whose
     principal moments break the triangle inequality is not a rigid body's; PyBullet zeroes it (keeping
     the mass), so it is zeroed for the model too, with a warning naming the link."""
-    children = {joint.find("child").get("link") for joint in root.iter("joint") if joint.find("child") is not None}
+    children = {joint.find("child").get("link") for joint in urdf_joints(root) if joint.find("child") is not None}
     without, unphysical = [], []
-    for link in root.iter("link"):
+    for link in urdf_links(root):
         name = link.get("name")
         inertial = link.find("inertial")
         if inertial is None:
@@ -212,7 +224,7 @@ def joint_dynamics(root: ET.Element, mode: str, source: Path) -> None:
     off; Pinocchio reads both and applies neither. So ``urdf`` keeps the damping (the model adds it,
     RobotModel.damping) and ``none`` strips it; friction is dropped in both with a warning naming it."""
     rubbing = []
-    for joint in root.iter("joint"):
+    for joint in urdf_joints(root):
         dynamics = joint.find("dynamics")
         if dynamics is None:
             continue
@@ -237,7 +249,7 @@ def prepare_joints(root: ET.Element, locked: dict[str, float]) -> list[str]:
     joints become revolute joints without position limits in practice (Pinocchio would give them
     two coordinates, cos and sin; here every moving joint has one, unwrapped, in plant and model
     alike). Returns the continuous joints' names."""
-    joints = {j.get("name"): j for j in root.iter("joint")}
+    joints = {j.get("name"): j for j in urdf_joints(root)}
     actuated = [name for name, j in joints.items() if j.get("type") in ACTUATED]
     _check_locked(actuated, locked)
     continuous = []
@@ -277,7 +289,7 @@ def box_inertia(mass: float, size: list[float]) -> np.ndarray:
 def with_payload(xml: str, ee_link: str, payload: PayloadConfig | None, fraction: float = 1.0) -> str:
     """The URDF text with ``fraction`` of the payload fixed to ``ee_link`` (unchanged if none)."""
     root = _parse(xml)
-    links = {link.get("name") for link in root.iter("link")}
+    links = {link.get("name") for link in urdf_links(root)}
     if ee_link not in links:
         raise ModelError(f"robot.ee_frame: '{ee_link}' is not a link of the URDF (links: {', '.join(sorted(links))})")
     if payload is None or payload.mass_kg * fraction <= 0:
@@ -354,7 +366,7 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
     joint_dynamics(root, rc.joint_dynamics, source)
     check_inertias(root, source)
     base = ET.tostring(root, encoding="unicode")
-    joints = [j for j in root.iter("joint") if j.get("type") in ACTUATED]
+    joints = [j for j in urdf_joints(root) if j.get("type") in ACTUATED]
     names = tuple(j.get("name") for j in joints)
     fraction = config.payload.known_fraction if config.payload is not None else 1.0
     plant_urdf = with_payload(base, rc.ee_frame, config.payload, 1.0)

@@ -37,6 +37,8 @@ CASES = {
     "realistic": (CONFIGS / "payload_realistic.yaml", ["simulation.duration_s=20"], ["osc", "dynamic_mpc", "kinematic_mpc"]),
     # the 1 kg path slow enough for the RS007N's acceleration limits, which the kinematic MPC keeps here (issue 28)
     "easy_slow": (None, [], ["hierarchical_ik", "kinematic_mpc"]),
+    # Kinova's j2s6s200 (example-robot-data): transmissions that name every joint again, continuous joints
+    "kinova": (None, [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
@@ -122,6 +124,38 @@ def ur5_scenario() -> Path:
     return folder / "ur5.yaml"
 
 
+KINOVA_Q0 = [4.80, 3.05, 1.36, 4.24, 1.45, 1.31]  # about Kinova's "home" (275, 175, 78, 243, 83, 75 deg)
+KINOVA_SCENARIO = {
+    "name": "kinova",
+    "robot": {"ee_frame": "j2s6s200_end_effector", "initial_q_rad": KINOVA_Q0},
+    "tasks": XARM_SCENARIO["tasks"],
+    "joint_impedance": {"kp": [100, 100, 100, 30, 30, 10], "kd": [3, 5, 5, 0.2, 0.2, 0.1]},
+    "simulation": {"dt_s": 0.001},
+    "trajectory": {
+        "start_dwell_s": 0.2,
+        "waypoints": [  # poses by forward kinematics: a small Cartesian move within its 0.63 rad/s
+            {"q_rad": [q + d for q, d in zip(KINOVA_Q0, [0.25, -0.2, 0.2, 0.2, -0.2, 0.3])], "duration_s": 1.5,
+             "dwell_s": 0.3},
+        ],
+    },
+    "controllers": XARM_SCENARIO["controllers"],
+}
+
+
+@cache
+def kinova_scenario() -> Path:
+    """Kinova's j2s6s200 from example-robot-data, read in place: a URDF whose ``<transmission>`` blocks
+    name every joint again (issue 29), with continuous joints and its fingers' fixed joints."""
+    from example_robot_data.robots_loader import getModelPath
+
+    relative = "kinova_description/robots/kinova.urdf"
+    urdf = Path(getModelPath(relative)).resolve() / relative
+    data = {**KINOVA_SCENARIO, "robot": {**KINOVA_SCENARIO["robot"], "urdf": str(urdf)}}
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-kinova-"))
+    (folder / "kinova.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / "kinova.yaml"
+
+
 EASY_SLOWDOWN = 3.6  # the CI payload path this much slower: its accelerations within the RS007N's limits
 
 
@@ -141,7 +175,7 @@ def easy_slow_scenario() -> Path:
     return folder / "easy_slow.yaml"
 
 
-GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario}
+GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario, "kinova": kinova_scenario}
 
 
 def scenario_path(case: str) -> Path:

@@ -7,8 +7,9 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
 - 12 kg parcel (OSC saturates and loses its hierarchy): the dynamic MPC halves OSC's Σ‖e_pos‖, cuts
   its Σ‖e_ori‖ ten-fold, with torque steps ≤ 3 × OSC's on average, no failed QP, demanded torque
   within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
-- 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, the redundant
-  Panda with its fingers locked: the kinematic MPC only, see docs/measured.md; nothing saturates): the dynamic MPC
+- 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, Kinova's j2s6s200
+  read with its transmissions, the redundant Panda with its fingers locked: the kinematic MPC only, see
+  docs/measured.md; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
 - a real loop (configs/payload_realistic.yaml: one tick of delay the controllers are not told of, a
   200 Hz torque loop, noise, unknown friction; issue 27): the dynamic MPC's torque content above ~40 Hz
@@ -75,13 +76,13 @@ def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(contro
     assert m["torque_step_max_ratio"] <= 0.2, f"{controller}: {m['torque_step_max_ratio']:.3f} of a limit in one tick"
 
 
-@pytest.mark.parametrize("case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda"])
+@pytest.mark.parametrize("case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova"])
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
 
 
-@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda"])
+@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova"])
 def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     assert metrics(case, "osc")["saturated_steps"] == 0
     (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")

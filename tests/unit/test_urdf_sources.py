@@ -323,3 +323,67 @@ def test_a_urdf_named_by_package_is_found_or_refused_with_its_name(tmp_path):
     path = scenario_for(tmp_path, "package://nobody/urdf/two.urdf")
     with pytest.raises(ConfigError, match=r"robot.urdf: package://nobody/urdf/two.urdf is in none of the package"):
         load_scenario(path)
+
+
+def four_joint_urdf(transmissions: bool) -> str:
+    """A four-joint chain: j1 continuous, j2 revolute, j3 revolute (to lock), j4 mimicking j3; with
+    ``transmissions`` each joint is named again in a ``<transmission>`` (as ROS URDFs do) and in a
+    ``<gazebo>`` plugin, which only the ``<robot>``'s own ``<joint>`` children may be read as."""
+    inertial = (
+        '<inertial><origin xyz="0 0 0.1"/><mass value="{m}"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"/></inertial>'
+    )
+    links = "".join(f'<link name="l{k}">{inertial.format(m=2.0 - 0.3 * k)}</link>' for k in range(1, 5))
+    joints = []
+    for k, (kind, extra) in enumerate(
+        [("continuous", ""), ("revolute", ""), ("revolute", ""), ("revolute", '<mimic joint="j3" multiplier="-1"/>')],
+        start=1,
+    ):
+        parent = "base" if k == 1 else f"l{k - 1}"
+        axis = "0 0 1" if k == 1 else "0 1 0"
+        joints.append(
+            f'<joint name="j{k}" type="{kind}"><parent link="{parent}"/><child link="l{k}"/>'
+            f'<origin xyz="0 0 {0.2 if k > 1 else 0.1}"/><axis xyz="{axis}"/>'
+            f'<limit lower="-2" upper="2" effort="60" velocity="3"/>{extra}</joint>'
+        )
+    extra = ""
+    if transmissions:
+        extra = "".join(
+            f'<transmission name="t{k}"><type>transmission_interface/SimpleTransmission</type>'
+            f'<joint name="j{k}"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface>'
+            f'</joint><actuator name="a{k}"><mechanicalReduction>100</mechanicalReduction></actuator></transmission>'
+            for k in range(1, 5)
+        )
+        extra += '<gazebo><plugin name="p" filename="none.so"><joint name="j1"/><joint name="j3"/></plugin></gazebo>'
+    return f'<robot name="four"><link name="base"/>{links}{"".join(joints)}{extra}</robot>'
+
+
+def test_transmissions_naming_every_joint_change_nothing(tmp_path, caplog):
+    """Issue 29: a walk over every ``<joint>`` element took a transmission's for the joint, so a
+    continuous joint was never rewritten (Kinova's URDF was refused) and locks and mimics were applied
+    to the wrong element. With continuous, locked and mimic joints among them, the URDF with
+    transmissions builds the same robot as the one without."""
+    from hmpc_cli.robots.model import RobotModel
+
+    setups = {}
+    for flag in (False, True):
+        (tmp_path / f"four_{flag}.urdf").write_text(four_joint_urdf(flag))
+        path = scenario_for(
+            tmp_path, f"four_{flag}.urdf", ee_frame="l4", initial_q_rad=[0.3, 0.5], locked_joints={"j3": 0.4}
+        )
+        with caplog.at_level(logging.WARNING):
+            setups[flag] = build_robot_setup(load_scenario(path))
+    plain, with_transmissions = setups[False], setups[True]
+    assert with_transmissions.joint_names == plain.joint_names == ("j1", "j2")
+    assert with_transmissions.limits.lower_rad[0] == -np.inf  # j1 is continuous: unbounded, one coordinate
+    np.testing.assert_array_equal(with_transmissions.limits.upper_rad, plain.limits.upper_rad)
+    models = {flag: RobotModel.plant_model(setup) for flag, setup in setups.items()}
+    for q in (np.array([0.3, 0.5]), np.array([7.0, -1.2])):
+        np.testing.assert_allclose(models[True].gravity(q), models[False].gravity(q), atol=1e-12)
+        for a, b in zip(models[True].pose(q), models[False].pose(q)):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+    with Simulator(with_transmissions, 1e-3) as sim:
+        q = np.array([7.0, -1.2])
+        sim.reset(q, np.zeros(2))
+        np.testing.assert_allclose(sim.inverse_dynamics(q, np.zeros(2), np.zeros(2)), models[True].gravity(q), rtol=1e-9)
+    assert "mimics" not in caplog.text  # j4 mimics the locked j3: fixed at -0.4 without a warning
