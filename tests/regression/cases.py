@@ -72,11 +72,12 @@ XARM_SCENARIO = {
 @cache
 def xarm_scenario() -> Path:
     """The xArm6 URDF of pybullet_data without its meshes and joint damping/friction (which the plant
-    would load and the model not: issue 13), and a scenario on it, in a temporary folder."""
+    would load and the model not: issue 13), its transmissions kept (issue 29), and a scenario on it, in
+    a temporary folder."""
     import pybullet_data
 
     text = (Path(pybullet_data.getDataPath()) / "xarm" / "xarm6_robot.urdf").read_text()
-    for tag in ("visual", "collision", "transmission", "gazebo"):
+    for tag in ("visual", "collision"):
         text = re.sub(rf"<{tag}\b.*?</{tag}>", "", text, flags=re.S)
     text = re.sub(r"<dynamics[^>]*/>", "", text)
     folder = Path(tempfile.mkdtemp(prefix="hmpc-xarm6-"))
