@@ -70,6 +70,11 @@ class RobotConfig(_Strict):
         "fingers; mimic joints are locked too, at their parent's locked position (or 0) x multiplier + offset",
     )
     initial_q_rad: list[float] | None = None
+    posture_rad: list[float] | None = Field(
+        None,
+        description="the rest posture a redundant arm's null space is drawn to (controllers' null_space_stiffness "
+        "and null_space_gain); default initial_q_rad",
+    )
     loop_delay_steps: int = Field(
         0,
         ge=0,
@@ -172,11 +177,20 @@ class TrajectoryConfig(_Strict):
 class OscConfig(_Strict):
     kind: Literal["osc"] = "osc"
     svd_threshold: float = Field(1e-4, gt=0, description="singular values below are truncated")
-    null_space_damping: float = Field(
-        10.0,
+    null_space_damping: float | None = Field(
+        None,
         ge=0,
         description="rate [1/s] of the joint-space deceleration k q̇ applied (through M) in the remaining null "
-        "space, so a redundant arm's null space comes to rest; no effect on a 6-joint arm with a full pose task",
+        "space, so a redundant arm's null space comes to rest; default: critically damped with "
+        "null_space_stiffness (2 sqrt of it: 20) on an arm with more joints than task rows, else 10 (what a "
+        "truncated singular direction leaves; no effect on a 6-joint arm with a full pose task otherwise)",
+    )
+    null_space_stiffness: float | None = Field(
+        None,
+        ge=0,
+        description="stiffness [1/s²] of a posture task in the remaining null space: joint acceleration "
+        "k (posture − q) applied (through M) with the damping above, towards robot.posture_rad; default 100 "
+        "on an arm with more joints than task rows, else 0",
     )
 
 
@@ -185,6 +199,12 @@ class HierarchicalIkConfig(_Strict):
     svd_threshold: float = Field(0.02, gt=0, description="singular values below are truncated")
     integrate_reference: bool = Field(
         True, description="integrate the IK on its own joint reference (true) or on the measured q"
+    )
+    null_space_gain: float | None = Field(
+        None,
+        ge=0,
+        description="gain [1/s] of a posture task in the remaining null space: joint velocity k (posture − q) "
+        "towards robot.posture_rad; default 10 on an arm with more joints than task rows, else 0",
     )
 
 
@@ -369,6 +389,15 @@ class KinematicMpcConfig(_MpcConfig):
     # singularity full lost the orientation away from the pass (8.6x the IK's, projected 2.4x)
     task_jacobians: TaskJacobians = _task_jacobians("projected")
     svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
+    null_space_gain: float | None = Field(
+        None, ge=0, description="the nominal hierarchical IK's null_space_gain [1/s] (its default likewise)"
+    )
+    nominal_position_weight: PerJoint | None = Field(
+        None,
+        description="Q_p on the plan's departure from the nominal's joint positions: where the tasks leave "
+        "directions free (a redundant arm's null space) the plan follows its nominal's there; default 1e-3 on "
+        "an arm with more joints than task rows, else 0",
+    )
     velocity_limit_margin: float = Field(0.95, gt=0, le=1, description="plan within this share of the limits")
     acceleration_limits: bool = Field(
         True,
@@ -494,12 +523,15 @@ class DynamicMpcConfig(_MpcConfig):
     )
     keep_residual: bool = Field(False, description="keep the nominal's task residual in the linearisation")
     svd_threshold: float = Field(1e-4, gt=0, description="truncated inverse of the nominal OSC")
-    null_space_damping: float = Field(
-        10.0,
+    null_space_damping: float | None = Field(
+        None,
         ge=0,
-        description="the nominal OSC's null_space_damping [1/s]: with nominal_position_weight the plan follows "
-        "the nominal's null space, so this brings a redundant arm's null space to rest; no effect on a "
-        "6-joint arm with a full pose task",
+        description="the nominal OSC's null_space_damping [1/s] (its default likewise): with "
+        "nominal_position_weight the plan follows the nominal's null space, so this brings a redundant arm's "
+        "null space to rest; no effect on a 6-joint arm with a full pose task",
+    )
+    null_space_stiffness: float | None = Field(
+        None, ge=0, description="the nominal OSC's null_space_stiffness [1/s²] (its default likewise)"
     )
     torque_limit_margin: float = Field(
         0.98,

@@ -244,6 +244,7 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         )
     lists: dict[str, list | None] = {
         "robot.initial_q_rad": config.robot.initial_q_rad,
+        "robot.posture_rad": config.robot.posture_rad,
         "robot.torque_limits_nm": config.robot.torque_limits_nm,
         "robot.velocity_limits_rad_s": config.robot.velocity_limits_rad_s,
         "robot.acceleration_limits_rad_s2": config.robot.acceleration_limits_rad_s2,

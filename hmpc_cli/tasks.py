@@ -99,10 +99,11 @@ def truncated_inv_psd(A: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def hierarchical_velocity(
-    jacobians: list[np.ndarray], targets: list[np.ndarray], threshold: float
+    jacobians: list[np.ndarray], targets: list[np.ndarray], threshold: float, null_velocity: np.ndarray | None = None
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """Hierarchical inverse kinematics, eq. (8): the joint velocity realising ``targets`` (task
-    velocities, highest priority first). Returns it and the projected Jacobians J^(j|pre)."""
+    velocities, highest priority first), plus ``null_velocity`` projected into what the tasks leave
+    free (a posture task, the lowest priority). Returns it and the projected Jacobians J^(j|pre)."""
     n = jacobians[0].shape[1]
     dq = np.zeros(n)
     P_null = None  # the identity before the first task
@@ -113,6 +114,8 @@ def hierarchical_velocity(
         dq += J_pre_pinv @ (v - J @ dq)
         P_null = np.eye(n) - J_pre_pinv @ J_pre if P_null is None else P_null - J_pre_pinv @ J_pre
         projected.append(J_pre)
+    if null_velocity is not None:
+        dq += null_velocity if P_null is None else P_null @ null_velocity
     return dq, projected
 
 

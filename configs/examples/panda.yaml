@@ -6,10 +6,14 @@
 #   ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and robot.package_dirs); its package:// meshes resolve the same way.
 # - robot.locked_joints: the two fingers (prismatic, the second a mimic of the first) held 2 cm open
 #   in plant and model, so the arm is the Panda's seven joints.
-# - a redundant arm: one joint more than the 6-D pose task; OSC's null_space_damping (default 10 1/s)
-#   brings the null space to rest (0 leaves the joints drifting at ~0.1 rad/s once the hand is still);
-#   the dynamic MPC follows its nominal OSC's null space through nominal_position_weight (default 1e-3;
-#   0 tracked 1.9 % worse than OSC here).
+# - a redundant arm: one joint more than the 6-D pose task. By default (on any arm with more joints than
+#   task rows) every controller adds a posture task in what the tasks leave free, towards robot.posture_rad
+#   (default initial_q_rad): OSC (and the dynamic MPC's nominal) a joint PD of 100 1/s^2 / 20 1/s through
+#   the null space (null_space_stiffness, null_space_damping), the IK (and the kinematic MPC's nominal) a
+#   joint velocity 10 (posture - q) (null_space_gain); without it the null space drifts and never settles
+#   where it started (without damping the joints drift on at ~0.1 rad/s once the hand is still). The MPCs
+#   follow their nominal's null space through nominal_position_weight (1e-3; the dynamic MPC with 0 tracked
+#   1.9 % worse than OSC here).
 # - robot.joint_dynamics: urdf (default): the URDF's joint damping (0.003 N m s/rad) acts in PyBullet
 #   and the controllers' model knows it.
 name: panda

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from hmpc_cli.config import DynamicMpcConfig, HierarchicalIkConfig, KinematicMpcConfig, OscConfig, ScenarioConfig
 from hmpc_cli.controllers.base import Command, Controller, RobotState, StepStats, TaskStack
 from hmpc_cli.controllers.dynamic_mpc import DynamicMpc
@@ -28,12 +30,17 @@ def build_controller(
     cfg = scenario.controllers[name]
     tasks = list(scenario.tasks)
     dt = scenario.simulation.dt_s
+    robot = scenario.robot
+    rest = robot.posture_rad if robot.posture_rad is not None else robot.initial_q_rad
+    posture = np.array(rest, float) if rest is not None else np.zeros(model.n)  # a redundant arm's null space's
     if isinstance(cfg, OscConfig):
-        return Osc(name, cfg, tasks, model, reference)
+        return Osc(name, cfg, tasks, model, reference, posture)
     if isinstance(cfg, HierarchicalIkConfig):
-        return HierarchicalIk(name, cfg, tasks, model, reference, dt)
+        return HierarchicalIk(name, cfg, tasks, model, reference, dt, posture)
     if isinstance(cfg, KinematicMpcConfig):
-        return KinematicMpc(name, cfg, tasks, model, reference, limits, dt, end_index)
+        return KinematicMpc(name, cfg, tasks, model, reference, limits, dt, end_index, posture)
     if isinstance(cfg, DynamicMpcConfig):
-        return DynamicMpc(name, cfg, tasks, model, reference, limits, scenario.joint_impedance, dt, end_index)
+        return DynamicMpc(
+            name, cfg, tasks, model, reference, limits, scenario.joint_impedance, dt, end_index, posture
+        )
     raise TypeError(f"no controller for {type(cfg).__name__}")  # unreachable: the schema lists the kinds

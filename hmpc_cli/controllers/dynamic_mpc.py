@@ -93,13 +93,18 @@ class DynamicMpc(RecedingHorizon):
         impedance: JointImpedanceConfig,
         dt_s: float,
         end_index: int,
+        posture: np.ndarray | None = None,
     ) -> None:
         plan_shapes = (config.horizon, 2 * model.n), (config.horizon, model.n)  # states x_1..x_N, torques u_0..u_N−1
         self._setup_horizon(name, config, model.n, dt_s, end_index, *plan_shapes)
         self.model = model
         n, N = self.n, self.N
-        nominal = OscConfig(svd_threshold=config.svd_threshold, null_space_damping=config.null_space_damping)
-        self.osc = Osc(f"{name}/nominal", nominal, tasks, model, reference)
+        nominal = OscConfig(
+            svd_threshold=config.svd_threshold,
+            null_space_damping=config.null_space_damping,
+            null_space_stiffness=config.null_space_stiffness,
+        )
+        self.osc = Osc(f"{name}/nominal", nominal, tasks, model, reference, posture)
         self.reference_length = len(reference)
         self.w = self.osc.stack.weights  # Q_e of every stacked task row
         self.lin = Linearisation(N, n, self.osc.stack.size)

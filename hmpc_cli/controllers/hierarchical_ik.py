@@ -7,6 +7,8 @@ joint reference (the usual set-up for a robot with an embedded joint-position co
 errors are taken at the reference, the joint loop tracks it); ``integrate_reference: false`` takes
 them at the measured q instead. The command to the joint loop is q_ref(t+dt), the commanded
 velocity, and (if the loop uses it) the finite-difference acceleration of the commanded velocity.
+On a redundant arm a posture task, k (posture − q) at the lowest priority (``null_space_gain``), keeps
+the null space from drifting.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import time
 import numpy as np
 
 from hmpc_cli.config import HierarchicalIkConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack
+from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack, null_space_setting
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.tasks import hierarchical_velocity
 from hmpc_cli.trajectories import Reference
@@ -33,11 +35,14 @@ class HierarchicalIk:
         model: RobotModel,
         reference: Reference,
         dt_s: float,
+        posture: np.ndarray | None = None,
     ) -> None:
         self.name = name
         self.config = config
         self.model = model
         self.stack = TaskStack(tasks, model, reference)
+        self.posture = np.zeros(model.n) if posture is None else np.asarray(posture, float)
+        self.null_space_gain = null_space_setting(config.null_space_gain, 10.0, model, self.stack)
         self.dt = dt_s
         self.q_ref = np.zeros(model.n)
         self.dq_prev = np.zeros(model.n)
@@ -55,7 +60,8 @@ class HierarchicalIk:
         stack = self.stack
         stack.evaluate(k)
         targets = [stack.desired_velocity[j] + stack.kp[j] * stack.errors[j] for j in range(len(stack.tasks))]
-        return hierarchical_velocity(stack.jacobians, targets, self.config.svd_threshold)
+        posture = self.null_space_gain * (self.posture - q) if self.null_space_gain else None
+        return hierarchical_velocity(stack.jacobians, targets, self.config.svd_threshold, posture)
 
     def compute(self, t: float, state: RobotState) -> Command:
         t0 = time.perf_counter()

@@ -69,12 +69,12 @@ class KinematicMpc(RecedingHorizon):
         limits: JointLimits,
         dt_s: float,
         end_index: int,
+        posture: np.ndarray | None = None,
     ) -> None:
         self._setup_horizon(name, config, model.n, dt_s, end_index, (config.horizon, model.n))
         n, N = self.n, self.N
-        self.ik = HierarchicalIk(
-            f"{name}/nominal", HierarchicalIkConfig(svd_threshold=config.svd_threshold), tasks, model, reference, dt_s
-        )
+        nominal = HierarchicalIkConfig(svd_threshold=config.svd_threshold, null_space_gain=config.null_space_gain)
+        self.ik = HierarchicalIk(f"{name}/nominal", nominal, tasks, model, reference, dt_s, posture)
         self.reference_length = len(reference)
         task_rows = self.ik.stack.size
         self.w = self.ik.stack.weights  # Q_e of every stacked task row
@@ -88,6 +88,9 @@ class KinematicMpc(RecedingHorizon):
         self.Q_d = per_joint(config.damping_weight, n) * sigma**2
         self.full_jacobians = config.task_jacobians == "full"
         self.Q_a = per_joint(config.acceleration_weight, n)
+        # on x_s − q̂_s: the plan follows its nominal where the tasks leave it free (a redundant arm's null space)
+        Q_p = config.nominal_position_weight
+        self.Q_p = per_joint(Q_p if Q_p is not None else (1e-3 if model.n > task_rows else 0.0), n)
         self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)
         self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
@@ -179,14 +182,19 @@ class KinematicMpc(RecedingHorizon):
         self._stage_u_centre = np.zeros((N, n))
 
     def _task_terms(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per stage s = 1..N the task cost's Hessian 2ĴᵀWĴ (N × n × n) and linear term (N × n) in x_s."""
+        """Per stage s = 1..N the task cost's Hessian 2ĴᵀWĴ (N × n × n) and linear term (N × n) in x_s, with
+        the pull towards the nominal's joint positions (Q_p) added."""
         J = self.J_nom[1:]  # (N, m, n); batched products (einsum takes twice as long at these sizes)
         WJ = J * self.w[None, :, None]
         target = np.matmul(J, self.q_nom[1:, :, None])  # (N, m, 1)
         if self.config.keep_residual:
             target += self.residual_nom[1:, :, None]
         WJ_T = WJ.transpose(0, 2, 1)
-        return 2.0 * np.matmul(WJ_T, J), -2.0 * np.matmul(WJ_T, target)[:, :, 0]
+        H, lin = 2.0 * np.matmul(WJ_T, J), -2.0 * np.matmul(WJ_T, target)[:, :, 0]
+        if self.Q_p.any():  # Q_p ‖x_s − q̂_s‖²
+            H[:, np.arange(self.n), np.arange(self.n)] += 2.0 * self.Q_p
+            lin -= 2.0 * self.Q_p * self.q_nom[1:]
+        return H, lin
 
     def _build_stagewise(self, i: int, q: np.ndarray, dq: np.ndarray) -> StageQp:
         """The stage-wise QP of tick i, recentred on the nominal (its positions and their finite

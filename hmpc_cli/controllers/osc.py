@@ -3,8 +3,10 @@
 Position task above orientation task, each a PD law on the reference with feed-forward
 acceleration, resolved with dynamically consistent inverses through the truncated SVD
 (``tasks.hierarchical_acceleration``), plus gravity/Coriolis compensation from the model:
-tau = M ddq_cmd + b − Nᵀ M k q̇ (a deceleration at rate k = ``null_space_damping`` in the remaining
-null space, so a redundant arm's null space comes to rest). It knows nothing of the
+tau = M ddq_cmd + b + Nᵀ M (k_p (posture − q) − k_d q̇) (in the remaining null space, a posture task:
+a deceleration at rate k_d = ``null_space_damping`` and, on a redundant arm by default, a stiffness
+k_p = ``null_space_stiffness`` towards ``robot.posture_rad``, so the null space comes to rest where it
+started instead of drifting). It knows nothing of the
 torque limits; the actuators clip what it demands, which is how it loses its hierarchy under a
 heavy payload.
 """
@@ -16,7 +18,7 @@ import time
 import numpy as np
 
 from hmpc_cli.config import OscConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack
+from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack, null_space_setting
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.tasks import hierarchical_acceleration
 from hmpc_cli.trajectories import Reference
@@ -26,12 +28,24 @@ class Osc:
     mode = "torque"
 
     def __init__(
-        self, name: str, config: OscConfig, tasks: list[TaskConfig], model: RobotModel, reference: Reference
+        self,
+        name: str,
+        config: OscConfig,
+        tasks: list[TaskConfig],
+        model: RobotModel,
+        reference: Reference,
+        posture: np.ndarray | None = None,
     ) -> None:
         self.name = name
         self.config = config
         self.model = model
         self.stack = TaskStack(tasks, model, reference)
+        self.posture = np.zeros(model.n) if posture is None else np.asarray(posture, float)
+        kp = null_space_setting(config.null_space_stiffness, 100.0, model, self.stack)
+        redundant = model.n > self.stack.size  # default damping: critical with the posture's stiffness
+        kd = config.null_space_damping
+        self.null_space_stiffness = kp
+        self.null_space_damping = float(kd) if kd is not None else (2.0 * np.sqrt(kp) if redundant else 10.0)
         self.last_stats = StepStats()
         self.projected: list[np.ndarray] = []  # J^(j|pre) of the last compute_torque (MPC linearisation)
 
@@ -57,17 +71,21 @@ class Osc:
             - model.dJdq[rows]
         )
         self.projected = []
-        damping = self.config.null_space_damping > 0
+        kd, kp = self.null_space_damping, self.null_space_stiffness
+        posture = kd > 0 or kp > 0
         ddq, P_null = hierarchical_acceleration(
             [J[s] for s in stack.slices],
             [targets[s] for s in stack.slices],
             model.inverse_mass_matrix(q),
             self.config.svd_threshold,
             self.projected,
-            null_space=damping,
+            null_space=posture,
         )
         tau = model.M @ ddq + model.b
-        if damping:  # a joint-space deceleration k q̇, as torque through the inertia, in the null space
-            tau -= P_null.T @ (model.M @ (self.config.null_space_damping * dq))
+        if posture:  # the posture task's joint acceleration, as torque through the inertia, in the null space
+            ddq_null = -kd * dq
+            if kp:
+                ddq_null += kp * (self.posture - q)
+            tau += P_null.T @ (model.M @ ddq_null)
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

@@ -39,6 +39,8 @@ CASES = {
     "easy_slow": (None, [], ["hierarchical_ik", "kinematic_mpc"]),
     # Kinova's j2s6s200 (example-robot-data): transmissions that name every joint again, continuous joints
     "kinova": (None, [], ALL),
+    # a second redundant arm: KUKA's LBR iiwa (pybullet_data), 7 joints
+    "iiwa": (None, [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
@@ -157,6 +159,50 @@ def kinova_scenario() -> Path:
     return folder / "kinova.yaml"
 
 
+IIWA_Q0 = [0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0]
+IIWA_SCENARIO = {
+    "name": "iiwa",
+    "robot": {
+        "urdf": "kuka_iiwa/model.urdf",
+        "ee_frame": "lbr_iiwa_link_7",
+        "initial_q_rad": IIWA_Q0,
+        # the URDF says 10 rad/s and 300 N m for every joint; KUKA's data sheet of the LBR iiwa 7 R800:
+        # 98, 98, 100, 130, 140, 180, 180 deg/s and 176, 176, 110, 110, 110, 40, 40 N m
+        "velocity_limits_rad_s": [1.71, 1.71, 1.75, 2.27, 2.44, 3.14, 3.14],
+        "torque_limits_nm": [176, 176, 110, 110, 110, 40, 40],
+    },
+    "tasks": XARM_SCENARIO["tasks"],
+    "joint_impedance": {"kp": [200, 200, 100, 100, 50, 50, 20], "kd": [10, 10, 5, 5, 1, 1, 0.5]},
+    "simulation": {"dt_s": 0.001},
+    "trajectory": {
+        "start_dwell_s": 0.2,
+        "waypoints": [  # poses by forward kinematics: a mild Cartesian move and back
+            {"q_rad": [q + d for q, d in zip(IIWA_Q0, [0.4, 0.2, 0.0, 0.3, 0.0, -0.3, 0.3])], "duration_s": 1.5,
+             "dwell_s": 0.2},
+            {"q_rad": IIWA_Q0, "duration_s": 1.5, "dwell_s": 0.5},
+        ],
+    },
+    "controllers": {
+        "osc": {},
+        "hierarchical_ik": {},
+        "kinematic_mpc": {"horizon": 10, "damping_weight": 1e-4, "acceleration_weight": 1e-10},
+        "dynamic_mpc": {"horizon": 40, "damping_weight": 1e-4},
+    },
+}
+
+
+@cache
+def iiwa_scenario() -> Path:
+    """KUKA's LBR iiwa as pybullet_data ships it (7 joints: redundant for the pose task), on a mild path."""
+    import pybullet_data
+
+    urdf = str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf")
+    data = {**IIWA_SCENARIO, "robot": {**IIWA_SCENARIO["robot"], "urdf": urdf}}
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-iiwa-"))
+    (folder / "iiwa.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / "iiwa.yaml"
+
+
 EASY_SLOWDOWN = 3.6  # the CI payload path this much slower: its accelerations within the RS007N's limits
 
 
@@ -176,7 +222,8 @@ def easy_slow_scenario() -> Path:
     return folder / "easy_slow.yaml"
 
 
-GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario, "kinova": kinova_scenario}
+GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario, "kinova": kinova_scenario,
+             "iiwa": iiwa_scenario}
 
 
 def scenario_path(case: str) -> Path:

@@ -9,7 +9,7 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
 - 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, Kinova's j2s6s200
   read with its transmissions, the redundant Panda with its fingers locked: the kinematic MPC only, see
-  docs/measured.md; nothing saturates): the dynamic MPC
+  docs/measured.md; KUKA's LBR iiwa from pybullet_data; nothing saturates): the dynamic MPC
   at least as good as OSC on both tasks, the kinematic MPC within 2 × of the IK on both;
 - a real loop (configs/payload_realistic.yaml: one tick of delay the controllers are not told of, a
   200 Hz torque loop, noise, unknown friction; issue 27): the dynamic MPC's torque content above ~40 Hz
@@ -18,6 +18,8 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   0.5 % of ticks more than OSC, with half OSC's Σ‖e_pos‖ and a tenth of its Σ‖e_ori‖; the kinematic
   MPC's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
   say so;
+- redundant arms (Panda, iiwa): every controller's null space at rest when the hand rests, the iiwa's
+  back where it started (the posture task of issue 29), at a cost to OSC of at most 5 % on either error;
 - singularity: the IK's velocities fault, the kinematic MPC's do not; its measured accelerations stay
   within 1.5 × their limits (the IK's pass 10 ×: issue 28; measured 1.18 × and 49 ×) and come to rest
   after the pass (no accelerate-into-overshoot cycle); away from the pass (outside ±0.75 s of the IK's
@@ -76,13 +78,15 @@ def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(contro
     assert m["torque_step_max_ratio"] <= 0.2, f"{controller}: {m['torque_step_max_ratio']:.3f} of a limit in one tick"
 
 
-@pytest.mark.parametrize("case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova"])
+@pytest.mark.parametrize(
+    "case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova", "iiwa"]
+)
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
 
 
-@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova"])
+@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova", "iiwa"])
 def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     assert metrics(case, "osc")["saturated_steps"] == 0
     (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")
@@ -94,13 +98,35 @@ def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     )
 
 
-@pytest.mark.parametrize("controller", ["osc", "dynamic_mpc"])
-def test_a_redundant_arms_null_space_comes_to_rest(controller):
-    """The Panda's hand rests for the last 0.3 s: its joints must too (with no null-space damping
-    they drift on at ~0.1 rad/s)."""
-    r = rollout("panda", controller)
+REDUNDANT = ["panda", "iiwa"]
+
+
+@pytest.mark.parametrize("case, controller", [(case, c) for case in REDUNDANT for c in ALL])
+def test_a_redundant_arms_null_space_comes_to_rest(case, controller):
+    """The hand rests at the end (Panda: 0.3 s; iiwa: 0.5 s, back at its start pose): the joints must
+    too (with no null-space damping they drift on at ~0.1 rad/s), and the iiwa's where they started (the
+    posture task; without it OSC's joints end 0.085 rad away, the kinematic MPC's 0.091 and still moving)."""
+    r = rollout(case, controller)
     last = r.t >= r.t[-1] - 0.1
     assert np.abs(r.dq[last]).max() < 0.01
+    if case == "iiwa":
+        assert np.abs(r.q[-1] - r.q[0]).max() < 0.005
+
+
+@pytest.mark.parametrize("case", REDUNDANT)
+def test_the_posture_task_costs_osc_at_most_five_percent(case):
+    from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
+    from tests.regression.cases import scenario_path
+
+    _, overrides, _ = CASES[case]
+    free = load_scenario(scenario_path(case), [*overrides, "controllers.osc.null_space_stiffness=0",
+                                               "controllers.osc.null_space_damping=10"])
+    without = compute_metrics(simulate(free, "osc"))
+    (pos, ori), pos_free, ori_free = _errors(case, "osc"), *(
+        without[k] for k in ("accumulated_position_error_m", "accumulated_orientation_error_rad")
+    )
+    assert pos <= 1.05 * pos_free and ori <= 1.05 * ori_free, f"{pos:.4g} / {ori:.4g} against {pos_free:.4g} / {ori_free:.4g}"
 
 
 def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
