@@ -227,7 +227,7 @@ def joint_count(config: ScenarioConfig) -> int:
     """The number of actuated joints of the scenario's robot, read from its URDF."""
     from hmpc_cli.robots.robot import count_actuated_joints, urdf_text
 
-    return count_actuated_joints(urdf_text(config.robot), config.robot.locked_joints)
+    return count_actuated_joints(urdf_text(config.robot), config.robot.locked_joints, config.robot.ee_frame)
 
 
 def check_joint_counts(config: ScenarioConfig, path: Path) -> None:

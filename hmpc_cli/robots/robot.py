@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,10 +139,60 @@ def _check_locked(actuated: list[str], locked: dict[str, float]) -> None:
         )
 
 
-def count_actuated_joints(xml: str, locked: dict[str, float] | None = None) -> int:
-    """The joints the controllers move: actuated, neither locked nor mimicking another."""
+def select_chain(root: ET.Element, ee_link: str, locked: dict[str, float], warn: bool = True) -> dict[str, float]:
+    """The arm is the chain of joints from the URDF's root to ``ee_link``: the moving joints off it (the
+    other arm, a head, a gripper's fingers, a mobile base's wheels) are locked, at 0 or at their value
+    in ``locked``, with one warning that counts them. A floating or planar joint (a mobile base's) is
+    made fixed in place (in ``root``), with a warning. Returns the locks: ``locked`` and those."""
+    joints = urdf_joints(root)
+    links = {link.get("name") for link in urdf_links(root)}
+    if ee_link not in links:
+        raise ModelError(f"robot.ee_frame: '{ee_link}' is not a link of the URDF (links: {', '.join(sorted(links))})")
+    by_child = {j.find("child").get("link"): j for j in joints if j.find("child") is not None}
+    chain, link, seen = set(), ee_link, {ee_link}
+    while link in by_child:
+        joint = by_child[link]
+        chain.add(joint.get("name"))
+        link = joint.find("parent").get("link") if joint.find("parent") is not None else None
+        if link in seen:
+            raise ModelError(f"robot.ee_frame: the links above '{ee_link}' form a loop at '{link}'")
+        seen.add(link)
+    free = [j for j in joints if j.get("type") in ("floating", "planar")]
+    if free and warn:
+        log.warning(
+            "%s joint(s) taken as fixed (a mobile base stands still here): %s",
+            "/".join(sorted({j.get("type") for j in free})),
+            ", ".join(j.get("name") for j in free),
+        )
+    for joint in free:
+        joint.set("type", "fixed")
+    off = [
+        j.get("name")
+        for j in joints
+        if j.get("type") in ACTUATED and j.get("name") not in chain and j.find("mimic") is None
+        and j.get("name") not in locked
+    ]  # fmt: skip
+    if off and warn:
+        log.warning(
+            "robot.ee_frame '%s': %d moving joint(s) off the chain from '%s' to it locked at 0 (robot.locked_joints "
+            "sets them): %s",
+            ee_link,
+            len(off),
+            link,
+            ", ".join(off[:8]) + (f" and {len(off) - 8} more" if len(off) > 8 else ""),
+        )
+    return {**{name: 0.0 for name in off}, **locked}
+
+
+def count_actuated_joints(xml: str, locked: dict[str, float] | None = None, ee_link: str | None = None) -> int:
+    """The joints the controllers move: actuated, on the chain to ``ee_link`` (when given), neither
+    locked nor mimicking another."""
+    root = _parse(xml)
     locked = locked or {}
-    actuated = [j for j in urdf_joints(_parse(xml)) if j.get("type") in ACTUATED]
+    if ee_link is not None:
+        _check_locked([j.get("name") for j in urdf_joints(root) if j.get("type") in ACTUATED], locked)
+        locked = select_chain(root, ee_link, locked, warn=False)
+    actuated = [j for j in urdf_joints(root) if j.get("type") in ACTUATED]
     names = [j.get("name") for j in actuated]
     _check_locked(names, locked)
     return sum(1 for j in actuated if j.get("name") not in locked and j.find("mimic") is None)
@@ -165,7 +216,10 @@ def _fix_joint(joint: ET.Element, position: float) -> None:
     else:
         R = R * Rotation.from_rotvec(axis * position)
     origin.set("xyz", " ".join(f"{v:.17g}" for v in xyz))
-    origin.set("rpy", " ".join(f"{v:.17g}" for v in R.as_euler("xyz")))
+    with warnings.catch_warnings():  # at a pitch of ±90° the rpy are one choice of many: still the rotation
+        warnings.simplefilter("ignore", UserWarning)
+        rpy = R.as_euler("xyz")
+    origin.set("rpy", " ".join(f"{v:.17g}" for v in rpy))
     joint.set("type", "fixed")
     for tag in ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration"):
         for element in joint.findall(tag):
@@ -362,7 +416,8 @@ def build_robot_setup(config: ScenarioConfig) -> RobotSetup:
             len(dropped),
             dropped[0],
         )
-    continuous = prepare_joints(root, rc.locked_joints)
+    _check_locked([j.get("name") for j in urdf_joints(root) if j.get("type") in ACTUATED], rc.locked_joints)
+    continuous = prepare_joints(root, select_chain(root, rc.ee_frame, rc.locked_joints))
     joint_dynamics(root, rc.joint_dynamics, source)
     check_inertias(root, source)
     base = ET.tostring(root, encoding="unicode")

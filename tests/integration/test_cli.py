@@ -120,6 +120,7 @@ BAD = [
     (["{good}", "payload.mass_kg=.nan"], "payload.mass_kg: must be a finite number"),
     (["{good}", "simulation.duration_s=-2"], "simulation.duration_s: must be greater than 0"),
     (["{good}", "robot.initial_q_rad=[0, 0, 0]"], "robot.initial_q_rad: has 3 values, the robot has 6 joints"),
+    (["{good}", "robot.posture_rad=[0, 0, 0, 0, 0, 0, 0]"], "robot.posture_rad: has 7 values, the robot has 6 joints"),
     (
         ["{good}", "-c", "mpc"],
         "--controller: 'mpc' is not a controller of this scenario (available: osc, hierarchical_ik)",

@@ -41,6 +41,9 @@ CASES = {
     "kinova": (None, [], ALL),
     # a second redundant arm: KUKA's LBR iiwa (pybullet_data), 7 joints
     "iiwa": (None, [], ALL),
+    # arms inside bigger robots: Baxter's right arm (the shipped example) and TIAGo's arm (issue 29)
+    "baxter": (CONFIGS / "examples" / "baxter.yaml", [], ALL),
+    "tiago": (None, [], ALL),
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
@@ -203,6 +206,41 @@ def iiwa_scenario() -> Path:
     return folder / "iiwa.yaml"
 
 
+TIAGO_Q0 = [0.2, -1.34, -0.2, 1.94, -1.57, 1.0, 0.0]
+TIAGO_SCENARIO = {
+    "name": "tiago",
+    "robot": {
+        "ee_frame": "arm_7_link",  # the arm: the wheels, head and hand joints off its chain are locked
+        "initial_q_rad": TIAGO_Q0,
+        "locked_joints": {"torso_lift_joint": 0.15},  # on the chain, but a 0.07 m/s lift: held
+    },
+    "tasks": XARM_SCENARIO["tasks"],
+    "joint_impedance": {"kp": [100] * 7, "kd": [3] * 7},
+    "simulation": {"dt_s": 0.001},
+    "trajectory": {
+        "start_dwell_s": 0.2,
+        "waypoints": [
+            {"q_rad": [q + d for q, d in zip(TIAGO_Q0, [0.15, -0.1, 0.1, 0.15, -0.1, 0.15, 0.1])], "duration_s": 1.5,
+             "dwell_s": 0.3},
+        ],
+    },
+    "controllers": XARM_SCENARIO["controllers"] | {"dynamic_mpc": {"horizon": 40, "damping_weight": 1e-4}},
+}
+
+
+@cache
+def tiago_scenario() -> Path:
+    """PAL's TIAGo from example-robot-data, read in place: an arm inside a mobile robot (issue 29)."""
+    from example_robot_data.robots_loader import getModelPath
+
+    relative = "tiago_description/robots/tiago.urdf"
+    urdf = Path(getModelPath(relative)).resolve() / relative
+    data = {**TIAGO_SCENARIO, "robot": {**TIAGO_SCENARIO["robot"], "urdf": str(urdf)}}
+    folder = Path(tempfile.mkdtemp(prefix="hmpc-tiago-"))
+    (folder / "tiago.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / "tiago.yaml"
+
+
 EASY_SLOWDOWN = 3.6  # the CI payload path this much slower: its accelerations within the RS007N's limits
 
 
@@ -223,7 +261,7 @@ def easy_slow_scenario() -> Path:
 
 
 GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario, "kinova": kinova_scenario,
-             "iiwa": iiwa_scenario}
+             "iiwa": iiwa_scenario, "tiago": tiago_scenario}
 
 
 def scenario_path(case: str) -> Path:

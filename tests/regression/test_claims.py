@@ -79,14 +79,14 @@ def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(contro
 
 
 @pytest.mark.parametrize(
-    "case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova", "iiwa"]
+    "case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova", "iiwa", "baxter", "tiago"]
 )
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
 
 
-@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova", "iiwa"])
+@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova", "iiwa", "baxter", "tiago"])
 def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     assert metrics(case, "osc")["saturated_steps"] == 0
     (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")
@@ -98,7 +98,7 @@ def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     )
 
 
-REDUNDANT = ["panda", "iiwa"]
+REDUNDANT = ["panda", "iiwa", "baxter", "tiago"]
 
 
 @pytest.mark.parametrize("case, controller", [(case, c) for case in REDUNDANT for c in ALL])

@@ -387,3 +387,71 @@ def test_transmissions_naming_every_joint_change_nothing(tmp_path, caplog):
         sim.reset(q, np.zeros(2))
         np.testing.assert_allclose(sim.inverse_dynamics(q, np.zeros(2), np.zeros(2)), models[True].gravity(q), rtol=1e-9)
     assert "mimics" not in caplog.text  # j4 mimics the locked j3: fixed at -0.4 without a warning
+
+
+def two_armed_urdf() -> str:
+    """A torso on a floating joint (a mobile base) with a waist joint, a head and two two-joint arms."""
+    inertial = (
+        '<inertial><origin xyz="0 0 0.1"/><mass value="1.5"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.002"/></inertial>'
+    )
+    links = ["world", "base", "torso", "head", "l1", "l2", "r1", "r2"]
+    body = "".join(f'<link name="{name}">{inertial if name != "world" else ""}</link>' for name in links)
+
+    def joint(name, kind, parent, child, xyz="0 0 0.2", axis="0 1 0"):
+        limit = '<limit lower="-2" upper="2" effort="80" velocity="3"/>' if kind != "floating" else ""
+        return (
+            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>{limit}</joint>'
+        )
+
+    joints = [
+        joint("base_free", "floating", "world", "base", "0 0 0"),
+        joint("waist", "revolute", "base", "torso", axis="0 0 1"),
+        joint("neck", "revolute", "torso", "head"),
+        joint("l_shoulder", "revolute", "torso", "l1", "0 0.2 0.3"),
+        joint("l_elbow", "revolute", "l1", "l2"),
+        joint("r_shoulder", "revolute", "torso", "r1", "0 -0.2 0.3"),
+        joint("r_elbow", "revolute", "r1", "r2"),
+    ]
+    return f'<robot name="two_armed">{body}{"".join(joints)}</robot>'
+
+
+def test_ee_frame_picks_the_arm_inside_a_bigger_robot(tmp_path, caplog):
+    """Issue 29: the chain from the root to ee_frame is the arm; the moving joints off it are locked (at 0
+    or at robot.locked_joints' value) with one warning that counts them; a floating base joint is fixed
+    with a warning."""
+    import xml.etree.ElementTree as ET
+
+    (tmp_path / "two_armed.urdf").write_text(two_armed_urdf())
+    path = scenario_for(
+        tmp_path, "two_armed.urdf", ee_frame="r2", initial_q_rad=[0.1, 0.3, 0.5], locked_joints={"l_shoulder": 0.4}
+    )
+    with caplog.at_level(logging.WARNING):
+        setup = build_robot_setup(load_scenario(path))
+    assert setup.joint_names == ("waist", "r_shoulder", "r_elbow")
+    warnings = [r.getMessage() for r in caplog.records if "off the chain" in r.getMessage()]
+    assert len(warnings) == 1 and "2 moving joint(s) off the chain from 'world'" in warnings[0]
+    assert "neck" in warnings[0] and "l_elbow" in warnings[0] and "l_shoulder" not in warnings[0]
+    assert any("floating joint(s) taken as fixed" in r.getMessage() and "base_free" in r.getMessage()
+               for r in caplog.records)  # fmt: skip
+    plant = ET.fromstring(setup.plant_urdf)
+    kinds = {j.get("name"): j.get("type") for j in plant.findall("joint")}
+    assert kinds["neck"] == kinds["l_elbow"] == kinds["l_shoulder"] == kinds["base_free"] == "fixed"
+    shoulder = next(j for j in plant.findall("joint") if j.get("name") == "l_shoulder")
+    np.testing.assert_allclose([float(v) for v in shoulder.find("origin").get("rpy").split()], [0, 0.4, 0], atol=1e-12)
+    with Simulator(setup, 1e-3) as sim:  # the locked rest of the robot is a rigid part of the plant
+        from hmpc_cli.robots.model import RobotModel
+
+        q = np.array([0.1, 0.3, 0.5])
+        sim.reset(q, np.zeros(3))
+        np.testing.assert_allclose(
+            sim.inverse_dynamics(q, np.zeros(3), np.zeros(3)), RobotModel.plant_model(setup).gravity(q), rtol=1e-9
+        )
+
+
+def test_an_ee_frame_that_is_no_link_is_one_line_naming_the_key(tmp_path):
+    (tmp_path / "two_armed.urdf").write_text(two_armed_urdf())
+    path = scenario_for(tmp_path, "two_armed.urdf", ee_frame="r3", initial_q_rad=[0.1, 0.3, 0.5])
+    with pytest.raises(ConfigError, match=r"scenario.yaml: robot.ee_frame: 'r3' is not a link of the URDF"):
+        load_scenario(path)
