@@ -10,6 +10,7 @@ and marked diverged; its metrics say when.
 from __future__ import annotations
 
 import gc
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +28,8 @@ from hmpc_cli.robots.robot import RobotSetup, build_robot_setup
 from hmpc_cli.rollout import Rollout
 from hmpc_cli.tasks import orientation_error
 from hmpc_cli.trajectories import PosePath, Reference, rpy_to_matrix
+
+log = logging.getLogger("hmpc")
 
 DIVERGED_VELOCITY_RAD_S = 1e3
 
@@ -69,10 +72,24 @@ def build_reference(
     return path.sample(np.arange(K + 1 + margin) * dt), K, end_index
 
 
-def build_models(setup: RobotSetup) -> tuple[RobotModel, RobotModel]:
+def build_models(setup: RobotSetup, dt_s: float | None = None) -> tuple[RobotModel, RobotModel]:
     """The controllers' model (what they know: ``payload.known_fraction``) and the plant's (the whole
-    payload: where the end-effector really is), built once for every controller of a run."""
-    return RobotModel.controller_model(setup), RobotModel.plant_model(setup)
+    payload: where the end-effector really is), built once for every controller of a run. With ``dt_s``,
+    a warning names the joints whose URDF damping d is too stiff for a tick: the plant (PyBullet) and the
+    models apply it explicitly, so d dt / M_jj > 1 at the initial pose is a discrete damping that
+    overshoots (> 2: unstable unless a controller cancels it; the dynamic MPC's plan then diverges)."""
+    plant = RobotModel.plant_model(setup)
+    if dt_s is not None and plant.damped:
+        ratio = plant.damping * dt_s / np.diag(plant.mass_matrix(setup.initial_q))
+        stiff = np.flatnonzero(ratio > 1.0)
+        if stiff.size:
+            log.warning(
+                "robot.joint_dynamics: the URDF's damping is too stiff for a %g s tick on %s (d dt / M_jj at the "
+                "initial pose; above 2 explicit integration is unstable): set robot.joint_dynamics: none",
+                dt_s,
+                ", ".join(f"{setup.joint_names[j]} ({ratio[j]:.3g})" for j in stiff),
+            )
+    return RobotModel.controller_model(setup), plant
 
 
 def simulate(
@@ -92,7 +109,7 @@ def simulate(
     in a control step); it runs again when the rollout ends."""
 
     setup = setup or build_robot_setup(config)
-    ctrl_model, measure = models or build_models(setup)
+    ctrl_model, measure = models or build_models(setup, config.simulation.dt_s)
     reference, K, end_index = build_reference(config, setup, [name], ctrl_model)
     dt = config.simulation.dt_s
     n = setup.n

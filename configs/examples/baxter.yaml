@@ -2,8 +2,9 @@
 #   hmpc run configs/examples/baxter.yaml
 # What this file shows:
 # - robot.ee_frame picks the arm: the chain of joints from the URDF's root to that link (right_s0 ..
-#   right_w2, 7 joints). Every moving joint off it (the head, the left arm, both grippers' fingers: 12) is
-#   locked at 0, or at its value in robot.locked_joints, with one warning that counts them.
+#   right_w2, 7 joints). Every moving joint off it (the head, the left arm, the grippers' fingers: 10) is
+#   locked at 0, or at its value in robot.locked_joints, with one warning that counts them (the two
+#   fingers that mimic others follow theirs).
 # - a redundant arm (7 joints for the 6-D pose task): every controller adds its posture task in the null
 #   space, towards robot.posture_rad (default initial_q_rad), so the elbow does not drift.
 # - the URDF's effort limits (50 N m at the shoulder and elbow, 15 at the wrist): the real arm's shoulder
