@@ -61,7 +61,9 @@ def main() -> None:
                 m = figures[c]
                 flag = " **fault**" if m["velocity_fault"] else ""
                 flag += f" {m['solver_failures']} failed QPs" if m["solver_failures"] else ""
-                cells.append(f"{m['accumulated_position_error_m']:.4g} / {m['accumulated_orientation_error_rad']:.4g}{flag}")
+                cells.append(
+                    f"{m['accumulated_position_error_m']:.4g} / {m['accumulated_orientation_error_rad']:.4g}{flag}"
+                )
             adapted = "; ".join(note[:160] for note in notes) or "–"
             print(f"| {robot} | {n} | {adapted} | " + " | ".join(cells) + " |", flush=True)
 

@@ -61,7 +61,9 @@ def write_run(
     False skips the PNGs and snapshots (``--no-plots``; the data files are the same)."""
     try:
         setup = build_robot_setup(config)
-        models = build_models(setup, config.simulation.dt_s)  # the model every controller uses: refused here, not mid-run
+        models = build_models(
+            setup, config.simulation.dt_s
+        )  # the model every controller uses: refused here, not mid-run
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
     from hmpc_cli.calibration import measure

@@ -40,7 +40,5 @@ def build_controller(
     if isinstance(cfg, KinematicMpcConfig):
         return KinematicMpc(name, cfg, tasks, model, reference, limits, dt, end_index, posture)
     if isinstance(cfg, DynamicMpcConfig):
-        return DynamicMpc(
-            name, cfg, tasks, model, reference, limits, scenario.joint_impedance, dt, end_index, posture
-        )
+        return DynamicMpc(name, cfg, tasks, model, reference, limits, scenario.joint_impedance, dt, end_index, posture)
     raise TypeError(f"no controller for {type(cfg).__name__}")  # unreachable: the schema lists the kinds

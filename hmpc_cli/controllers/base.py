@@ -20,7 +20,7 @@ from hmpc_cli.tasks import Task, make_task
 from hmpc_cli.trajectories import Reference
 
 
-def null_space_setting(value: float | None, default: float, model: RobotModel, stack: "TaskStack") -> float:
+def null_space_setting(value: float | None, default: float, model: RobotModel, stack: TaskStack) -> float:
     """A null-space posture setting as given, or, left open, ``default`` on an arm with more joints than
     task rows (a redundant arm, whose null space would drift) and 0 on any other."""
     if value is not None:

@@ -5,6 +5,7 @@ state, no earlier result changed."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -457,7 +458,9 @@ def test_bench_budget_must_be_positive_seconds(tmp_path, value):
     assert not (tmp_path / "b.csv").exists()
 
 
-def test_a_floating_base_urdf_names_the_file_and_the_key(tmp_path):
+def test_a_floating_base_is_taken_as_fixed_with_a_warning(tmp_path, caplog):
+    """A mobile base's floating joint (issue 29): the arm runs on a base that stands still, and a
+    warning names the joint (it was refused before)."""
     example_robot_data = pytest.importorskip("example_robot_data")
     source = Path(example_robot_data.getModelPath("ur_description/urdf/ur5_robot.urdf"))
     urdf = (source / "ur_description/urdf/ur5_robot.urdf").read_text()
@@ -469,9 +472,11 @@ def test_a_floating_base_urdf_names_the_file_and_the_key(tmp_path):
     data["controllers"] = {"osc": {}}
     path = tmp_path / "floating.yaml"
     path.write_text(yaml.safe_dump(data))
-    result = _invoke("run", path, SHORT, "--results-dir", tmp_path / "res", "-q")
-    _refused(result, str(path), "robot.urdf", "world_joint")
-    assert not (tmp_path / "res").exists()
+    with caplog.at_level(logging.WARNING, logger="hmpc"):
+        result = _invoke("run", path, SHORT, "--results-dir", tmp_path / "res", "-q")
+    assert result.exit_code == 0, result.output
+    assert "floating joint(s) taken as fixed" in caplog.text and "world_joint" in caplog.text
+    assert (tmp_path / "res").exists()
 
 
 @pytest.mark.parametrize("where", ["a file", "/proc"])

@@ -34,7 +34,11 @@ CASES = {
     "panda": (CONFIGS / "examples" / "panda.yaml", [], ALL),
     # the payload path on a real digital loop (one tick of delay nobody is told of, a 200 Hz torque loop,
     # noise, unknown friction): its first 20 s, two parcel cycles and a half (issue 27)
-    "realistic": (CONFIGS / "payload_realistic.yaml", ["simulation.duration_s=20"], ["osc", "dynamic_mpc", "kinematic_mpc"]),
+    "realistic": (
+        CONFIGS / "payload_realistic.yaml",
+        ["simulation.duration_s=20"],
+        ["osc", "dynamic_mpc", "kinematic_mpc"],
+    ),
     # the 1 kg path slow enough for the RS007N's acceleration limits, which the kinematic MPC keeps here (issue 28)
     "easy_slow": (None, [], ["hierarchical_ik", "kinematic_mpc"]),
     # Kinova's j2s6s200 (example-robot-data): transmissions that name every joint again, continuous joints
@@ -140,8 +144,11 @@ KINOVA_SCENARIO = {
     "trajectory": {
         "start_dwell_s": 0.2,
         "waypoints": [  # poses by forward kinematics: a small Cartesian move within its 0.63 rad/s
-            {"q_rad": [q + d for q, d in zip(KINOVA_Q0, [0.25, -0.2, 0.2, 0.2, -0.2, 0.3])], "duration_s": 1.5,
-             "dwell_s": 0.3},
+            {
+                "q_rad": [q + d for q, d in zip(KINOVA_Q0, [0.25, -0.2, 0.2, 0.2, -0.2, 0.3])],
+                "duration_s": 1.5,
+                "dwell_s": 0.3,
+            },
         ],
     },
     "controllers": XARM_SCENARIO["controllers"],
@@ -180,8 +187,11 @@ IIWA_SCENARIO = {
     "trajectory": {
         "start_dwell_s": 0.2,
         "waypoints": [  # poses by forward kinematics: a mild Cartesian move and back
-            {"q_rad": [q + d for q, d in zip(IIWA_Q0, [0.4, 0.2, 0.0, 0.3, 0.0, -0.3, 0.3])], "duration_s": 1.5,
-             "dwell_s": 0.2},
+            {
+                "q_rad": [q + d for q, d in zip(IIWA_Q0, [0.4, 0.2, 0.0, 0.3, 0.0, -0.3, 0.3])],
+                "duration_s": 1.5,
+                "dwell_s": 0.2,
+            },
             {"q_rad": IIWA_Q0, "duration_s": 1.5, "dwell_s": 0.5},
         ],
     },
@@ -220,8 +230,11 @@ TIAGO_SCENARIO = {
     "trajectory": {
         "start_dwell_s": 0.2,
         "waypoints": [
-            {"q_rad": [q + d for q, d in zip(TIAGO_Q0, [0.15, -0.1, 0.1, 0.15, -0.1, 0.15, 0.1])], "duration_s": 1.5,
-             "dwell_s": 0.3},
+            {
+                "q_rad": [q + d for q, d in zip(TIAGO_Q0, [0.15, -0.1, 0.1, 0.15, -0.1, 0.15, 0.1])],
+                "duration_s": 1.5,
+                "dwell_s": 0.3,
+            },
         ],
     },
     "controllers": XARM_SCENARIO["controllers"] | {"dynamic_mpc": {"horizon": 40, "damping_weight": 1e-4}},
@@ -260,8 +273,14 @@ def easy_slow_scenario() -> Path:
     return folder / "easy_slow.yaml"
 
 
-GENERATED = {"xarm6": xarm_scenario, "ur5": ur5_scenario, "easy_slow": easy_slow_scenario, "kinova": kinova_scenario,
-             "iiwa": iiwa_scenario, "tiago": tiago_scenario}
+GENERATED = {
+    "xarm6": xarm_scenario,
+    "ur5": ur5_scenario,
+    "easy_slow": easy_slow_scenario,
+    "kinova": kinova_scenario,
+    "iiwa": iiwa_scenario,
+    "tiago": tiago_scenario,
+}
 
 
 def scenario_path(case: str) -> Path:

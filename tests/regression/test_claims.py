@@ -35,7 +35,6 @@ import numpy as np
 import pytest
 
 from hmpc_cli.metrics import compute_metrics
-
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
 from tests.regression.cases import ALL, CASES, metrics, rollout
 
@@ -120,13 +119,18 @@ def test_the_posture_task_costs_osc_at_most_five_percent(case):
     from tests.regression.cases import scenario_path
 
     _, overrides, _ = CASES[case]
-    free = load_scenario(scenario_path(case), [*overrides, "controllers.osc.null_space_stiffness=0",
-                                               "controllers.osc.null_space_damping=10"])
-    without = compute_metrics(simulate(free, "osc"))
-    (pos, ori), pos_free, ori_free = _errors(case, "osc"), *(
-        without[k] for k in ("accumulated_position_error_m", "accumulated_orientation_error_rad")
+    free = load_scenario(
+        scenario_path(case),
+        [*overrides, "controllers.osc.null_space_stiffness=0", "controllers.osc.null_space_damping=10"],
     )
-    assert pos <= 1.05 * pos_free and ori <= 1.05 * ori_free, f"{pos:.4g} / {ori:.4g} against {pos_free:.4g} / {ori_free:.4g}"
+    without = compute_metrics(simulate(free, "osc"))
+    (pos, ori), pos_free, ori_free = (
+        _errors(case, "osc"),
+        *(without[k] for k in ("accumulated_position_error_m", "accumulated_orientation_error_rad")),
+    )
+    assert pos <= 1.05 * pos_free and ori <= 1.05 * ori_free, (
+        f"{pos:.4g} / {ori:.4g} against {pos_free:.4g} / {ori_free:.4g}"
+    )
 
 
 def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():

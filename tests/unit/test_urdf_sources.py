@@ -385,7 +385,9 @@ def test_transmissions_naming_every_joint_change_nothing(tmp_path, caplog):
     with Simulator(with_transmissions, 1e-3) as sim:
         q = np.array([7.0, -1.2])
         sim.reset(q, np.zeros(2))
-        np.testing.assert_allclose(sim.inverse_dynamics(q, np.zeros(2), np.zeros(2)), models[True].gravity(q), rtol=1e-9)
+        np.testing.assert_allclose(
+            sim.inverse_dynamics(q, np.zeros(2), np.zeros(2)), models[True].gravity(q), rtol=1e-9
+        )
     assert "mimics" not in caplog.text  # j4 mimics the locked j3: fixed at -0.4 without a warning
 
 
