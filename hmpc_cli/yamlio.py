@@ -2,8 +2,8 @@
 
 PyYAML follows YAML 1.1, where a float needs a dot (``1e-3`` would be the *string* "1e-3") and a
 repeated key silently overwrites the first. Both are traps in a scenario file, so this loader fixes
-them. It also bounds what a text may cost: at most ``MAX_TEXT_BYTES``, ``MAX_ALIASES`` aliases, and
-``MAX_NODES`` values once aliases are expanded (an alias "bomb" of a few hundred bytes would expand
+them. It also bounds what a text may cost: at most ``MAX_TEXT_BYTES``, ``MAX_ALIASES`` aliases,
+``MAX_DEPTH`` levels of nesting, and ``MAX_NODES`` values once aliases are expanded (an alias "bomb" of a few hundred bytes would expand
 to billions). ``dump`` writes the resolved configuration back in the same dialect.
 """
 
@@ -29,6 +29,7 @@ _FLOAT = re.compile(
 MAX_TEXT_BYTES = 1_000_000  # a scenario file is a few kB; the largest sensible one (long waypoint lists) ~100 kB
 MAX_ALIASES = 1_000
 MAX_NODES = 200_000
+MAX_DEPTH = 50  # nesting levels; a scenario needs 5 (PyYAML composes recursively: 500 levels overflowed the stack)
 
 
 class StrictLoader(yaml.SafeLoader):
@@ -40,7 +41,14 @@ class StrictLoader(yaml.SafeLoader):
             if self.aliases_seen > MAX_ALIASES:
                 mark = self.peek_event().start_mark
                 raise ConfigError(f"line {mark.line + 1}: more than {MAX_ALIASES} aliases (*name)")
-        return super().compose_node(parent, index)
+        self.depth = getattr(self, "depth", 0) + 1
+        try:
+            if self.depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise ConfigError(f"line {mark.line + 1}: nested more than {MAX_DEPTH} levels deep")
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
 
 
 def _construct_mapping(loader: StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:

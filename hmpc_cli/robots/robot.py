@@ -70,10 +70,15 @@ def package_roots(urdf_dir: Path | None, package_dirs: list[str]) -> list[Path]:
     return roots
 
 
+MESH_SUFFIXES = (".stl", ".obj", ".dae", ".ply")  # what PyBullet and Pinocchio's assimp read as meshes
+
+
 def find_mesh(filename: str, urdf_dir: Path, roots: list[Path]) -> Path | None:
     """The file a URDF mesh reference names, or None: ``package://pkg/rest`` under a root that is
     the package folder itself or holds it; ``file://`` and absolute paths as they are; relative
     paths against the URDF's folder."""
+    if not filename.lower().endswith(MESH_SUFFIXES) and not filename.lower().endswith(".urdf"):
+        return None  # not a mesh (``../../etc/passwd``): never handed to an engine to read
     if filename.startswith("package://"):
         package, _, rest = filename[len("package://") :].partition("/")
         for root in roots:
@@ -149,6 +154,17 @@ def select_chain(root: ET.Element, ee_link: str, locked: dict[str, float], warn:
     if ee_link not in links:
         raise ModelError(f"robot.ee_frame: '{ee_link}' is not a link of the URDF (links: {', '.join(sorted(links))})")
     by_child = {j.find("child").get("link"): j for j in joints if j.find("child") is not None}
+    names = {j.get("name") for j in joints}
+    for j in joints:
+        mimic = j.find("mimic")
+        if mimic is not None and mimic.get("joint") not in names:
+            raise ModelError(f"robot.urdf: joint {j.get('name')} mimics '{mimic.get('joint')}', which the URDF does not define")
+    roots = sorted(links - set(by_child))
+    if len(roots) > 1:
+        raise ModelError(
+            f"robot.urdf: {len(roots)} root links ({', '.join(roots[:5])}): a robot is one tree of links from one "
+            "root (a joint must attach each of the others)"
+        )
     chain, link, seen = set(), ee_link, {ee_link}
     while link in by_child:
         joint = by_child[link]

@@ -115,6 +115,8 @@ BAD = [
     (["{empty}"], "the file is empty"),
     (["{garbage}"], "not valid YAML"),
     (["{duplicate}"], "duplicate key 'name'"),
+    (["{deep}"], "line 1: nested more than 50 levels deep"),  # 500 levels (issue 30: a RecursionError)
+    (["{good}", "description=" + "[" * 2000 + "]" * 2000], "nested more than 50 levels deep"),
     (["{good}", "simulation.duraton_s=3"], "simulation.duraton_s: unknown key; did you mean 'duration_s'?"),
     (["{good}", "simulation.dt_s=abc"], "simulation.dt_s: must be a valid number"),
     (["{good}", "payload.mass_kg=.nan"], "payload.mass_kg: must be a finite number"),
@@ -136,6 +138,7 @@ def test_bad_input_is_one_clear_line_and_leaves_nothing(tmp_path, write_scenario
         "empty": write_scenario("", "empty.yaml"),
         "garbage": write_scenario("robot: {model: rs007n\n tasks: ]", "garbage.yaml"),
         "duplicate": write_scenario("name: a\nname: b\n", "duplicate.yaml"),
+        "deep": write_scenario("extra: " + "[" * 500 + "]" * 500 + "\n", "deep.yaml"),
         "good": write_scenario(small_scenario(), "good.yaml"),
     }
     argv = [a.format(**files) for a in args]

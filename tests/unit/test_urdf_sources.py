@@ -457,3 +457,23 @@ def test_an_ee_frame_that_is_no_link_is_one_line_naming_the_key(tmp_path):
     path = scenario_for(tmp_path, "two_armed.urdf", ee_frame="r3", initial_q_rad=[0.1, 0.3, 0.5])
     with pytest.raises(ConfigError, match=r"scenario.yaml: robot.ee_frame: 'r3' is not a link of the URDF"):
         load_scenario(path)
+
+
+def test_hostile_urdfs_are_refused_or_defused_up_front(tmp_path, caplog):
+    """Issue 30 F: a mesh reference to a file that is no mesh is dropped as a missing mesh (never handed to
+    an engine), a mimic of an undefined joint and a second root link are one line naming the URDF's key."""
+    (tmp_path / "passwd.urdf").write_text(two_link_urdf("../../../../../../../../etc/passwd"))
+    with caplog.at_level(logging.WARNING):
+        setup = build_robot_setup(load_scenario(scenario_for(tmp_path, "passwd.urdf")))
+    assert "passwd" not in setup.plant_urdf and "mesh file(s) not found" in caplog.text
+    ghost = two_link_urdf("meshes/none.stl").replace(
+        '<limit lower="-3" upper="3" effort="50" velocity="3"/></joint>\n</robot>',
+        '<limit lower="-3" upper="3" effort="50" velocity="3"/><mimic joint="ghost"/></joint>\n</robot>',
+    )
+    assert "ghost" in ghost
+    (tmp_path / "ghost.urdf").write_text(ghost)
+    with pytest.raises(ConfigError, match=r"robot.urdf: joint j2 mimics 'ghost', which the URDF does not define"):
+        load_scenario(scenario_for(tmp_path, "ghost.urdf", initial_q_rad=[0.3]))
+    (tmp_path / "forest.urdf").write_text(two_link_urdf("meshes/none.stl").replace("</robot>", '<link name="loose"/></robot>'))
+    with pytest.raises(ConfigError, match=r"robot.urdf: 2 root links \(base, loose\): a robot is one tree"):
+        load_scenario(scenario_for(tmp_path, "forest.urdf"))
