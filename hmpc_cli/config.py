@@ -98,15 +98,34 @@ class RobotConfig(_Strict):
 class PayloadConfig(_Strict):
     """A rigid body fixed to the end-effector link (gripper + parcel)."""
 
-    mass_kg: float = Field(ge=0)
-    com_offset_m: Vec3 = Field([0.0, 0.0, 0.0], description="centre of mass in the ee link frame")
-    size_m: Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    mass_kg: float = Field(ge=0, le=10_000, description="at most 10 t")
+    com_offset_m: Annotated[list[Annotated[float, Field(ge=-10, le=10)]], Field(min_length=3, max_length=3)] = Field(
+        [0.0, 0.0, 0.0], description="centre of mass in the ee link frame (within 10 m of it)"
+    )
+    size_m: Annotated[list[Annotated[float, Field(ge=0, le=10)]], Field(min_length=3, max_length=3)] = Field(
+        [0.0, 0.0, 0.0], description="a solid box's edges (at most 10 m)"
+    )
     inertia_kg_m2: Annotated[NonNegList, Field(min_length=3, max_length=3)] | None = Field(
-        None, description="principal inertia about the CoM; default: a solid box of size_m"
+        None,
+        description="principal inertia about the CoM; default: a solid box of size_m. A rigid body's: each at most "
+        "the sum of the other two (PyBullet zeroes any other, so the plant and the model would disagree)",
     )
     known_fraction: float = Field(
         1.0, ge=0, le=1, description="share of the payload the controller's model includes: 1 full, 0 none"
     )
+
+    @field_validator("inertia_kg_m2")
+    @classmethod
+    def _a_rigid_body(cls, value: list[float] | None) -> list[float] | None:
+        if value is not None:
+            total = sum(value)
+            for axis, moment in zip("xyz", value):
+                if moment > total - moment + 1e-12 * total:
+                    raise ValueError(
+                        f"the {axis} moment {moment:g} is more than the other two together ({total - moment:g}): "
+                        "no rigid body has such an inertia (the triangle inequality)"
+                    )
+        return value
 
 
 class TaskConfig(_Strict):
@@ -139,7 +158,7 @@ class SimulationConfig(_Strict):
     duration_s: float | None = Field(
         None, gt=0, le=MAX_DURATION_S, description=f"default: the trajectory's duration (at most {MAX_STEPS} ticks)"
     )
-    gravity_m_s2: float = 9.81
+    gravity_m_s2: float = Field(9.81, ge=0, le=100, description="downwards (at most 100 m/s², ~10 g)")
 
 
 class WaypointConfig(_Strict):

@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from hmpc_cli.config import ScenarioConfig
+from hmpc_cli.errors import ModelError
 from hmpc_cli.controllers import RobotState, build_controller
 from hmpc_cli.controllers.base import Controller
 from hmpc_cli.controllers.lowlevel import JointPositionLoop, to_torque
@@ -32,6 +33,21 @@ from hmpc_cli.trajectories import PosePath, Reference, rpy_to_matrix
 log = logging.getLogger("hmpc")
 
 DIVERGED_VELOCITY_RAD_S = 1e3
+
+
+def check_reach(config: ScenarioConfig, model: RobotModel, limits) -> None:
+    """Refuse a Cartesian waypoint farther from the arm's first joint than its links are long (the arm
+    could not get there in any pose), naming the waypoint's key."""
+    origin, reach = model.reach(limits.upper_rad, limits.lower_rad)
+    for i, wp in enumerate(config.trajectory.waypoints):
+        if wp.position_m is None:
+            continue
+        distance = float(np.linalg.norm(np.array(wp.position_m) - origin))
+        if distance > reach * (1 + 1e-9):
+            raise ModelError(
+                f"trajectory.waypoints.{i}.position_m: {list(wp.position_m)} is {distance:.3g} m from the arm's first "
+                f"joint at {np.round(origin, 3).tolist()}, beyond its reach of {reach:.3g} m (its links' lengths)"
+            )
 
 
 def build_path(config: ScenarioConfig, model: RobotModel, q0: np.ndarray) -> PosePath:
@@ -63,6 +79,7 @@ def build_reference(
     of the scenario alone (a sweep reuses a run its point does not change). ``model``: the
     controllers' model, if built already."""
     model = model or RobotModel.controller_model(setup)
+    check_reach(config, model, setup.limits)
     path = build_path(config, model, setup.initial_q)
     K = steps_of(config, path)
     dt = config.simulation.dt_s

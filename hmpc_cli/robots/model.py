@@ -69,6 +69,22 @@ class RobotModel:
         self.damped = bool(np.any(self.damping != 0.0))
         self.model.friction[:] = 0.0  # Coulomb friction: simulated in neither (robot.joint_dynamics)
 
+    def reach(self, upper_rad: np.ndarray, lower_rad: np.ndarray) -> tuple[np.ndarray, float]:
+        """The first joint's origin (in the world: it does not move) and an upper bound of how far the
+        task point can be from it: the lengths of the chain's links (joint to joint, then to the task
+        point) plus the travel of its prismatic joints."""
+        data = self.model.createData()
+        pin.forwardKinematics(self.model, data, pin.neutral(self.model))
+        origin = data.oMi[1].translation.copy()
+        lengths = sum(
+            float(np.linalg.norm(self.model.jointPlacements[j].translation)) for j in range(2, self.model.njoints)
+        )
+        lengths += float(np.linalg.norm(self.model.frames[self.frame_id].placement.translation))
+        for j, joint in enumerate(self.model.joints[1:]):
+            if "Prismatic" in joint.shortname() or joint.shortname().startswith("JointModelP"):
+                lengths += float(max(abs(upper_rad[j]), abs(lower_rad[j])))
+        return origin, lengths
+
     @classmethod
     def controller_model(cls, setup: RobotSetup) -> RobotModel:
         """The model the controllers use: the payload as far as they know it."""

@@ -158,7 +158,9 @@ def select_chain(root: ET.Element, ee_link: str, locked: dict[str, float], warn:
     for j in joints:
         mimic = j.find("mimic")
         if mimic is not None and mimic.get("joint") not in names:
-            raise ModelError(f"robot.urdf: joint {j.get('name')} mimics '{mimic.get('joint')}', which the URDF does not define")
+            raise ModelError(
+                f"robot.urdf: joint {j.get('name')} mimics '{mimic.get('joint')}', which the URDF does not define"
+            )
     roots = sorted(links - set(by_child))
     if len(roots) > 1:
         raise ModelError(
@@ -265,6 +267,9 @@ def check_inertias(root: ET.Element, source: Path) -> None:
             ET.SubElement(inertial, "mass", value="0")
             ET.SubElement(inertial, "inertia", **{key: "0" for key in INERTIA_KEYS})
             continue
+        mass = inertial.find("mass")
+        if mass is not None and float(mass.get("value", 0.0) or 0.0) < 0:
+            raise ModelError(f"robot.urdf: link {name} has a negative mass ({mass.get('value')} kg)")
         tensor = inertial.find("inertia")
         if tensor is None:
             continue

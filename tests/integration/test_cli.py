@@ -122,6 +122,14 @@ BAD = [
     (["{good}", "payload.mass_kg=.nan"], "payload.mass_kg: must be a finite number"),
     (["{good}", "simulation.duration_s=-2"], "simulation.duration_s: must be greater than 0"),
     (["{good}", "robot.initial_q_rad=[0, 0, 0]"], "robot.initial_q_rad: has 3 values, the robot has 6 joints"),
+    # physics that cannot be (issue 30 C)
+    (["{good}", "payload.mass_kg=1", "payload.inertia_kg_m2=[0.001,0.001,100]"], "payload.inertia_kg_m2: the z moment"),
+    (["{good}", "simulation.gravity_m_s2=1e300"], "simulation.gravity_m_s2: must be less than or equal to 100"),
+    (
+        ["{good}", "payload.mass_kg=1", "payload.size_m=[1000,1,1]"],
+        "payload.size_m.0: must be less than or equal to 10",
+    ),
+    (["{good}", "trajectory.waypoints.0.position_m=[5,5,5]"], "trajectory.waypoints.0.position_m: [5.0, 5.0, 5.0] is"),
     (["{good}", "robot.posture_rad=[0, 0, 0, 0, 0, 0, 0]"], "robot.posture_rad: has 7 values, the robot has 6 joints"),
     (
         ["{good}", "-c", "mpc"],

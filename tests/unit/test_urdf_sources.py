@@ -474,6 +474,16 @@ def test_hostile_urdfs_are_refused_or_defused_up_front(tmp_path, caplog):
     (tmp_path / "ghost.urdf").write_text(ghost)
     with pytest.raises(ConfigError, match=r"robot.urdf: joint j2 mimics 'ghost', which the URDF does not define"):
         load_scenario(scenario_for(tmp_path, "ghost.urdf", initial_q_rad=[0.3]))
-    (tmp_path / "forest.urdf").write_text(two_link_urdf("meshes/none.stl").replace("</robot>", '<link name="loose"/></robot>'))
+    (tmp_path / "forest.urdf").write_text(
+        two_link_urdf("meshes/none.stl").replace("</robot>", '<link name="loose"/></robot>')
+    )
     with pytest.raises(ConfigError, match=r"robot.urdf: 2 root links \(base, loose\): a robot is one tree"):
         load_scenario(scenario_for(tmp_path, "forest.urdf"))
+
+
+def test_a_negative_mass_is_refused_naming_the_link(tmp_path):
+    (tmp_path / "neg.urdf").write_text(
+        two_link_urdf("meshes/none.stl").replace('<mass value="1.0"/>', '<mass value="-3"/>')
+    )
+    with pytest.raises(Exception, match=r"robot.urdf: link l2 has a negative mass \(-3 kg\)"):
+        build_robot_setup(load_scenario(scenario_for(tmp_path, "neg.urdf")))
