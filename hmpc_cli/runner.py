@@ -19,10 +19,10 @@ import numpy as np
 import pinocchio as pin
 
 from hmpc_cli.config import ScenarioConfig
-from hmpc_cli.errors import ModelError
 from hmpc_cli.controllers import RobotState, build_controller
 from hmpc_cli.controllers.base import Controller
 from hmpc_cli.controllers.lowlevel import JointPositionLoop, to_torque
+from hmpc_cli.errors import ModelError
 from hmpc_cli.plant import Plant
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import RobotSetup, build_robot_setup

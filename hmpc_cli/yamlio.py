@@ -3,8 +3,9 @@
 PyYAML follows YAML 1.1, where a float needs a dot (``1e-3`` would be the *string* "1e-3") and a
 repeated key silently overwrites the first. Both are traps in a scenario file, so this loader fixes
 them. It also bounds what a text may cost: at most ``MAX_TEXT_BYTES``, ``MAX_ALIASES`` aliases,
-``MAX_DEPTH`` levels of nesting, and ``MAX_NODES`` values once aliases are expanded (an alias "bomb" of a few hundred bytes would expand
-to billions). ``dump`` writes the resolved configuration back in the same dialect.
+``MAX_DEPTH`` levels of nesting, and ``MAX_NODES`` values once aliases are expanded (an alias "bomb"
+of a few hundred bytes would expand to billions). ``dump`` writes the resolved configuration back in
+the same dialect.
 """
 
 from __future__ import annotations
