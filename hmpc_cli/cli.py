@@ -102,16 +102,30 @@ def run(
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
     _guarded(
-        lambda: _run(config_path, overrides or [], _names(controller), results_dir, quiet, not no_plots),
+        lambda: _run(config_path, overrides or [], controller, results_dir, quiet, not no_plots),
         "interrupted: no result was written",
     )
 
 
-def _names(values: list[str] | None) -> list[str] | None:
-    """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both."""
+def _once_each(overrides: list[str]) -> None:
+    """A key given twice on the command line is refused (the last would silently win)."""
+    seen: dict[str, str] = {}
+    for text in overrides:
+        key = text.split("=", 1)[0].strip()
+        if key in seen:
+            raise ConfigError(f"override '{text}': '{key}' is given twice (first as '{seen[key]}')")
+        seen[key] = text
+
+
+def _names(values: list[str] | None, option: str = "--controller") -> list[str] | None:
+    """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both. An empty name
+    (``-c ''``, ``-c a,``) is refused: it would otherwise mean "all"."""
     if not values:
         return None
-    return [part.strip() for value in values for part in value.split(",") if part.strip()]
+    parts = [part.strip() for value in values for part in value.split(",")]
+    if any(not part for part in parts):
+        raise ConfigError(f"{option}: an empty name in {', '.join(repr(v) for v in values)}")
+    return parts
 
 
 def _run(
@@ -119,6 +133,11 @@ def _run(
 ) -> Path:
     from hmpc_cli.scenario import load_scenario, select_controllers
 
+    try:
+        _once_each(overrides)
+        chosen = _names(chosen)
+    except ConfigError as exc:
+        raise ConfigError(f"{config_path}: {exc}") from None
     config = load_scenario(config_path, overrides)
     names = select_controllers(config, chosen, config_path)
 
@@ -170,7 +189,7 @@ def sweep(
     ] = None,
     controller: _controllers_option("only these controllers") = None,
     zip_axes: Annotated[bool, typer.Option("--zip", help="pair the axes element by element instead of a grid")] = False,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", min=0, help="worker processes (0: one per core)")] = 0,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="worker processes (0: one per core)")] = 0,
     yes: Annotated[bool, typer.Option("--yes", "-y", help="run a large grid without asking")] = False,
     resume: Annotated[Path | None, typer.Option("--resume", help="a sweep directory: run what is missing")] = None,
     backend: Annotated[
@@ -254,6 +273,8 @@ def _sweep(
     if scheduler is not None and backend != "dask":
         raise ConfigError("hmpc sweep: --scheduler needs --backend dask")
     cores = os.cpu_count() or 1
+    if jobs < 0:  # checked here, not by typer: every usage error is one line and exit 1
+        raise ConfigError(f"hmpc sweep: --jobs {jobs}: expected 0 (one per core) or more")
     if backend == "local" and jobs > 4 * cores:
         raise ConfigError(f"hmpc sweep: --jobs {jobs}: at most {4 * cores} on this machine ({cores} cores, 4 each)")
     root = results.results_root(results_dir)

@@ -50,10 +50,10 @@ def parse_values(key: str, spec: str) -> list[Any]:
             return [start + k * int(increment) for k in range(count)]
         return [round(start + k * increment, 12) for k in range(count)]
     if "," in spec:
-        values = [yamlio.loads(part) for part in spec.split(",") if part.strip()]
-        if not values:
-            raise ConfigError(f"axis {key}: '{spec}' has no values")
-        return values
+        parts = spec.split(",")
+        if any(not part.strip() for part in parts):  # "1,,3" is a typo, not [1, 3]
+            raise ConfigError(f"axis {key}: '{spec}' has an empty value (between or after its commas)")
+        return [yamlio.loads(part) for part in parts]
     if ".." in spec:
         raise ConfigError(f"axis {key}: '{spec}' is not a range of numbers (expected a..b or a..b:step)")
     raise ConfigError(f"axis {key}: '{spec}' is neither a range (a..b, a..b:step) nor a list (a,b,c)")

@@ -136,6 +136,9 @@ BAD = [
         "--controller: 'mpc' is not a controller of this scenario (available: osc, hierarchical_ik)",
     ),
     (["{good}", "controllers.osc.kind=ocs"], "controllers.osc.kind: 'ocs' is not one of osc, hierarchical_ik"),
+    # issue 30: an empty controller name meant "all"; a repeated key silently kept its last value
+    (["{good}", "-c", ""], "--controller: an empty name in ''"),
+    (["{good}", "simulation.duration_s=1", "simulation.duration_s=2"], "'simulation.duration_s' is given twice"),
 ]
 
 
@@ -194,3 +197,21 @@ def test_no_plots_writes_the_data_files_only(tmp_path, write_scenario):
     assert result.exit_code == 0, result.output
     (run_dir,) = (tmp_path / "res" / "small").iterdir()
     assert {p.name for p in run_dir.iterdir()} == {"config.yaml", "meta.json", "metrics.csv", "timeseries_osc.parquet"}
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--jobs", "-1", "--horizon", "1,2"], "--jobs -1: expected 0 (one per core) or more"),
+        (["--horizon", "1,,3"], "'1,,3' has an empty value"),
+    ],
+)
+def test_sweep_usage_errors_are_one_line_and_exit_1(tmp_path, write_scenario, args, expected):
+    """Issue 30 G: typer's own range checks printed a boxed message and exited 2; every usage error is
+    one line and exit 1 now."""
+    good = write_scenario(small_scenario(), "good.yaml")
+    result = runner.invoke(app, ["sweep", str(good), *map(str, args), "--results-dir", str(tmp_path / "res")])
+    assert result.exit_code == 1, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
+    assert not (tmp_path / "res").exists()
