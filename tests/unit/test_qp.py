@@ -157,3 +157,34 @@ def test_crossed_bounds_are_infeasible_for_every_solver(solver):
     data.lb[2], data.ub[2] = 0.6, 0.5  # a variable bound
     result = qp.solve()
     assert not result.solved and result.x is None
+
+
+@pytest.mark.parametrize(
+    ("solver", "settings", "expected"),
+    [
+        ("clarabel", {"max_iter": -5}, "max_iter: -5 must be a whole number from 1 to 10,000,000"),
+        ("clarabel", {"max_iter": 10**23}, "max_iter: 1e+23 must be a whole number"),
+        ("osqp", {"max_iter": -1}, "max_iter: -1 must be a whole number"),
+        ("riccati", {"max_iter": 10**23}, "max_iter: 1e+23 must be a whole number"),
+        ("piqp", {"max_iter": -1}, "max_iter: -1 must be a whole number"),
+        ("daqp", {"iter_limit": -1}, "iter_limit: -1 must be a whole number"),
+        ("clarabel", {"tol_gap_abs": 0.0}, "tol_gap_abs: 0 must be positive"),
+        ("clarabel", {"tol_feas": float("nan")}, "tol_feas: nan is not a finite number"),
+    ],
+)
+def test_solver_settings_out_of_range_are_refused_before_any_solver_sees_them(solver, settings, expected):
+    """Issue 30 B: these crashed Clarabel and OSQP with tracebacks, or were taken silently by piqp and daqp
+    (every QP then failed), or passed the check and crashed the run (riccati)."""
+    from hmpc_cli.errors import SolverError
+    from hmpc_cli.qp.settings import check_solver_settings
+
+    with pytest.raises(SolverError, match=expected.replace("(", r"\(").replace("+", r"\+")):
+        check_solver_settings(solver, settings)
+
+
+def test_settings_in_range_with_iter_or_tol_in_their_words_pass():
+    from hmpc_cli.qp.settings import check_ranges
+
+    check_ranges(
+        {"iterative_refinement_stop_ratio": 4.5, "cycle_tol": 10, "equilibrate_max_iter": 20, "verbose": False}
+    )
