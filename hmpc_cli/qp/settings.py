@@ -42,9 +42,8 @@ def check_ranges(settings: dict) -> None:
         if any(word in ("iter", "iters", "iterations") for word in words):
             if float(value) != int(value) or not 1 <= value <= MAX_ITERATIONS:
                 raise SolverError(f"{key}: {value:g} must be a whole number from 1 to {MAX_ITERATIONS:,}")
-        elif any("tol" in word for word in words) or words[0].startswith("eps") or "time" in words:
-            if value <= 0:
-                raise SolverError(f"{key}: {value:g} must be positive")
+        elif (any("tol" in word for word in words) or words[0].startswith("eps") or "time" in words) and value <= 0:
+            raise SolverError(f"{key}: {value:g} must be positive")
 
 
 def check_solver_settings(solver: str, settings: dict) -> None:
