@@ -16,7 +16,7 @@ from typing import Annotated
 
 import typer
 
-from hmpc_cli.errors import ConfigError, HmpcError, Interrupted
+from hmpc_cli.errors import ConfigError, HmpcError, Interrupted, OutputError
 
 # for --help without importing the solvers (tests/integration/test_cli.py checks it is qp.SOLVERS)
 SOLVER_CHOICES = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
@@ -518,7 +518,12 @@ def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s
         rows = b.run_bench(jobs, budget_s, advance)
         progress.update(task, completed=len(jobs), description="bench")
     scale = b.scaling(rows)
-    b.write_outputs(out, rows, scale)
+    try:
+        b.write_outputs(out, rows, scale)
+    except OSError as exc:  # a full disk (ENOSPC) names no file: name the output
+        if exc.filename:
+            raise
+        raise OutputError(f"--out {out}: {exc.strerror or type(exc).__name__} (while writing the table)") from None
     _print_bench(console, rows, scale)
     return out
 

@@ -179,6 +179,8 @@ class RunDirectory:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             self._remove_created()
+            if isinstance(exc, OSError) and not exc.filename:  # a full disk (ENOSPC) names no file: name the folder
+                raise OutputError(f"{self.parent}: {_os_reason(exc)} (while writing the run)") from None
             return
         suffix = 1
         while True:  # never replace an earlier run, nor one finishing at the same instant

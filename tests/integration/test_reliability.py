@@ -556,3 +556,20 @@ def test_bench_writes_under_its_results_dir_and_refuses_an_empty_one(tmp_path):
     result = _invoke("bench", CONFIGS / "ci" / "payload_short.yaml", *args, "--results-dir", tmp_path / "res")
     assert result.exit_code == 0, result.output
     assert len(list((tmp_path / "res" / "bench").glob("*.csv"))) == 2  # the table and its scaling
+
+
+def test_a_full_disk_names_the_folder(tmp_path, write_scenario, monkeypatch):
+    """Issue 30 D: on ENOSPC ``write()`` raises an OSError without a file name; the one line names the
+    results folder, and nothing is left behind."""
+    import errno
+
+    from hmpc_cli import results
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(results, "write_config", full)
+    path = write_scenario(small_scenario())
+    result = _invoke("run", path, SHORT, "--results-dir", tmp_path / "res", "-q")
+    _refused(result, str(tmp_path / "res"), "No space left on device")
+    assert not any((tmp_path / "res").rglob("*")) if (tmp_path / "res").exists() else True
