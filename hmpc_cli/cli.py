@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -208,26 +209,30 @@ def sweep(
     """Run CONFIG over a grid of overrides, in parallel worker processes, into
     results/<scenario>/sweeps/<sweep_id>/ (one run directory per point, summary.csv, plots)."""
     state: dict = {}
-    _guarded(
-        lambda: _sweep(
-            config_path,
-            args or [],
-            horizon,
-            _names(controller),
-            zip_axes,
-            jobs,
-            yes,
-            resume,
-            results_dir,
-            quiet,
-            backend.value,
-            scheduler,
-            state,
-            no_plots,
-        ),
-        "interrupted",
-        lambda: _sweep_interrupted(state),
-    )
+    try:
+        _guarded(
+            lambda: _sweep(
+                config_path,
+                args or [],
+                horizon,
+                _names(controller),
+                zip_axes,
+                jobs,
+                yes,
+                resume,
+                results_dir,
+                quiet,
+                backend.value,
+                scheduler,
+                state,
+                no_plots,
+            ),
+            "interrupted",
+            lambda: _sweep_interrupted(state),
+        )
+    finally:
+        if state.get("lock") is not None:  # the sweep folder's lock (sweep.lock_sweep), released
+            os.close(state["lock"])
 
 
 def _sweep_interrupted(state: dict) -> str:
@@ -336,6 +341,7 @@ def _sweep(
     else:
         made = []
     state.update(sweep_dir=sweep_dir, total=len(all_jobs))
+    state["lock"] = sw.lock_sweep(sweep_dir)  # held until this process ends: one sweep per folder at a time
     sw.clean_partials(sweep_dir)
     done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
     for moved in damaged:  # said even with --quiet: a result of the folder was set aside

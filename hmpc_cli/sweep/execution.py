@@ -154,6 +154,27 @@ def triage(sweep_dir: Path, jobs: list[Job], names: list[str]) -> tuple[set[str]
     return done, moved
 
 
+def lock_sweep(sweep_dir: Path) -> int | None:
+    """Take the sweep folder's advisory lock (``.lock``, holding the owner's pid) for as long as this
+    process lives: a second ``hmpc sweep --resume`` of the same folder is refused, instead of the two
+    deleting each other's live partial runs and both failing. Returns the lock's descriptor (None where
+    the platform has no ``fcntl``)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    fd = os.open(sweep_dir / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        owner = os.read(fd, 32).decode(errors="replace").strip() or "?"
+        os.close(fd)
+        raise ConfigError(f"{sweep_dir} is being resumed by pid {owner} (wait for it to end, or stop it)") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    return fd
+
+
 def clean_partials(sweep_dir: Path) -> None:
     for leftover in sweep_dir.glob(".partial-*"):
         shutil.rmtree(leftover, ignore_errors=True)

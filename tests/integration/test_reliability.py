@@ -573,3 +573,24 @@ def test_a_full_disk_names_the_folder(tmp_path, write_scenario, monkeypatch):
     result = _invoke("run", path, SHORT, "--results-dir", tmp_path / "res", "-q")
     _refused(result, str(tmp_path / "res"), "No space left on device")
     assert not any((tmp_path / "res").rglob("*")) if (tmp_path / "res").exists() else True
+
+
+def test_a_sweep_folder_being_resumed_is_refused_to_a_second_resume(scenario, tmp_path):
+    """Issue 30 E: two resumes of one folder deleted each other's live partial runs and both failed; the
+    folder is locked now, and the second is refused naming the owner's pid."""
+    import os
+
+    from hmpc_cli.sweep import lock_sweep
+
+    sweep_dir = _small_sweep(scenario, tmp_path)
+    before = sorted(p.name for p in sweep_dir.iterdir())
+    fd = lock_sweep(sweep_dir)  # as a resume running in another process holds it
+    try:
+        _refused(
+            _invoke("sweep", "--resume", sweep_dir, "-q"), str(sweep_dir), f"is being resumed by pid {os.getpid()}"
+        )
+        assert sorted(p.name for p in sweep_dir.iterdir()) == before
+    finally:
+        os.close(fd)
+    result = _invoke("sweep", "--resume", sweep_dir, "-q")  # the lock released: the resume runs
+    assert result.exit_code == 0, result.output
