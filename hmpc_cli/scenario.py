@@ -111,12 +111,32 @@ def short_repr(value: Any) -> str:
     return _SHORT.repr(value)
 
 
+# the names pydantic gives the branches of a union type in an error's location: not keys of the file
+_UNION_BRANCHES = {"bool", "int", "float", "str", "list", "dict", "constrained-float", "constrained-int",
+                   "function-after", "function-before", "function-wrap", "function-plain", "nullable"}  # fmt: skip
+_UNION_WORDS = {"bool": "true/false", "int": "a whole number", "float": "a number", "str": "text", "list": "a list",
+                "constrained-float": "a number", "constrained-int": "a whole number", "dict": "a mapping"}  # fmt: skip
+
+
 def _format_errors(exc: ValidationError, data: Any) -> str:
     msgs = []
+    unions: dict[str, list[str]] = {}  # key -> the types its union would take (one message, not one per branch)
     for err in exc.errors():
         loc = tuple(p for i, p in enumerate(err["loc"]) if not (i >= 2 and err["loc"][0] == "controllers" and i == 2))
+
+        def _is_branch(part) -> bool:
+            return str(part) in _UNION_BRANCHES or "[" in str(part)
+
+        branch = str(loc[-1]) if loc and _is_branch(loc[-1]) else None  # the value itself is of no branch's type
+        loc = tuple(p for p in loc if not _is_branch(p))
         key = ".".join(str(p) for p in loc) or "(top level)"
         kind = err["type"]
+        if branch is not None and kind.endswith(("_type", "_parsing")):
+            if key not in unions:
+                unions[key] = []
+                msgs.append((key, err.get("input")))
+            unions[key].append(_UNION_WORDS.get(branch.split("[")[0], branch))
+            continue
         if kind == "extra_forbidden":
             known = _field_names_at(loc, data)
             close = difflib.get_close_matches(str(loc[-1]), known, n=1)
@@ -137,6 +157,10 @@ def _format_errors(exc: ValidationError, data: Any) -> str:
             msg = msg[0].lower() + msg[1:] if msg else msg
             msg = msg.replace("input should be", "must be").replace("value error, ", "")
             msgs.append(f"{key}: {msg}{shown}")
+    for i, msg in enumerate(msgs):
+        if isinstance(msg, tuple):
+            key, value = msg
+            msgs[i] = f"{key}: must be {' or '.join(dict.fromkeys(unions[key]))} (got {short_repr(value)})"
     return msgs[0] if len(msgs) == 1 else msgs[0] + f" (and {len(msgs) - 1} more: " + "; ".join(msgs[1:]) + ")"
 
 

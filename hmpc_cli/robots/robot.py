@@ -9,6 +9,7 @@ mismatch. Limits are resolved once here: the URDF's, then the scenario's overrid
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import sys
@@ -47,8 +48,23 @@ def urdf_path(robot: RobotConfig) -> Path:
         return found
     path = Path(name)
     if not path.is_file():
-        raise ModelError(f"{path}: no such URDF file")
+        raise ModelError(f"{path}: {_not_a_file(path)}")
     return path
+
+
+def _not_a_file(path: Path) -> str:
+    """Why ``path`` is no URDF file to read: each case in its own words (all read "no such file" once)."""
+    try:
+        path.resolve(strict=True)
+    except RuntimeError:  # Python < 3.13 raises it for a loop
+        return "a loop of symbolic links, not a URDF file"
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            return "a loop of symbolic links, not a URDF file"
+        return "no such URDF file"
+    if path.is_dir():
+        return "a folder, not a URDF file"
+    return "not a regular file (a pipe or a device?), not a URDF file"
 
 
 def urdf_text(robot: RobotConfig) -> str:

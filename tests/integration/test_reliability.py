@@ -594,3 +594,38 @@ def test_a_sweep_folder_being_resumed_is_refused_to_a_second_resume(scenario, tm
         os.close(fd)
     result = _invoke("sweep", "--resume", sweep_dir, "-q")  # the lock released: the resume runs
     assert result.exit_code == 0, result.output
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "symlink loop", "missing"])
+def test_a_urdf_that_is_no_file_says_what_it_is(tmp_path, write_scenario, kind):
+    """Issue 30: a symlink loop, a FIFO and a folder all read "no such file"."""
+    import os
+
+    urdf = tmp_path / "robot.urdf"
+    expected = {
+        "fifo": "not a regular file",
+        "folder": "a folder, not a URDF file",
+        "symlink loop": "a loop of symbolic links",
+        "missing": "no such URDF file",
+    }[kind]
+    if kind == "fifo":
+        os.mkfifo(urdf)
+    elif kind == "folder":
+        urdf.mkdir()
+    elif kind == "symlink loop":
+        other = tmp_path / "other.urdf"
+        urdf.symlink_to(other)
+        other.symlink_to(urdf)
+    data = small_scenario()
+    data["robot"] = {"urdf": str(urdf), "ee_frame": "tool0"}
+    result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
+    _refused(result, "robot.urdf", str(urdf), expected)
+    assert not (tmp_path / "res").exists()
+
+
+def test_a_type_error_in_a_union_field_is_one_message_without_pydantic_names(tmp_path, write_scenario):
+    data = small_scenario()
+    data["controllers"]["kinematic_mpc"] = {"solver_settings": {"tol_gap_abs": [1]}}
+    result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
+    _refused(result, "controllers.kinematic_mpc.solver_settings.tol_gap_abs: must be true/false or a whole number")
+    assert ".bool" not in result.stderr and "constrained" not in result.stderr
