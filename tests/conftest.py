@@ -102,3 +102,30 @@ def pytest_addoption(parser):
         default=False,
         help="rewrite tests/regression/references.json from fresh simulations (do this on purpose only)",
     )
+
+
+def assert_plant_step_is_euler(setup, label: str, dq_scale, states: int = 3, seed: int = 7) -> None:
+    """One whole plant step (PyBullet's stepSimulation) from random states and torques (±30 % of the
+    limits; velocities up to ``dq_scale``) equals semi-implicit Euler on the plant model's forward
+    dynamics: the velocity to 1e-8 of its change, the position to 1e-10 rad."""
+    import numpy as np
+
+    from hmpc_cli.robots.model import RobotModel
+    from hmpc_cli.simulator import Simulator
+
+    model = RobotModel.plant_model(setup)
+    rng = np.random.default_rng(seed)
+    lo = np.maximum(setup.limits.lower_rad, -np.pi)
+    hi = np.minimum(setup.limits.upper_rad, np.pi)
+    dt = 1e-3
+    with Simulator(setup, dt) as sim:
+        for _ in range(states):
+            q, dq = rng.uniform(lo, hi), rng.uniform(-1, 1, setup.n) * dq_scale
+            tau = rng.uniform(-0.3, 0.3, setup.n) * setup.limits.torque_nm
+            sim.reset(q, dq)
+            sim.step(tau)
+            q_sim, dq_sim = sim.state()
+            dq_model = dq + dt * model.forward_dynamics(q, dq, tau)
+            scale = max(np.abs(dq_model - dq).max(), 1e-12)
+            assert np.abs(dq_sim - dq_model).max() <= 1e-8 * scale, f"{label}: the velocity step differs"
+            np.testing.assert_allclose(q_sim, q + dt * dq_model, rtol=0, atol=1e-10)

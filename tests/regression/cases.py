@@ -122,16 +122,21 @@ UR5_SCENARIO = {
 }
 
 
+def in_place(scenario: dict, package: str, relative: str) -> Path:
+    """``scenario`` on the URDF ``relative`` of ``package`` (example-robot-data or pybullet_data), read where
+    the package installed it, written into a temporary folder as ``<name>.yaml``."""
+    from tests.regression.catalog import urdf_path
+
+    data = {**scenario, "robot": {**scenario["robot"], "urdf": str(urdf_path(package, relative))}}
+    folder = Path(tempfile.mkdtemp(prefix=f"hmpc-{scenario['name']}-"))
+    (folder / f"{scenario['name']}.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder / f"{scenario['name']}.yaml"
+
+
 @cache
 def ur5_scenario() -> Path:
     """A scenario on example-robot-data's UR5, its URDF read where the package installed it."""
-    from example_robot_data.robots_loader import getModelPath
-
-    urdf = Path(getModelPath("ur_description/urdf/ur5_robot.urdf")).resolve() / "ur_description/urdf/ur5_robot.urdf"
-    data = {**UR5_SCENARIO, "robot": {**UR5_SCENARIO["robot"], "urdf": str(urdf)}}
-    folder = Path(tempfile.mkdtemp(prefix="hmpc-ur5-"))
-    (folder / "ur5.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    return folder / "ur5.yaml"
+    return in_place(UR5_SCENARIO, "example-robot-data", "ur_description/urdf/ur5_robot.urdf")
 
 
 KINOVA_Q0 = [4.80, 3.05, 1.36, 4.24, 1.45, 1.31]  # about Kinova's "home" (275, 175, 78, 243, 83, 75 deg)
@@ -159,14 +164,7 @@ KINOVA_SCENARIO = {
 def kinova_scenario() -> Path:
     """Kinova's j2s6s200 from example-robot-data, read in place: a URDF whose ``<transmission>`` blocks
     name every joint again (issue 29), with continuous joints and its fingers' fixed joints."""
-    from example_robot_data.robots_loader import getModelPath
-
-    relative = "kinova_description/robots/kinova.urdf"
-    urdf = Path(getModelPath(relative)).resolve() / relative
-    data = {**KINOVA_SCENARIO, "robot": {**KINOVA_SCENARIO["robot"], "urdf": str(urdf)}}
-    folder = Path(tempfile.mkdtemp(prefix="hmpc-kinova-"))
-    (folder / "kinova.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    return folder / "kinova.yaml"
+    return in_place(KINOVA_SCENARIO, "example-robot-data", "kinova_description/robots/kinova.urdf")
 
 
 IIWA_Q0 = [0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0]
@@ -207,13 +205,7 @@ IIWA_SCENARIO = {
 @cache
 def iiwa_scenario() -> Path:
     """KUKA's LBR iiwa as pybullet_data ships it (7 joints: redundant for the pose task), on a mild path."""
-    import pybullet_data
-
-    urdf = str(Path(pybullet_data.getDataPath()) / "kuka_iiwa" / "model.urdf")
-    data = {**IIWA_SCENARIO, "robot": {**IIWA_SCENARIO["robot"], "urdf": urdf}}
-    folder = Path(tempfile.mkdtemp(prefix="hmpc-iiwa-"))
-    (folder / "iiwa.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    return folder / "iiwa.yaml"
+    return in_place(IIWA_SCENARIO, "pybullet_data", "kuka_iiwa/model.urdf")
 
 
 TIAGO_Q0 = [0.2, -1.34, -0.2, 1.94, -1.57, 1.0, 0.0]
@@ -244,14 +236,7 @@ TIAGO_SCENARIO = {
 @cache
 def tiago_scenario() -> Path:
     """PAL's TIAGo from example-robot-data, read in place: an arm inside a mobile robot (issue 29)."""
-    from example_robot_data.robots_loader import getModelPath
-
-    relative = "tiago_description/robots/tiago.urdf"
-    urdf = Path(getModelPath(relative)).resolve() / relative
-    data = {**TIAGO_SCENARIO, "robot": {**TIAGO_SCENARIO["robot"], "urdf": str(urdf)}}
-    folder = Path(tempfile.mkdtemp(prefix="hmpc-tiago-"))
-    (folder / "tiago.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    return folder / "tiago.yaml"
+    return in_place(TIAGO_SCENARIO, "example-robot-data", "tiago_description/robots/tiago.urdf")
 
 
 EASY_SLOWDOWN = 3.6  # the CI payload path this much slower: its accelerations within the RS007N's limits

@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 
 from hmpc_cli.metrics import compute_metrics
-from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import simulate
 from hmpc_cli.scenario import load_scenario
-from hmpc_cli.simulator import Simulator
+from tests.conftest import assert_plant_step_is_euler
 from tests.regression.cases import ALL
 from tests.regression.catalog import CATALOG, catalog_scenario
 
@@ -26,22 +25,7 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize("robot", list(CATALOG))
 def test_one_plant_step_is_the_models_semi_implicit_euler_step(robot):
     setup = build_robot_setup(load_scenario(catalog_scenario(robot)))
-    model = RobotModel.plant_model(setup)
-    rng = np.random.default_rng(7)
-    lo = np.maximum(setup.limits.lower_rad, -np.pi)
-    hi = np.minimum(setup.limits.upper_rad, np.pi)
-    dt = 1e-3
-    with Simulator(setup, dt) as sim:
-        for _ in range(3):
-            q, dq = rng.uniform(lo, hi), rng.uniform(-1, 1, setup.n) * np.minimum(setup.limits.velocity_rad_s, 2.0)
-            tau = rng.uniform(-0.3, 0.3, setup.n) * setup.limits.torque_nm
-            sim.reset(q, dq)
-            sim.step(tau)
-            q_sim, dq_sim = sim.state()
-            dq_model = dq + dt * model.forward_dynamics(q, dq, tau)
-            scale = max(np.abs(dq_model - dq).max(), 1e-12)
-            assert np.abs(dq_sim - dq_model).max() <= 1e-8 * scale, f"{robot}: the velocity step differs"
-            np.testing.assert_allclose(q_sim, q + dt * dq_model, rtol=0, atol=1e-10)
+    assert_plant_step_is_euler(setup, robot, np.minimum(setup.limits.velocity_rad_s, 2.0))
 
 
 @cache

@@ -13,7 +13,7 @@ from hmpc_cli.errors import ConfigError
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.scenario import load_scenario
 from hmpc_cli.simulator import Simulator
-from tests.conftest import small_scenario
+from tests.conftest import assert_plant_step_is_euler, small_scenario
 
 TRIANGLE_STL = """solid t
 facet normal 0 0 1
@@ -254,24 +254,8 @@ def test_one_simulator_step_is_the_models_forward_dynamics(tmp_path, robot, join
     data["payload"] = {"mass_kg": 2.0, "com_offset_m": [0.0, 0.02, 0.08], "size_m": [0.1, 0.1, 0.1]}
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     setup = build_robot_setup(load_scenario(path))
-    model = RobotModel.plant_model(setup)
-    assert model.damped == (joint_dynamics == "urdf" and robot in ("panda", "iiwa"))
-    rng = np.random.default_rng(3)
-    lo = np.maximum(setup.limits.lower_rad, -np.pi)
-    hi = np.minimum(setup.limits.upper_rad, np.pi)
-    dt = 1e-3
-    with Simulator(setup, dt) as sim:
-        for _ in range(5):
-            q, dq = rng.uniform(lo, hi), rng.uniform(-2, 2, setup.n)
-            tau = rng.uniform(-0.3, 0.3, setup.n) * setup.limits.torque_nm
-            sim.reset(q, dq)
-            sim.step(tau)
-            q_sim, dq_sim = sim.state()
-            dq_model = dq + dt * model.forward_dynamics(q, dq, tau)
-            q_model = q + dt * dq_model
-            scale = np.abs(dq_model - dq).max()
-            assert np.abs(dq_sim - dq_model).max() <= 1e-8 * scale, f"{robot}: velocity step differs"
-            np.testing.assert_allclose(q_sim, q_model, rtol=0, atol=1e-10)
+    assert RobotModel.plant_model(setup).damped == (joint_dynamics == "urdf" and robot in ("panda", "iiwa"))
+    assert_plant_step_is_euler(setup, robot, 2.0, states=5, seed=3)
 
 
 def assert_one_step_agrees(setup) -> None:
