@@ -97,18 +97,28 @@ class SweepDefinition:
             return [dict(zip(keys, values)) for values in zip(*self.axes.values())]
         return [dict(zip(keys, values)) for values in itertools.product(*self.axes.values())]
 
+    def _fields(self) -> dict:
+        return {
+            "config": self.config,
+            "overrides": self.overrides,
+            "axes": self.axes,
+            "zip": self.zip,
+            "controllers": self.controllers,
+            "fingerprint": self.fingerprint,
+            "plots": self.plots,
+        }
+
+    @staticmethod
+    def _checksum(fields: dict) -> str:
+        import hashlib
+
+        return hashlib.sha256(yamlio.dumps(fields).encode()).hexdigest()[:16]
+
     def dump(self) -> str:
-        return yamlio.dumps(
-            {
-                "config": self.config,
-                "overrides": self.overrides,
-                "axes": self.axes,
-                "zip": self.zip,
-                "controllers": self.controllers,
-                "fingerprint": self.fingerprint,
-                "plots": self.plots,
-            }
-        )
+        """The definition, with a checksum of itself: a resume tells an edited ``sweep.yaml`` from a
+        changed scenario (both read "the scenario changed" before issue 30)."""
+        fields = self._fields()
+        return yamlio.dumps({**fields, "checksum": self._checksum(fields)})
 
     @classmethod
     def load(cls, path: Path) -> SweepDefinition:
@@ -119,7 +129,7 @@ class SweepDefinition:
         except (ConfigError, OSError, UnicodeDecodeError) as exc:
             raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
         try:
-            return cls(
+            definition = cls(
                 str(data["config"]),
                 list(data["overrides"]),
                 dict(data["axes"]),
@@ -130,6 +140,12 @@ class SweepDefinition:
             )
         except (KeyError, TypeError, AttributeError) as exc:
             raise ConfigError(f"{path}: not a valid sweep definition ({exc})") from None
+        written = data.get("checksum")  # absent in the sweeps of earlier versions
+        if written is not None and written != cls._checksum(definition._fields()):
+            raise ConfigError(
+                f"{path}: edited since the sweep started (its checksum does not match); restore it or start a new sweep"
+            )
+        return definition
 
 
 def definition_from_args(

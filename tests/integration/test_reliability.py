@@ -629,3 +629,13 @@ def test_a_type_error_in_a_union_field_is_one_message_without_pydantic_names(tmp
     result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
     _refused(result, "controllers.kinematic_mpc.solver_settings.tol_gap_abs: must be true/false or a whole number")
     assert ".bool" not in result.stderr and "constrained" not in result.stderr
+
+
+def test_a_tampered_sweep_yaml_is_told_from_a_changed_scenario(scenario, tmp_path):
+    """Issue 30: an edited sweep.yaml read "the scenario changed"; its checksum says what happened."""
+    sweep_dir = _small_sweep(scenario, tmp_path)
+    path = sweep_dir / "sweep.yaml"
+    data = yaml.safe_load(path.read_text())
+    data["axes"] = {key: [*values, 9] for key, values in data["axes"].items()}
+    path.write_text(yaml.safe_dump(data))
+    _refused(_invoke("sweep", "--resume", sweep_dir, "-q"), str(path), "edited since the sweep started")
