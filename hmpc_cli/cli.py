@@ -342,7 +342,7 @@ def _sweep(
         made = []
     state.update(sweep_dir=sweep_dir, total=len(all_jobs))
     state["lock"] = sw.lock_sweep(sweep_dir)  # held until this process ends: one sweep per folder at a time
-    sw.clean_partials(sweep_dir)
+    sw.clean_partials(sweep_dir, only_dead=True)
     done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
     for moved in damaged:  # said even with --quiet: a result of the folder was set aside
         typer.echo(

@@ -175,11 +175,21 @@ def lock_sweep(sweep_dir: Path) -> int | None:
     return fd
 
 
-def clean_partials(sweep_dir: Path) -> None:
-    for leftover in sweep_dir.glob(".partial-*"):
-        shutil.rmtree(leftover, ignore_errors=True)
-    for leftover in (sweep_dir / CACHE).glob("*.tmp-*"):
-        leftover.unlink(missing_ok=True)
+def clean_partials(sweep_dir: Path, only_dead: bool = False) -> None:
+    """Remove the folder's partial runs (``.partial-<...>-<pid>``) and cache temporaries: all of them
+    (this sweep's own, when it is interrupted), or with ``only_dead`` those whose process is gone (at
+    the start of a sweep or resume: a live process's partial is never deleted, as ``hmpc run`` does)."""
+    from hmpc_cli.results import _pid_alive, clean_stale_partials
+
+    if only_dead:
+        clean_stale_partials(sweep_dir)
+    else:
+        for leftover in sweep_dir.glob(".partial-*"):
+            shutil.rmtree(leftover, ignore_errors=True)
+    for leftover in (sweep_dir / CACHE).glob("*.tmp-*"):  # <name>.tmp-<pid>
+        pid = leftover.name.rsplit("-", 1)[-1]
+        if not only_dead or not (pid.isdigit() and _pid_alive(int(pid))):
+            leftover.unlink(missing_ok=True)
 
 
 @dataclass

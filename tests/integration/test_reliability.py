@@ -639,3 +639,18 @@ def test_a_tampered_sweep_yaml_is_told_from_a_changed_scenario(scenario, tmp_pat
     data["axes"] = {key: [*values, 9] for key, values in data["axes"].items()}
     path.write_text(yaml.safe_dump(data))
     _refused(_invoke("sweep", "--resume", sweep_dir, "-q"), str(path), "edited since the sweep started")
+
+
+def test_a_resume_leaves_a_live_processs_partial_run_alone(scenario, tmp_path):
+    """Issue 30 E: ``clean_partials`` deleted every ``.partial-…-<pid>``, a live process's too; now only
+    those whose process is gone (as ``hmpc run`` does)."""
+    import os
+
+    sweep_dir = _small_sweep(scenario, tmp_path)
+    live = sweep_dir / f".partial-20261217-000000-{os.getppid()}"  # a live process's (this test's parent)
+    dead = sweep_dir / ".partial-20261217-000000-999999999"
+    for folder in (live, dead):
+        folder.mkdir()
+    result = _invoke("sweep", "--resume", sweep_dir, "-q")
+    assert result.exit_code == 0, result.output
+    assert live.exists() and not dead.exists()
