@@ -316,16 +316,25 @@ def run_jobs_dask(
         raise ConfigError(
             "--backend dask needs Dask distributed: pip install -c constraints.txt -e '.[distributed]'"
         ) from None
+    import tempfile
+
+    import dask
+
     cluster = None
+    # the local workers' scratch space in a folder of this sweep's own, removed at the end (Dask's default,
+    # /tmp/dask-scratch-space, was left behind: issue 30)
+    scratch = tempfile.mkdtemp(prefix="hmpc-dask-")
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=40,
-        )
+        with dask.config.set({"temporary-directory": scratch}):
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=40,
+                local_directory=scratch,
+            )
     client = Client(cluster if cluster is not None else scheduler)
     schedule = Schedule(jobs, sweep_dir, names)
     unit_futures = {}
@@ -370,6 +379,7 @@ def run_jobs_dask(
         client.close()
         if cluster is not None:
             cluster.close()
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _execute_after(config_path, names, job, sweep_dir, *_simulated):

@@ -124,9 +124,15 @@ def test_the_dask_backend_gives_the_same_summary_as_the_local_pool(scenario, tmp
         "--no-plots",
         "-q",
     ]
+    import glob
+    import tempfile
+
+    scratch_before = set(glob.glob(f"{tempfile.gettempdir()}/hmpc-dask-*"))
     local = runner.invoke(app, [*common, "--results-dir", str(tmp_path / "local")])
     dask = runner.invoke(app, [*common, "--backend", "dask", "--jobs", "2", "--results-dir", str(tmp_path / "dask")])
     assert local.exit_code == 0 and dask.exit_code == 0, dask.output
+    # its workers' scratch space is removed (issue 30: /tmp/dask-scratch-space was left behind)
+    assert set(glob.glob(f"{tempfile.gettempdir()}/hmpc-dask-*")) <= scratch_before
     read = lambda root: pd.read_csv(next((root / "small" / "sweeps").iterdir()) / "summary.csv")  # noqa: E731
     a, b = read(tmp_path / "local"), read(tmp_path / "dask")
     timing = [c for c in a.columns if "time" in c or c == "deadline_misses"]
