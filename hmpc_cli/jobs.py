@@ -21,7 +21,7 @@ from hmpc_cli.errors import HmpcError
 from hmpc_cli.metrics import compute_metrics
 from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.rollout import Rollout
-from hmpc_cli.runner import build_models, check_reach, simulate
+from hmpc_cli.runner import build_models, check_reach, simulate, warn_unreachable
 from hmpc_cli.snapshots import write_snapshots
 
 # name -> progress callback (done, total) for that controller's rollout, or None
@@ -64,6 +64,7 @@ def write_run(
         # the model every controller uses, and the path's reach: refused here, not mid-run
         models = build_models(setup, config.simulation.dt_s)
         check_reach(config, models[0], setup.limits)
+        warn_unreachable(config, models[0], setup)
     except HmpcError as exc:
         raise type(exc)(f"{config_path}: {exc}") from None
     from hmpc_cli.calibration import measure

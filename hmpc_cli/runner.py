@@ -50,6 +50,47 @@ def check_reach(config: ScenarioConfig, model: RobotModel, limits) -> None:
             )
 
 
+UNREACHED_M = 0.01  # a waypoint the IK search ends farther from than this is warned of
+
+
+def warn_unreachable(config: ScenarioConfig, model: RobotModel, setup: RobotSetup) -> None:
+    """Warn of each Cartesian waypoint whose pose a joint-limited damped least-squares search from the
+    previous one (the initial pose first) does not reach within ``UNREACHED_M``: within the arm's links'
+    length (``check_reach``) but perhaps outside its workspace or its joint limits (a warning, not a
+    refusal: the search is local, and a waypoint is the controllers' to try)."""
+    q = np.array(setup.initial_q, float)
+    lower, upper = setup.limits.lower_rad, setup.limits.upper_rad
+    model.update_kinematics(q)
+    p_target, R_target = model.position.copy(), model.rotation.copy()
+    for i, wp in enumerate(config.trajectory.waypoints):
+        if wp.q_rad is not None:
+            q = np.clip(np.array(wp.q_rad, float), lower, upper)
+            model.update_kinematics(q)
+            p_target, R_target = model.position.copy(), model.rotation.copy()
+            continue
+        p_target = np.array(wp.position_m) if wp.position_m is not None else p_target
+        R_target = rpy_to_matrix(wp.rpy_rad) if wp.rpy_rad is not None else R_target
+        start = q.copy()  # a search that fails leaves the next one where the last one succeeded
+        for _ in range(300):
+            model.update_kinematics(q)
+            error = np.concatenate([p_target - model.position, 0.3 * orientation_error(R_target, model.rotation)])
+            if np.linalg.norm(error[:3]) < 1e-4 and np.linalg.norm(error[3:]) < 1e-4:
+                break
+            J = model.J * np.array([1, 1, 1, 0.3, 0.3, 0.3])[:, None]
+            step = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), error)
+            q = np.clip(q + np.clip(step, -0.2, 0.2), lower, upper)
+        gap = float(np.linalg.norm(p_target - model.position))
+        if gap > UNREACHED_M:
+            q = start
+            log.warning(
+                "trajectory.waypoints.%d: the IK gets no closer than %.3g m to its position %s (outside the arm's "
+                "workspace or its joint limits?)",
+                i,
+                gap,
+                np.round(p_target, 4).tolist(),
+            )
+
+
 def build_path(config: ScenarioConfig, model: RobotModel, q0: np.ndarray) -> PosePath:
     p, R = model.pose(q0)
     p0, R0 = p, R

@@ -654,3 +654,15 @@ def test_a_resume_leaves_a_live_processs_partial_run_alone(scenario, tmp_path):
     result = _invoke("sweep", "--resume", sweep_dir, "-q")
     assert result.exit_code == 0, result.output
     assert live.exists() and not dead.exists()
+
+
+def test_a_waypoint_within_reach_the_ik_cannot_reach_is_warned_of(tmp_path, write_scenario, caplog):
+    """Issue 30 C: within the links' length (so not refused) but above the RS007N's shoulder, where no pose
+    gets: one warning naming the waypoint, and the run goes on."""
+    data = small_scenario()
+    data["trajectory"]["waypoints"][0]["position_m"] = [0.0, 0.0, 1.15]
+    with caplog.at_level(logging.WARNING, logger="hmpc"):
+        result = _invoke("run", write_scenario(data), SHORT, "--results-dir", tmp_path / "res", "-q")
+    assert result.exit_code == 0, result.output
+    warnings = [r.getMessage() for r in caplog.records if "the IK gets no closer" in r.getMessage()]
+    assert len(warnings) == 1 and warnings[0].startswith("trajectory.waypoints.0:"), warnings
