@@ -331,10 +331,19 @@ def _sweep(
     if backend == "dask" and scheduler is not None:
         sw.check_scheduler(scheduler)
     created = sweep_dir is None
+    from hmpc_cli.scenario import joint_count, simulated_duration
+
+    # the run's up-front free-space estimate, for every point (issue 30: a full disk showed up mid-sweep)
+    steps = int(round(simulated_duration(base) / base.simulation.dt_s))
+    needed = results.estimated_bytes(steps, len(names), joint_count(base)) * len(all_jobs)
     if sweep_dir is None:
         parent = root / base.name / "sweeps"
         made = results.make_folders(parent)
-        results.check_writable(parent)
+        try:
+            results.check_writable(parent, needed)
+        except BaseException:
+            results.remove_empty(made)
+            raise
         sweep_dir = results.make_unique_dir(parent, results.stamp())
         definition.fingerprint = fingerprint
         (sweep_dir / "sweep.yaml").write_text(definition.dump())

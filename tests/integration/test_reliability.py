@@ -125,6 +125,18 @@ def test_a_disk_without_room_for_the_run_is_refused_before_simulating(scenario, 
     assert not (tmp_path / "res").exists()
 
 
+def test_a_disk_without_room_for_the_sweep_is_refused_before_any_point(scenario, tmp_path, monkeypatch):
+    """Issue 30 D: the sweep gets the up-front free-space estimate the run has (every point's)."""
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda _p: usage(10**12, 10**12 - 5 * 10**6, 5 * 10**6))
+    result = _invoke("sweep", scenario, "payload.mass_kg=0,1,2", SHORT, "--results-dir", tmp_path / "res", "-q")
+    _refused(result, "MB free", "needs about")
+    assert not (tmp_path / "res").exists()
+
+
 def test_the_folder_removed_mid_run_is_one_line(scenario, tmp_path, monkeypatch):
     import shutil
 
