@@ -113,6 +113,11 @@ def resolve_meshes(root: ET.Element, urdf_dir: Path, package_dirs: list[str]) ->
     nothing here simulates contacts, and inertias come from ``<inertial>``); returns what was
     dropped."""
     roots = package_roots(urdf_dir, package_dirs)
+    # a path (not package://) may name a mesh in the URDF's folder, its parent's tree (a description
+    # package's urdf/ and meshes/ side by side) or a package root given or on the search paths, never
+    # elsewhere on the machine (issue 30: ``../../../../etc/passwd``)
+    here = urdf_dir.resolve()
+    allowed = [here.parent, *(r.resolve() for r in roots if r.resolve() not in here.parents)]
     missing = []
     for link in urdf_links(root):
         for element in list(link):
@@ -121,7 +126,14 @@ def resolve_meshes(root: ET.Element, urdf_dir: Path, package_dirs: list[str]) ->
             mesh = element.find("geometry/mesh")
             if mesh is None or not mesh.get("filename"):
                 continue
-            found = find_mesh(mesh.get("filename"), urdf_dir, roots)
+            name = mesh.get("filename")
+            found = (
+                None
+                if name.startswith("package://") and ".." in Path(name[10:]).parts
+                else (find_mesh(name, urdf_dir, roots))
+            )
+            if found is not None and not name.startswith("package://"):
+                found = found if any(found.is_relative_to(a) for a in allowed) else None
             if found is None:
                 missing.append(f"{link.get('name')}: {mesh.get('filename')}")
                 link.remove(element)

@@ -471,3 +471,22 @@ def test_a_negative_mass_is_refused_naming_the_link(tmp_path):
     )
     with pytest.raises(Exception, match=r"robot.urdf: link l2 has a negative mass \(-3 kg\)"):
         build_robot_setup(load_scenario(scenario_for(tmp_path, "neg.urdf")))
+
+
+def test_a_mesh_outside_the_urdfs_package_is_never_read(tmp_path, caplog):
+    """Issue 30 F: a relative path that climbs out of the URDF's description package (its folder's parent
+    tree) names no mesh of the robot's, even when a file is there: dropped as a missing mesh."""
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (outside / "m.stl").write_text(TRIANGLE_STL)
+    package = tmp_path / "pkg" / "robot_description" / "urdf"
+    package.mkdir(parents=True)
+    (package.parent / "meshes").mkdir()
+    (package.parent / "meshes" / "ok.stl").write_text(TRIANGLE_STL)
+    (package / "escape.urdf").write_text(two_link_urdf("../../../elsewhere/m.stl"))
+    (package / "inside.urdf").write_text(two_link_urdf("../meshes/ok.stl"))
+    with caplog.at_level(logging.WARNING):
+        escaped = build_robot_setup(load_scenario(scenario_for(package, "escape.urdf")))
+    assert "elsewhere" not in escaped.plant_urdf and "mesh file(s) not found" in caplog.text
+    inside = build_robot_setup(load_scenario(scenario_for(package, "inside.urdf")))
+    assert str((package.parent / "meshes" / "ok.stl").resolve()) in inside.plant_urdf
