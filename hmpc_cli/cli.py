@@ -405,6 +405,64 @@ def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
 
 
 @app.command()
+def compare(
+    dirs: Annotated[list[Path], typer.Argument(metavar="DIR...", help="run directories, sweep directories, or both")],
+    controller: _controllers_option("only these controllers") = None,
+    out: Annotated[
+        str | None, typer.Option("--out", help="output folder (default: <results-dir>/comparisons/<time>)")
+    ] = None,
+    results_dir: ResultsDir = "results",
+    quiet: Quiet = False,
+) -> None:
+    """Compare runs: write comparison.csv (every metric per run and controller, and each config key that
+    differs), comparison_errors.png and comparison_torques.png, and print the headline metrics."""
+    _guarded(lambda: _compare(dirs, _names(controller), out, results_dir, quiet), "interrupted: nothing was written")
+
+
+def _compare(dirs: list[Path], chosen: list[str] | None, out: str | None, results_dir: str, quiet: bool) -> Path:
+    from hmpc_cli import compare as cmp
+    from hmpc_cli import results
+
+    runs = cmp.collect(dirs, chosen)
+    table, differ = cmp.comparison(runs)
+    if out is not None:
+        target = Path(out)
+        if target.exists():
+            raise ConfigError(f"--out {target}: exists; give a new folder (an earlier comparison is never replaced)")
+        parent, name = target.parent, target.name
+    else:
+        parent, name = results.results_root(results_dir) / "comparisons", None
+    with results.RunDirectory(parent, name=name) as folder:
+        cmp.write(runs, folder.tmp)
+    _print_comparison(_console(quiet), table, differ)
+    return folder.final
+
+
+def _print_comparison(console, table, differ: list[str]) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    from hmpc_cli.compare import HEADLINE, best_rows
+
+    shown = [c for c in HEADLINE if c[1] in table.columns]
+    best = {column: best_rows(table, column) for _, column, _ in shown}
+    out = Table(title="comparison (*: the best of its controller kind; comparison.csv has every column)")
+    for header in ["run", "controller", *(h for h, _, _ in shown), *differ[:4]]:
+        out.add_column(escape(header), justify="right", no_wrap=header in ("run", "controller"))
+    for i, row in table.iterrows():
+        cells = [str(row["run"]), str(row["controller"])]
+        for _, column, fmt in shown:
+            value = row[column]
+            text = "" if isinstance(value, float) and value != value else fmt.format(value)
+            cells.append(f"{text} *" if i in best[column] and text else text)
+        cells += [escape(str(row[key])) for key in differ[:4]]
+        out.add_row(*cells)
+    console.print(out)
+    if len(differ) > 4:
+        console.print(f"and {len(differ) - 4} more differing keys in comparison.csv: {', '.join(differ[4:])}")
+
+
+@app.command()
 def bench(
     args: Annotated[
         list[str] | None,
