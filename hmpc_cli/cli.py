@@ -34,6 +34,7 @@ Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or t
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
+    rich_markup_mode=None,  # plain click help: typer 0.29 shows flags as "--quiet <bool>" in its rich one
     help="Experiment runner for real-time MPC and hierarchical task control of industrial manipulators.",
 )
 
@@ -86,7 +87,7 @@ def _guarded(action, interrupted: str, describe=None) -> None:
     typer.echo(str(path))
 
 
-@app.command()
+@app.command(short_help="Simulate a scenario's controllers into a run directory.")
 def run(
     config_path: Annotated[Path, typer.Argument(metavar="CONFIG", help="scenario file (YAML)")],
     overrides: Annotated[
@@ -174,7 +175,7 @@ def _run(
     return run_dir.final
 
 
-@app.command()
+@app.command(short_help="Run a scenario over a grid of overrides into a sweep directory.")
 def sweep(
     config_path: Annotated[Path | None, typer.Argument(metavar="CONFIG", help="scenario file (YAML)")] = None,
     args: Annotated[
@@ -404,7 +405,7 @@ def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
         remove_empty(made)
 
 
-@app.command()
+@app.command(short_help="Compare runs and sweeps: metrics, differing keys, plots.")
 def compare(
     dirs: Annotated[list[Path], typer.Argument(metavar="DIR...", help="run directories, sweep directories, or both")],
     controller: _controllers_option("only these controllers") = None,
@@ -462,7 +463,7 @@ def _print_comparison(console, table, differ: list[str]) -> None:
         console.print(f"and {len(differ) - 4} more differing keys in comparison.csv: {', '.join(differ[4:])}")
 
 
-@app.command()
+@app.command(short_help="Time the MPCs' steps by horizon, formulation and solver.")
 def bench(
     args: Annotated[
         list[str] | None,
@@ -694,10 +695,26 @@ def main() -> None:
     logger = logging.getLogger("hmpc")
     logger.addHandler(handler)
     logger.propagate = False
+    try:  # typer 0.29 carries its own click; the exceptions are its
+        from typer._click import exceptions as click_errors
+    except ImportError:  # pragma: no cover - a typer on the public click
+        from click import exceptions as click_errors
     try:
-        app()
-    except KeyboardInterrupt:  # pragma: no cover - interrupted outside a command
+        code = app(standalone_mode=False)
+    except click_errors.UsageError as exc:  # a missing argument, an unknown option or command
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `hmpc`: the help, as before
+            exc.show()
+            sys.exit(0)
+        command = exc.ctx.command_path if exc.ctx is not None else "hmpc"
+        # one line and exit 1, as every usage error hmpc checks itself (issue 30)
+        typer.echo(f"error: {command}: {exc.format_message()} (see {command} --help)", err=True)
+        sys.exit(1)
+    except click_errors.ClickException as exc:  # pragma: no cover - click's other errors, in the same form
+        typer.echo(f"error: {exc.format_message()}", err=True)
+        sys.exit(1)
+    except (KeyboardInterrupt, typer.Abort):  # pragma: no cover - interrupted outside a command
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

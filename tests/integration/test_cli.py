@@ -215,3 +215,24 @@ def test_sweep_usage_errors_are_one_line_and_exit_1(tmp_path, write_scenario, ar
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], result.stderr
     assert not (tmp_path / "res").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["run"], "error: hmpc run: Missing argument 'CONFIG'."),
+        (["run", "configs/payload.yaml", "--bogus"], "error: hmpc run: No such option: --bogus"),
+        (["frobnicate"], "error: hmpc: No such command 'frobnicate'."),
+    ],
+)
+def test_clicks_own_usage_errors_are_one_line_and_exit_1_too(args, expected):
+    """Issue 30 G: a missing argument or an unknown option was click's three-line message and exit 2."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    hmpc = Path(sys.executable).parent / "hmpc"  # the installed entry point (its name is in the message)
+    result = subprocess.run([str(hmpc), *args], capture_output=True, text=True, cwd=Path(__file__).parents[2])
+    assert result.returncode == 1, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(expected), result.stderr
