@@ -146,7 +146,7 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
     n = rollouts[0].q.shape[1]
     fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
     lim = rollouts[0].limits
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = controller_colors(plt)
     for j in range(n):
         for row, (quantity, lo, hi) in enumerate(
             (
@@ -204,6 +204,17 @@ def zoom_window(rollouts: list[Rollout], width_s: float = ZOOM_S) -> tuple[float
     return start, start + w * dt
 
 
+LIMIT_COLOR = "#d62728"  # matplotlib's red: the limit lines' alone
+
+
+def controller_colors(plt) -> list[str]:
+    """The colour cycle without the limits' red (the Panda's dynamic MPC, the fourth controller, was
+    drawn in it: issue 31)."""
+    from matplotlib.colors import to_hex
+
+    return [c for c in plt.rcParams["axes.prop_cycle"].by_key()["color"] if to_hex(c) != LIMIT_COLOR]
+
+
 def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Each joint's demanded (dotted) and applied (solid) torque against its limits (red), every
     controller: the whole run on the left, on the right the window where they move most (chatter,
@@ -213,22 +224,27 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     t0, t1 = zoom_window(rollouts)
     fig, axes = plt.subplots(n, 2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
     axes = np.atleast_2d(axes)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = controller_colors(plt)
     for j in range(n):
         for col, (lo, hi) in enumerate(((None, None), (t0, t1))):
             a = axes[j, col]
             for c, r in enumerate(rollouts):
                 color = colors[c % len(colors)]
+                # demanded: dotted, lighter and under the applied line, so the two read apart at any scale
                 if lo is None:  # the whole run
-                    a.plot(*thinned(r.t, r.tau_applied[:, j]), color=color, lw=0.7, label=r.controller)
-                    a.plot(*thinned(r.t, r.tau_demanded[:, j]), color=color, lw=0.6, ls=":")
+                    a.plot(*thinned(r.t, r.tau_demanded[:, j]), color=color, lw=1.1, ls=":", alpha=0.55, zorder=2)
+                    a.plot(*thinned(r.t, r.tau_applied[:, j]), color=color, lw=0.7, label=r.controller, zorder=3)
                 else:
                     sel = (r.t >= lo) & (r.t <= hi)
-                    a.plot(r.t[sel], r.tau_applied[sel, j], color=color, lw=0.7, marker=".", ms=2, label=r.controller)
-                    a.plot(r.t[sel], r.tau_demanded[sel, j], color=color, lw=0.6, ls=":")
+                    a.plot(r.t[sel], r.tau_demanded[sel, j], color=color, lw=1.1, ls=":", alpha=0.55, zorder=2)
+                    a.plot(r.t[sel], r.tau_applied[sel, j], color=color, lw=0.7, marker=".", ms=2, label=r.controller,
+                           zorder=3)  # fmt: skip
             for value in (-limit[j], limit[j]):
-                a.axhline(value, color="r", lw=0.8, ls="--")
-            a.set_ylim(-1.15 * limit[j], 1.15 * limit[j])
+                a.axhline(value, color=LIMIT_COLOR, lw=0.8, ls="--")
+            # wide enough for the largest demand too (3.3 x the limit for the kinematic MPC under the payload)
+            demanded = max(float(np.nanmax(np.abs(r.tau_demanded[:, j]), initial=0.0)) for r in rollouts)
+            reach = max(1.15 * limit[j], 1.05 * demanded) if np.isfinite(demanded) else 1.15 * limit[j]
+            a.set_ylim(-reach, reach)
             a.grid(alpha=0.3)
         axes[j, 0].set_ylabel(f"τ{j + 1} [N·m]")
     fig.suptitle(
