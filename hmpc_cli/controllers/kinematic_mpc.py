@@ -34,7 +34,7 @@ import numpy as np
 from scipy import sparse
 
 from hmpc_cli.config import HierarchicalIkConfig, KinematicMpcConfig, TaskConfig
-from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.base import Command, RobotState, StepStats, null_space_setting
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
 from hmpc_cli.controllers.mpc import RecedingHorizon, per_joint
 from hmpc_cli.qp import INFINITY, QpData, QpSolver, StageQp
@@ -89,8 +89,8 @@ class KinematicMpc(RecedingHorizon):
         self.full_jacobians = config.task_jacobians == "full"
         self.Q_a = per_joint(config.acceleration_weight, n)
         # on x_s − q̂_s: the plan follows its nominal where the tasks leave it free (a redundant arm's null space)
-        Q_p = config.nominal_position_weight
-        self.Q_p = per_joint(Q_p if Q_p is not None else (1e-3 if model.n > task_rows else 0.0), n)
+        Q_p = config.nominal_position_weight  # default: on a redundant arm only, as the posture tasks
+        self.Q_p = per_joint(Q_p if Q_p is not None else null_space_setting(None, 1e-3, model, self.ik.stack), n)
         self.lower = np.clip(limits.lower_rad, -INFINITY, INFINITY)
         self.upper = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
