@@ -61,43 +61,63 @@ def _nan_to(y: np.ndarray, value: float) -> np.ndarray:
     return np.where(np.isnan(y), value, y) if np.isnan(y).any() else y
 
 
-def _figure_legend(fig, ax, ncol: int | None = None) -> None:
-    """One legend for the whole figure, above its panels (each panel's lines share their labels)."""
+def _figure_legend(fig, ax, ncol: int | None = None, top_in: float = 0.45) -> None:
+    """One legend for the whole figure, in its own band ``top_in`` inches under the figure's top
+    (the caller leaves that band free of panels and their titles)."""
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         fig.legend(
             handles,
             labels,
             loc="upper center",
-            bbox_to_anchor=(0.5, 1 - 0.45 / fig.get_figheight()),  # under the title
+            bbox_to_anchor=(0.5, 1 - top_in / fig.get_figheight()),
             ncol=ncol or len(handles),
             fontsize=9,
             frameon=False,
         )
 
 
+def line_widths(count: int, widest: float = 2.6, narrowest: float = 1.0) -> list[float]:
+    """One width per controller, the first widest: where lines coincide each still shows as a band
+    round the next (a controller drawn later never hides an earlier one)."""
+    if count <= 1:
+        return [narrowest]
+    return [float(w) for w in np.linspace(widest, narrowest, count)]
+
+
 def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
-    """Paper Fig. 3: the end-effector position against the reference, and the orientation error
-    (the rotation vector log(R_d Rᵀ), world frame, in rad) of every controller."""
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7), sharex=True)
+    """Paper Fig. 3: the end-effector position against the reference (dashed, drawn on top), the
+    position error, and the orientation error (the rotation vector log(R_d Rᵀ), world frame, in rad)
+    of every controller, the first drawn widest so that coinciding lines stay visible."""
+    fig, axes = plt.subplots(3, 3, figsize=(15, 9.5), sharex=True)
     ref = rollouts[0]
-    for i, axis in enumerate("xyz"):
-        a = axes[0, i]
-        a.plot(*thinned(ref.t, ref.position_desired[:, i]), "k--", lw=1.2, label="desired")
-        for r in rollouts:
-            a.plot(*thinned(r.t, r.position[:, i]), lw=1, label=r.controller)
-        a.set_title(f"position {axis} [m]")
-        b = axes[1, i]
-        b.axhline(0.0, color="k", ls="--", lw=1.2)
-        for r in rollouts:
-            b.plot(*thinned(r.t, r.orientation_error[:, i]), lw=1, label=r.controller)
-        b.set_title(f"orientation error about {axis} [rad]")
-        b.set_xlabel("t [s]")
-        for ax in (a, b):
-            ax.grid(alpha=0.3)
+    colors = controller_colors(plt)
+    widths = line_widths(len(rollouts))
+    rows = (
+        ("position {} [m]", lambda r, i: r.position[:, i], lambda i: ref.position_desired[:, i]),
+        ("position error {} [m]", lambda r, i: r.position_error[:, i], None),
+        ("orientation error about {} [rad]", lambda r, i: r.orientation_error[:, i], None),
+    )
+    for row, (title, value, desired) in enumerate(rows):
+        for i, axis in enumerate("xyz"):
+            a = axes[row, i]
+            for c, r in enumerate(rollouts):
+                a.plot(*thinned(r.t, value(r, i)), color=colors[c % len(colors)], lw=widths[c], label=r.controller)
+            if desired is None:
+                a.axhline(0.0, color="k", ls="--", lw=1.0, zorder=5)
+            else:
+                a.plot(*thinned(ref.t, desired(i)), "k--", lw=1.0, dashes=(5, 4), label="desired", zorder=5)
+            a.set_title(title.format(axis), fontsize=10)
+            a.grid(alpha=0.3)
+    for a in axes[-1]:
+        a.set_xlabel("t [s]")
     _figure_legend(fig, axes[0, 0])
-    fig.suptitle("End-effector position (desired dashed) and orientation error", y=1 - 0.1 / fig.get_figheight())
-    fig.subplots_adjust(left=0.06, right=0.985, top=0.88, bottom=0.08, hspace=0.25, wspace=0.22)
+    fig.suptitle(
+        "End-effector position (desired: black dashed), position and orientation error",
+        y=1 - 0.1 / fig.get_figheight(),
+    )
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.06, right=0.985, top=1 - 1.15 / height, bottom=0.6 / height, hspace=0.3, wspace=0.22)
     fig.savefig(path, dpi=110)
     return path
 
@@ -131,22 +151,24 @@ def _show_limits(ax, lo: float, hi: float, data_min: float, data_max: float) -> 
             continue
         if data_min - 3 * span <= value <= data_max + 3 * span:
             bottom, top = min(bottom, value - 0.05 * span), max(top, value + 0.05 * span)
-            ax.axhline(value, color="r", lw=0.8, ls="--")
+            ax.axhline(value, color=LIMIT_COLOR, lw=0.8, ls="--")
         else:
             off.append(value)
     ax.set_ylim(bottom, top)
     if off:
         text = "limits " + " / ".join(f"{v:.3g}" for v in off) + " off scale"
-        ax.text(0.02, 0.03, text, transform=ax.transAxes, fontsize=7, color="r")
+        ax.text(0.02, 0.03, text, transform=ax.transAxes, fontsize=7, color=LIMIT_COLOR)
 
 
 def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 6: joint positions and velocities with their limits (red), and the velocity the
-    position-controlled ones command (dashed, same colour)."""
+    position-controlled ones command: dashed, same colour, drawn over every measured line (which are
+    wide and pale under them), so a command shows wherever it is, on its own measurement or not."""
     n = rollouts[0].q.shape[1]
     fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
     lim = rollouts[0].limits
     colors = controller_colors(plt)
+    widths = line_widths(len(rollouts), widest=3.0, narrowest=1.6)
     for j in range(n):
         for row, (quantity, lo, hi) in enumerate(
             (
@@ -157,18 +179,18 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
             a = axes[row, j]
             values = []
             for c, r in enumerate(rollouts):
-                color = colors[c % len(colors)]
                 y = getattr(r, quantity)[:, j]
-                a.plot(*thinned(r.t, y), color=color, lw=1, label=r.controller)
+                a.plot(*thinned(r.t, y), color=colors[c % len(colors)], lw=widths[c], alpha=0.55, label=r.controller)
                 values.append(y)
+            for c, r in enumerate(rollouts):
                 if quantity == "dq" and r.mode == "position":
                     command = r.dq_command[:, j]
                     a.plot(
                         *thinned(r.t, command),
-                        color=color,
-                        lw=0.9,
-                        ls="--",
-                        alpha=0.85,
+                        color=colors[c % len(colors)],
+                        lw=1.0,
+                        dashes=(4, 2.5),
+                        zorder=4,
                         label=f"{r.controller} command",
                     )
                     values.append(command)
@@ -180,7 +202,10 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
         axes[1, j].set_title(f"dq{j + 1} [rad/s]")
         axes[1, j].set_xlabel("t [s]")
     _figure_legend(fig, axes[1, 0])
-    fig.suptitle("Joint positions and velocities (red dashed: limits)", y=1 - 0.1 / fig.get_figheight())
+    fig.suptitle(
+        "Joint positions and velocities (pale: measured; dashed: commanded; red dashed: limits)",
+        y=1 - 0.1 / fig.get_figheight(),
+    )
     fig.subplots_adjust(left=0.05, right=0.99, top=0.84, bottom=0.08, hspace=0.25, wspace=0.3)
     fig.savefig(path, dpi=110)
     return path
@@ -225,6 +250,7 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     fig, axes = plt.subplots(n, 2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
     axes = np.atleast_2d(axes)
     colors = controller_colors(plt)
+    widths = line_widths(len(rollouts), widest=2.2, narrowest=0.7)  # the first widest: none hides another
     for j in range(n):
         for col, (lo, hi) in enumerate(((None, None), (t0, t1))):
             a = axes[j, col]
@@ -233,12 +259,12 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
                 # demanded: dotted, lighter and under the applied line, so the two read apart at any scale
                 if lo is None:  # the whole run
                     a.plot(*thinned(r.t, r.tau_demanded[:, j]), color=color, lw=1.1, ls=":", alpha=0.55, zorder=2)
-                    a.plot(*thinned(r.t, r.tau_applied[:, j]), color=color, lw=0.7, label=r.controller, zorder=3)
+                    a.plot(*thinned(r.t, r.tau_applied[:, j]), color=color, lw=widths[c], label=r.controller, zorder=3)
                 else:
                     sel = (r.t >= lo) & (r.t <= hi)
                     a.plot(r.t[sel], r.tau_demanded[sel, j], color=color, lw=1.1, ls=":", alpha=0.55, zorder=2)
-                    a.plot(r.t[sel], r.tau_applied[sel, j], color=color, lw=0.7, marker=".", ms=2, label=r.controller,
-                           zorder=3)  # fmt: skip
+                    style = dict(color=color, lw=widths[c], marker=".", ms=2, label=r.controller, zorder=3)
+                    a.plot(r.t[sel], r.tau_applied[sel, j], **style)
             for value in (-limit[j], limit[j]):
                 a.axhline(value, color=LIMIT_COLOR, lw=0.8, ls="--")
             # wide enough for the largest demand too (3.3 x the limit for the kinematic MPC under the payload)
@@ -262,22 +288,25 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
 
 def _plot_compute_time(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Each controller's step time (its bucket maxima, so no spike is hidden) against the 1 kHz
-    deadline; the legend, beside the axis, gives each one's median and p99."""
-    fig, ax = plt.subplots(figsize=(11, 4))
-    for r in rollouts:
+    deadline; the legend, above the axis, gives each one's median and p99."""
+    fig, ax = plt.subplots(figsize=(11, 4.4))
+    colors = controller_colors(plt)
+    for c, r in enumerate(rollouts):
         ms = r.compute_time_s * 1e3
         ok = ms[np.isfinite(ms)]
         label = (
             r.controller if not ok.size else f"{r.controller} ({np.median(ok):.3g} / {np.percentile(ok, 99):.3g} ms)"
         )
-        ax.plot(*thinned(r.t, ms), lw=0.5, label=label)
-    ax.axhline(rollouts[0].dt * 1e3, color="r", ls="--", lw=1, label="deadline (dt)")
+        ax.plot(*thinned(r.t, ms), color=colors[c % len(colors)], lw=0.5, label=label)
+    ax.axhline(rollouts[0].dt * 1e3, color=LIMIT_COLOR, ls="--", lw=1, label="deadline (dt)")
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("compute time per step [ms]")
-    ax.set_title("step time (legend: median / p99)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
     ax.grid(alpha=0.3, which="both")
-    fig.subplots_adjust(left=0.07, right=0.72, top=0.9, bottom=0.13)
+    fig.suptitle("Step time per tick (legend: median / p99)", y=1 - 0.1 / fig.get_figheight())
+    _figure_legend(fig, ax, ncol=min(4, len(rollouts) + 1), top_in=0.4)
+    rows = -(-(len(rollouts) + 1) // 4)
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.07, right=0.98, top=1 - (0.55 + 0.22 * rows) / height, bottom=0.5 / height)
     fig.savefig(path, dpi=110)
     return path

@@ -286,6 +286,7 @@ def timeseries_frame(r: Rollout):
         cols[f"{phase}_time_ms"] = seconds * 1e3
     cols["solver_iterations"] = r.iterations
     cols["solver_status"] = r.status
+    cols["solver_failed"] = r.solver_failed
     cols["nominal_fallback"] = r.nominal_fallback
     cols["nominal_rollout"] = r.nominal_rollout
     return pd.DataFrame(cols)
@@ -311,3 +312,80 @@ def write_metrics(path: Path, rows: list[dict]) -> None:
     import pandas as pd
 
     pd.DataFrame(rows, columns=METRIC_COLUMNS).to_csv(path, index=False, float_format="%.9g")
+
+
+POSITION_KINDS = ("hierarchical_ik", "kinematic_mpc")  # the rest command torques
+
+
+def read_rollout(run_dir: Path, controller: str) -> Rollout:
+    """One controller's rollout read back from a run directory (the inverse of ``timeseries_frame``,
+    at the file's float32 precision): its ``timeseries_<controller>.parquet``, with the kind, tick and
+    limits from the run's config.yaml. For pictures and analysis; the metrics of the run are those of
+    metrics.csv, computed from the float64 rollout."""
+    import pandas as pd
+
+    run_dir = Path(run_dir)
+    config_path = run_dir / "config.yaml"
+    path = run_dir / f"timeseries_{controller}.parquet"
+    try:
+        config = yamlio.loads(config_path.read_text())
+        frame = pd.read_parquet(path)
+    except FileNotFoundError as exc:
+        raise OutputError(f"{exc.filename}: not found (is {run_dir} a run directory of '{controller}'?)") from None
+    except Exception as exc:  # noqa: BLE001 - yaml and pyarrow raise their own kinds on a damaged file
+        raise OutputError(f"{run_dir}: a damaged run ({type(exc).__name__}: {str(exc)[:120]})") from None
+    cfg = (config.get("controllers") or {}).get(controller) or {}
+    robot = config.get("robot") or {}
+
+    def block(name: str, count: int, unit: str = "") -> np.ndarray:
+        cols = [f"{name}_{i}{unit}" for i in range(1, count + 1)]
+        return frame[cols].to_numpy(np.float64)
+
+    n = sum(1 for c in frame.columns if c.startswith("tau_applied_"))
+    K = len(frame)
+    xyz = [f"_{a}_m" for a in "xyz"]
+    positions = {k: frame[[f"{k}{s}" for s in xyz]].to_numpy(np.float64) for k in ("position_desired", "position")}
+    quaternions = {
+        key: frame[[f"{key}_{a}" for a in "xyzw"]].to_numpy(np.float64) for key in ("quaternion_desired", "quaternion")
+    }
+    limits = robot.get("position_limits_rad") or {}
+
+    def limit(value, default: float) -> np.ndarray:
+        return np.array(value, float) if isinstance(value, list) and len(value) == n else np.full(n, default)
+
+    phases = [c[: -len("_time_ms")] for c in frame.columns if c.endswith("_time_ms") and c != "compute_time_ms"]
+    acceleration = robot.get("acceleration_limits_rad_s2")
+    return Rollout(
+        controller=controller,
+        kind=str(cfg.get("kind", "")),
+        mode="position" if cfg.get("kind") in POSITION_KINDS else "torque",
+        dt=float((config.get("simulation") or {}).get("dt_s", 0.001)),
+        t=frame["t_s"].to_numpy(np.float64),
+        position_desired=positions["position_desired"],
+        position=positions["position"],
+        quaternion_desired=quaternions["quaternion_desired"],
+        quaternion=quaternions["quaternion"],
+        position_error=frame[[f"position_error{s}" for s in xyz]].to_numpy(np.float64),
+        orientation_error=frame[[f"orientation_error_{a}_rad" for a in "xyz"]].to_numpy(np.float64),
+        q=block("q", n, "_rad"),
+        dq=block("dq", n, "_rad_s"),
+        q_command=block("q_command", n, "_rad"),
+        dq_command=block("dq_command", n, "_rad_s"),
+        tau_demanded=block("tau_demanded", n, "_nm"),
+        tau_applied=block("tau_applied", n, "_nm"),
+        compute_time_s=frame["compute_time_ms"].to_numpy(np.float64) / 1e3,
+        timings_s={phase: frame[f"{phase}_time_ms"].to_numpy(np.float64) / 1e3 for phase in phases},
+        q_nominal=block("q_nominal", n, "_rad"),
+        iterations=frame["solver_iterations"].to_numpy(),
+        solver_failed=frame["solver_failed"].to_numpy(bool) if "solver_failed" in frame else np.zeros(K, bool),
+        nominal_fallback=frame["nominal_fallback"].to_numpy(bool),
+        nominal_rollout=frame["nominal_rollout"].to_numpy(bool),
+        status=[str(s) for s in frame["solver_status"]],
+        limits={
+            "lower_rad": limit(limits.get("lower"), -np.inf),
+            "upper_rad": limit(limits.get("upper"), np.inf),
+            "velocity_rad_s": limit(robot.get("velocity_limits_rad_s"), np.inf),
+            "torque_nm": limit(robot.get("torque_limits_nm"), np.inf),
+            "acceleration_rad_s2": np.array(acceleration, float) if isinstance(acceleration, list) else None,
+        },
+    )
