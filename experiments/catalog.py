@@ -19,10 +19,7 @@ CONTROLLERS = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]
 
 
 def run(robot: str) -> tuple[str, int, list[str], dict]:
-    from hmpc_cli.metrics import compute_metrics
-    from hmpc_cli.robots.robot import build_robot_setup
-    from hmpc_cli.runner import simulate
-    from hmpc_cli.scenario import load_scenario
+    from hmpc_cli import api
     from tests.regression.catalog import catalog_scenario
 
     notes: list[str] = []
@@ -36,12 +33,9 @@ def run(robot: str) -> tuple[str, int, list[str], dict]:
 
     handler = Keep(level=logging.WARNING)
     logging.getLogger("hmpc").addHandler(handler)
-    config = load_scenario(catalog_scenario(robot))
-    n = build_robot_setup(config).n
-    figures = {}
-    for controller in CONTROLLERS:
-        m = compute_metrics(simulate(config, controller))
-        figures[controller] = m
+    result = api.run(catalog_scenario(robot), controllers=CONTROLLERS)
+    n = next(iter(result.rollouts.values())).q.shape[1]
+    figures = {row["controller"]: row for row in result.metrics.to_dict("records")}
     logging.getLogger("hmpc").removeHandler(handler)
     return robot, n, notes, figures
 

@@ -15,9 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hmpc_cli.metrics import compute_metrics
-from hmpc_cli.runner import simulate
-from hmpc_cli.scenario import load_scenario
+from hmpc_cli import api
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "configs" / "payload.yaml"
@@ -60,13 +58,12 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|---|---|")
     for case, case_overrides in CASES.items():
-        osc = compute_metrics(simulate(load_scenario(SCENARIO, case_overrides), "osc"))
+        osc = api.run(SCENARIO, ["osc"], case_overrides).metrics.iloc[0].to_dict()
         print(row(case, "OSC", osc), flush=True)
         for variant, overrides in VARIANTS.items():
             if args.only and variant not in args.only:
                 continue
-            config = load_scenario(SCENARIO, [*case_overrides, *FAST, *overrides])
-            m = compute_metrics(simulate(config, "dynamic_mpc"))
+            m = api.run(SCENARIO, ["dynamic_mpc"], [*case_overrides, *FAST, *overrides]).metrics.iloc[0].to_dict()
             print(row(case, variant, m), flush=True)
 
 

@@ -77,11 +77,9 @@ def points(torque_nm, velocity_rad_s) -> list[tuple[str, str, float, list[str], 
 
 
 def _simulate(scenario: str, overrides: list[str], name: str) -> dict:
-    from hmpc_cli.metrics import compute_metrics
-    from hmpc_cli.runner import simulate
-    from hmpc_cli.scenario import load_scenario
+    from hmpc_cli import api
 
-    return compute_metrics(simulate(load_scenario(scenario, overrides), name))
+    return api.run(scenario, controllers=[name], overrides=overrides).metrics.iloc[0].to_dict()
 
 
 def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
@@ -239,12 +237,12 @@ def main() -> None:
 
     import pandas as pd
 
+    from hmpc_cli import api
     from hmpc_cli.results import RunDirectory
     from hmpc_cli.robots.robot import build_robot_setup
-    from hmpc_cli.scenario import load_scenario
 
     source = Path(args.scenario)
-    base = load_scenario(source)  # a wrong scenario is refused here, before anything is made
+    base = api.load(source)  # a wrong scenario is refused here, before anything is made
     limits = build_robot_setup(base).limits
     grid = points(list(limits.torque_nm), list(limits.velocity_rad_s))
     if args.only:

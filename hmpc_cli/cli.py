@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import enum
 import logging
-import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -109,16 +108,6 @@ def run(
     )
 
 
-def _once_each(overrides: list[str]) -> None:
-    """A key given twice on the command line is refused (the last would silently win)."""
-    seen: dict[str, str] = {}
-    for text in overrides:
-        key = text.split("=", 1)[0].strip()
-        if key in seen:
-            raise ConfigError(f"override '{text}': '{key}' is given twice (first as '{seen[key]}')")
-        seen[key] = text
-
-
 def _names(values: list[str] | None, option: str = "--controller") -> list[str] | None:
     """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both. An empty name
     (``-c ''``, ``-c a,``) is refused: it would otherwise mean "all"."""
@@ -133,46 +122,36 @@ def _names(values: list[str] | None, option: str = "--controller") -> list[str] 
 def _run(
     config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: str, quiet: bool, plots: bool = True
 ) -> Path:
-    from hmpc_cli.scenario import load_scenario, select_controllers
+    from hmpc_cli import api
 
     try:
-        _once_each(overrides)
+        overrides = api.override_texts(overrides)
         chosen = _names(chosen)
     except ConfigError as exc:
         raise ConfigError(f"{config_path}: {exc}") from None
-    config = load_scenario(config_path, overrides)
-    names = select_controllers(config, chosen, config_path)
+    config = api.load(config_path, overrides)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from hmpc_cli import results
-    from hmpc_cli.jobs import write_run
-    from hmpc_cli.scenario import joint_count, simulated_duration
-
-    steps = int(round(simulated_duration(config) / config.simulation.dt_s))
-    needed = results.estimated_bytes(steps, len(names), joint_count(config))
     console = _console(quiet)
-    with (
-        results.RunDirectory(results.results_root(results_dir) / config.name, needed_bytes=needed) as run_dir,
-        Progress(
-            TextColumn("{task.description:<18}"),
-            BarColumn(),
-            TextColumn("{task.percentage:>5.1f}%"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=console,
-            transient=False,
-            auto_refresh=False,  # a refresh thread would take the GIL mid-tick and inflate the step times
-        ) as progress,
-    ):
+    with Progress(
+        TextColumn("{task.description:<18}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+        auto_refresh=False,  # a refresh thread would take the GIL mid-tick and inflate the step times
+    ) as progress:
 
         def progress_for(name: str):
             task = progress.add_task(name, total=1.0)
             return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
-        rows = write_run(config, names, run_dir.tmp, config_path, overrides, progress_for, plots=plots)
-    _print_summary(console, rows)
-    return run_dir.final
+        result = api.run(config, chosen, results_dir=results_dir, plots=plots, progress=progress_for)
+    _print_summary(console, result.metrics.to_dict("records"))
+    return result.folder
 
 
 @app.command(short_help="Run a scenario over a grid of overrides into a sweep directory.")
@@ -232,8 +211,9 @@ def sweep(
             lambda: _sweep_interrupted(state),
         )
     finally:
-        if state.get("lock") is not None:  # the sweep folder's lock (sweep.lock_sweep), released
-            os.close(state["lock"])
+        from hmpc_cli.api import release
+
+        release(state)  # the sweep folder's lock
 
 
 def _sweep_interrupted(state: dict) -> str:
@@ -268,141 +248,62 @@ def _sweep(
     state,
     no_plots=False,
 ) -> Path:
-    import os
-    import sys
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from hmpc_cli import results
-    from hmpc_cli import sweep as sw
+    from hmpc_cli import api
 
-    if backend not in ("local", "dask"):
-        raise ConfigError(f"hmpc sweep: --backend: '{backend}' is not one of local, dask")
-    if scheduler is not None and backend != "dask":
-        raise ConfigError("hmpc sweep: --scheduler needs --backend dask")
-    cores = os.cpu_count() or 1
-    if jobs < 0:  # checked here, not by typer: every usage error is one line and exit 1
-        raise ConfigError(f"hmpc sweep: --jobs {jobs}: expected 0 (one per core) or more")
-    if backend == "local" and jobs > 4 * cores:
-        raise ConfigError(f"hmpc sweep: --jobs {jobs}: at most {4 * cores} on this machine ({cores} cores, 4 each)")
-    root = results.results_root(results_dir)
-    if resume is not None:
-        given = [
-            label
-            for label, value in (
-                ("a scenario file", config_path),
-                ("axes or overrides", args),
-                ("--horizon", horizon),
-                ("--controller", chosen),
-                ("--zip", zip_axes),
-                ("--no-plots", no_plots),
-            )
-            if value
-        ]
-        if given:
-            raise ConfigError(
-                f"hmpc sweep --resume {resume}: {', '.join(given)} given too; a resumed sweep runs its own "
-                f"definition ({resume / 'sweep.yaml'}); start a new sweep to change it"
-            )
-        definition = sw.SweepDefinition.load(resume / "sweep.yaml")
-        sweep_dir = resume
-    else:
-        if config_path is None:
-            raise ConfigError("hmpc sweep: give a scenario file (or --resume <sweep dir>)")
-        definition = sw.definition_from_args(config_path, args, horizon, zip_axes, chosen)
-        definition.plots = not no_plots
-        sweep_dir = None
-    count = definition.count()
-    if count > sw.MAX_POINTS:
-        raise ConfigError(f"hmpc sweep: {count} runs; at most {sw.MAX_POINTS} in one sweep")
-    if count > sw.MAX_POINTS_WITHOUT_CONFIRMATION and not yes:  # before validating every point
+    console = _console(quiet)
+    progress = Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console)
+    bar: dict = {}
+
+    def planned(names: list[str], points: list[str]) -> None:
+        console.print(f"{len(points)} runs of {', '.join(names)}:")
+        for point in points:
+            console.print(f"  {point}")
+
+    def confirm(count: int) -> bool:
         if not sys.stdin.isatty():
             raise ConfigError(f"hmpc sweep: {count} runs; confirm with --yes")
         if not typer.confirm(f"run {count} simulations?"):
             raise typer.Exit(1)
-    base, names, all_jobs = sw.plan_jobs(definition)
-    fingerprint = sw.fingerprint(all_jobs)
-    if resume is not None and definition.fingerprint not in (None, fingerprint):
-        raise ConfigError(
-            f"{resume}: the scenario {definition.config} (or its robot's URDF) changed since this sweep started, "
-            "so its completed runs would not match the rest; restore the file or start a new sweep"
-        )
-    console = _console(quiet)
-    console.print(f"{len(all_jobs)} runs of {', '.join(names)}:")
-    for job in all_jobs:
-        console.print(f"  {job.name}")
-    if backend == "dask" and scheduler is not None:
-        sw.check_scheduler(scheduler)
-    created = sweep_dir is None
-    from hmpc_cli.scenario import joint_count, simulated_duration
+        return True
 
-    # the run's up-front free-space estimate, for every point (issue 30: a full disk showed up mid-sweep)
-    steps = int(round(simulated_duration(base) / base.simulation.dt_s))
-    needed = results.estimated_bytes(steps, len(names), joint_count(base)) * len(all_jobs)
-    if sweep_dir is None:
-        parent = root / base.name / "sweeps"
-        made = results.make_folders(parent)
-        try:
-            results.check_writable(parent, needed)
-        except BaseException:
-            results.remove_empty(made)
-            raise
-        sweep_dir = results.make_unique_dir(parent, results.stamp())
-        definition.fingerprint = fingerprint
-        (sweep_dir / "sweep.yaml").write_text(definition.dump())
-    else:
-        made = []
-    state.update(sweep_dir=sweep_dir, total=len(all_jobs))
-    state["lock"] = sw.lock_sweep(sweep_dir)  # held until this process ends: one sweep per folder at a time
-    sw.clean_partials(sweep_dir, only_dead=True)
-    done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
-    for moved in damaged:  # said even with --quiet: a result of the folder was set aside
+    def started(total: int, done: int) -> None:
+        progress.start()
+        bar["task"] = progress.add_task("runs", total=total, completed=done)
+
+    def damaged(moved: Path) -> None:  # said even with --quiet: a result of the folder was set aside
         typer.echo(
             f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True
         )
-    todo = [j for j in all_jobs if j.name not in done_names]
-    state["done"] = len(all_jobs) - len(todo)
-    workers = min(jobs or cores, max(1, len(todo)))
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    def advance(_name: str) -> None:
-        state["done"] += 1
-        progress.advance(task)
-
+    hooks = api.SweepHooks(
+        planned=planned,
+        confirm=confirm,
+        started=started,
+        finished_point=lambda _name: progress.advance(bar["task"]),
+        damaged=damaged,
+    )
+    axes = [*(args or []), *([f"horizon={horizon}"] if horizon is not None else [])]
     try:
-        with Progress(
-            TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
-        ) as progress:
-            task = progress.add_task("runs", total=len(all_jobs), completed=state["done"])
-            if todo and backend == "dask":
-                sw.run_jobs_dask(definition.config, names, todo, sweep_dir, scheduler, workers, advance)
-            elif todo:
-                sw.run_jobs(definition.config, names, todo, sweep_dir, workers, advance)
-    except HmpcError as exc:
-        _discard_if_empty(state, created, made)
-        if state["done"]:
-            import shlex
-
-            resume_command = f"hmpc sweep --resume {shlex.quote(str(sweep_dir))}"
-            raise type(exc)(
-                f"{exc} ({state['done']} of {state['total']} runs complete; resume with: {resume_command})"
-            ) from None
-        raise
-    except BaseException:
-        _discard_if_empty(state, created, made)
-        raise
-    summary = sw.summarise(sweep_dir, definition, all_jobs)
-    sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
-    return sweep_dir
-
-
-def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
-    """A sweep this command created that completed no run: removed (nothing to resume)."""
-    import shutil
-
-    from hmpc_cli.results import remove_empty
-
-    if created and state["done"] == 0:
-        shutil.rmtree(state["sweep_dir"], ignore_errors=True)
-        remove_empty(made)
+        result = api.sweep(
+            config_path,
+            axes,
+            controllers=chosen,
+            zip=zip_axes,
+            jobs=jobs,
+            results_dir=results_dir,
+            plots=not no_plots,
+            resume=resume,
+            backend=backend,
+            scheduler=scheduler,
+            yes=yes,
+            hooks=hooks,
+            state=state,
+        )
+    finally:
+        progress.stop()
+    return result.folder
 
 
 @app.command(short_help="Compare runs and sweeps: metrics, differing keys, plots.")
@@ -421,22 +322,11 @@ def compare(
 
 
 def _compare(dirs: list[Path], chosen: list[str] | None, out: str | None, results_dir: str, quiet: bool) -> Path:
-    from hmpc_cli import compare as cmp
-    from hmpc_cli import results
+    from hmpc_cli import api
 
-    runs = cmp.collect(dirs, chosen)
-    table, differ = cmp.comparison(runs)
-    if out is not None:
-        target = Path(out)
-        if target.exists():
-            raise ConfigError(f"--out {target}: exists; give a new folder (an earlier comparison is never replaced)")
-        parent, name = target.parent, target.name
-    else:
-        parent, name = results.results_root(results_dir) / "comparisons", None
-    with results.RunDirectory(parent, name=name) as folder:
-        cmp.write(runs, folder.tmp)
-    _print_comparison(_console(quiet), table, differ)
-    return folder.final
+    result = api.compare(dirs, chosen, out=out, results_dir=results_dir)
+    _print_comparison(_console(quiet), result.table, result.differing)
+    return result.folder
 
 
 def _print_comparison(console, table, differ: list[str]) -> None:

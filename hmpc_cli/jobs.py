@@ -44,6 +44,27 @@ def resolved_plain(config: ScenarioConfig, setup) -> dict:
     return plain
 
 
+def prepare(config: ScenarioConfig, config_path: Path | str) -> tuple:
+    """The robot and the (controller, plant) models of a run, its path's reach checked: refused here,
+    not mid-run (errors name ``config_path``)."""
+    try:
+        setup = build_robot_setup(config)
+        models = build_models(setup, config.simulation.dt_s)
+        check_reach(config, models[0], setup.limits)
+        warn_unreachable(config, models[0], setup)
+    except HmpcError as exc:
+        raise type(exc)(f"{config_path}: {exc}") from None
+    return setup, models
+
+
+def simulate_all(
+    config: ScenarioConfig, names: list[str], config_path: Path | str, progress: ProgressFactory | None = None
+) -> list[Rollout]:
+    """Every controller of ``names`` simulated, in memory (nothing written)."""
+    setup, models = prepare(config, config_path)
+    return [simulate(config, name, progress(name) if progress else None, setup=setup, models=models) for name in names]
+
+
 def write_run(
     config: ScenarioConfig,
     names: list[str],
@@ -54,19 +75,12 @@ def write_run(
     done: dict[str, tuple[Rollout, float]] | None = None,
     plots: bool = True,
     **meta,
-) -> list[dict]:
+) -> tuple[list[dict], list[Rollout]]:
     """Simulate ``names`` and write config.yaml, timeseries, metrics.csv, plots and meta.json into
-    ``directory``; returns the metrics rows. ``done``: rollouts already simulated (a sweep's reused
+    ``directory``; returns the metrics rows and the rollouts. ``done``: rollouts already simulated (a sweep's reused
     runs), name -> (rollout, its wall seconds); those are written, not simulated again. ``plots``:
     False skips the PNGs and snapshots (``--no-plots``; the data files are the same)."""
-    try:
-        setup = build_robot_setup(config)
-        # the model every controller uses, and the path's reach: refused here, not mid-run
-        models = build_models(setup, config.simulation.dt_s)
-        check_reach(config, models[0], setup.limits)
-        warn_unreachable(config, models[0], setup)
-    except HmpcError as exc:
-        raise type(exc)(f"{config_path}: {exc}") from None
+    setup, models = prepare(config, config_path)
     from hmpc_cli.calibration import measure
 
     done = done or {}
@@ -117,4 +131,4 @@ def write_run(
         calibration_ms={"median": round(machine["median_ms"], 4), "p99": round(machine["p99_ms"], 4)},
         **meta,
     )
-    return rows
+    return rows, rollouts

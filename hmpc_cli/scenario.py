@@ -38,6 +38,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return path, value
 
 
+def override_text(key: str, value: Any) -> str:
+    """``key=value`` as the command line writes it, ``value`` any YAML value (a list, a mapping)."""
+    return f"{key}={yamlio.dumps(value).strip().removesuffix('...').strip()}"
+
+
 def apply_override(data: dict, path: list[str], value: Any, text: str) -> None:
     node: Any = data
     for depth, part in enumerate(path[:-1]):

@@ -149,14 +149,21 @@ class SweepDefinition:
 
 
 def definition_from_args(
-    config_path: Path, args: list[str], horizon: str | None, zip_axes: bool, chosen
+    config_path: Path, args: list[str], horizon: str | None, zip_axes: bool, chosen, given: dict | None = None
 ) -> SweepDefinition:
-    """The sweep the command line asks for. Refused: no axis, an axis given twice, a key that is
-    both an axis and a fixed override, and an MPC's horizon set both by ``--horizon`` and by key."""
+    """The sweep the command line asks for (``given``: axes already as lists of values, the API's).
+    Refused: no axis, an axis given twice, a key that is both an axis and a fixed override, and an
+    MPC's horizon set both by ``--horizon`` and by key."""
     axes: dict[str, list[Any]] = {}
+    for key, values in (given or {}).items():
+        if isinstance(values, (str, bytes)) or not isinstance(values, (list, tuple)) or not values:
+            raise ConfigError(f"hmpc sweep: axis '{key}': expected a non-empty list of values, got {values!r}")
+        axes[str(key)] = list(values)
     overrides: list[str] = []
     fixed: set[str] = set()
     if horizon is not None:
+        if "horizon" in axes:
+            raise ConfigError("hmpc sweep: the axis 'horizon' is given twice")
         axes["horizon"] = parse_values("--horizon", horizon)
     for text in args:
         if is_axis(text):
@@ -201,12 +208,14 @@ def run_name(point: dict[str, Any]) -> str:
 
 
 def point_overrides(definition: SweepDefinition, point: dict[str, Any], horizon_controllers: list[str]) -> list[str]:
+    from hmpc_cli.scenario import override_text
+
     out = list(definition.overrides)
     for key, value in point.items():
         if key == "horizon":
             out += [f"controllers.{name}.horizon={value}" for name in horizon_controllers]
         else:
-            out.append(f"{key}={yamlio.dumps(value).strip().removesuffix('...').strip()}")
+            out.append(override_text(key, value))
     return out
 
 

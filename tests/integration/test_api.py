@@ -1,0 +1,98 @@
+"""The Python API (issue 31, item 5): the commands' work as functions, round-tripping with them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from hmpc_cli import api
+from hmpc_cli.cli import app
+from hmpc_cli.errors import ConfigError
+from tests.conftest import small_scenario
+
+SHORT = {"simulation.duration_s": 0.3}
+# what the machine's speed sets: every other column is a function of the simulation alone
+TIMING = ("compute_time", "deadline_misses", "_time_")
+
+
+def _deterministic(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame[[c for c in frame.columns if not any(t in c for t in TIMING)]]
+
+
+def test_run_in_memory_matches_the_commands_metrics_csv(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    result = CliRunner().invoke(
+        app, ["run", str(path), "simulation.duration_s=0.3", "--no-plots", "-q", "--results-dir", str(tmp_path)]
+    )
+    assert result.exit_code == 0, result.output
+    csv = pd.read_csv(Path(result.stdout.strip()) / "metrics.csv")
+
+    memory = api.run(path, overrides=SHORT)
+    assert memory.folder is None and sorted(p.name for p in (tmp_path / "small").iterdir()) == [
+        Path(result.stdout.strip()).name
+    ]  # nothing written but the command's run
+    assert memory.controllers == ["osc", "hierarchical_ik"] == list(memory.metrics["controller"])
+    pd.testing.assert_frame_equal(
+        _deterministic(memory.metrics), _deterministic(csv), check_dtype=False, rtol=1e-8, atol=0
+    )
+    # a loaded config runs the same; the time series are the parquet file's columns
+    loaded = api.run(api.load(path, simulation__duration_s=0.3), controllers="osc")
+    pd.testing.assert_frame_equal(
+        _deterministic(loaded.metrics), _deterministic(csv.iloc[:1]), check_dtype=False, rtol=1e-8, atol=0
+    )
+    parquet = pd.read_parquet(Path(result.stdout.strip()) / "timeseries_osc.parquet")
+    assert list(loaded.timeseries["osc"].columns) == list(parquet.columns)
+    assert np.allclose(loaded.timeseries["osc"]["q_1_rad"], parquet["q_1_rad"], atol=1e-6)
+
+
+def test_run_with_a_results_dir_writes_the_run_and_reads_back(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    saved = api.run(path, overrides=["simulation.duration_s=0.3"], results_dir=tmp_path, plots=False)
+    assert saved.folder is not None and saved.folder.parent == tmp_path / "small"
+    csv = pd.read_csv(saved.folder / "metrics.csv")
+    pd.testing.assert_frame_equal(saved.metrics, csv, check_dtype=False, rtol=1e-8, atol=0)
+    again = api.open_run(saved.folder)
+    pd.testing.assert_frame_equal(again.metrics, csv)
+    for name, rollout in saved.rollouts.items():
+        back = again.rollouts[name]
+        assert back.kind == rollout.kind and back.mode == rollout.mode and back.dt == rollout.dt
+        for field in ("t", "q", "dq", "tau_applied", "position", "quaternion", "orientation_error"):
+            assert np.allclose(getattr(back, field), getattr(rollout, field), rtol=1e-6, atol=1e-6), field
+        assert np.array_equal(back.limits["torque_nm"], rollout.limits["torque_nm"])
+
+
+def test_sweep_and_compare_mirror_the_commands(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    done = []
+    hooks = api.SweepHooks(finished_point=done.append)
+    result = api.sweep(
+        path, {"payload.mass_kg": [0, 2]}, SHORT, controllers=["osc"], jobs=2, results_dir=tmp_path, plots=False,
+        hooks=hooks,
+    )  # fmt: skip
+    assert sorted(done) == ["payload.mass_kg-0", "payload.mass_kg-2"]
+    assert list(result.summary["payload.mass_kg"]) == [0, 2] and (result.folder / "summary.csv").is_file()
+    one = api.sweep(path, {"payload.mass_kg": [3]}, SHORT, controllers=["osc"], results_dir=tmp_path, plots=False)
+    assert list(one.summary["payload.mass_kg"]) == [3]  # a single value is still an axis, run once
+    table = api.compare([result.folder, one.folder]).table  # no folder asked for: the table alone
+    assert sorted(table["payload.mass_kg"]) == [0, 2, 3]
+    written = api.compare([result.folder], out=tmp_path / "cmp")
+    assert written.folder == tmp_path / "cmp" and (written.folder / "comparison.csv").is_file()
+
+
+def test_bad_api_input_is_one_clear_error(tmp_path, write_scenario):
+    path = write_scenario(small_scenario())
+    config = api.load(path)
+    with pytest.raises(ConfigError, match="give them to load"):
+        api.run(config, overrides=SHORT)
+    with pytest.raises(ConfigError, match="given twice"):
+        api.load(path, {"payload.mass_kg": 1}, payload__mass_kg=2)
+    with pytest.raises(ConfigError, match="payload.mass_kg"):
+        api.load(path, payload__mass_kg=-1)
+    with pytest.raises(ConfigError, match="has no folder"):
+        api.compare([api.RunResult(config, pd.DataFrame(), {})])  # made in memory
+    with pytest.raises(ConfigError, match="not a controller"):
+        api.run(path, controllers=["nope"])
