@@ -353,6 +353,46 @@ def _print_comparison(console, table, differ: list[str]) -> None:
         console.print(f"and {len(differ) - 4} more differing keys in comparison.csv: {', '.join(differ[4:])}")
 
 
+@app.command(short_help="Render a run as a video, its controllers side by side.")
+def animate(
+    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="a run directory (hmpc run's output)")],
+    controller: _controllers_option("only these controllers") = None,
+    fps: Annotated[float, typer.Option("--fps", help="frames per second of run time")] = 30.0,
+    out: Annotated[str | None, typer.Option("--out", help="F.mp4 or F.gif (default: RUN_DIR/animation.mp4)")] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="worker processes (0: one per core)")] = 0,
+    quiet: Quiet = False,
+) -> None:
+    """Render RUN_DIR as a video: each controller's robot side by side, moving with the run's time
+    series, with the reference path and the tool's axis (MP4 or GIF, headless)."""
+    _guarded(lambda: _animate(run_dir, _names(controller), fps, out, jobs, quiet), "interrupted: nothing was written")
+
+
+def _animate(run_dir: Path, chosen, fps: float, out: str | None, jobs: int, quiet: bool) -> Path:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from hmpc_cli.animate import animate as render
+
+    with Progress(
+        TextColumn("frames"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=_console(quiet),
+    ) as progress:
+        task = progress.add_task("frames", total=None)
+        return render(
+            run_dir, chosen, fps, out, jobs, lambda done, total: progress.update(task, completed=done, total=total)
+        )
+
+
 @app.command(short_help="Time the MPCs' steps by horizon, formulation and solver.")
 def bench(
     args: Annotated[

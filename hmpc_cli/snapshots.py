@@ -199,10 +199,12 @@ class _Renderer:
                     physicsClientId=self.client,
                 )
 
-    def image(self, view: list[float], projection: list[float]) -> tuple[np.ndarray, np.ndarray]:
+    def image(
+        self, view: list[float], projection: list[float], size: tuple[int, int] = IMAGE_SIZE
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The RGB picture and its depth buffer (OpenGL's: (z_ndc + 1) / 2 of the nearest surface)."""
         p = self._p
-        w, h = IMAGE_SIZE
+        w, h = size
         _, _, rgba, depth, _ = p.getCameraImage(
             w,
             h,
@@ -241,9 +243,10 @@ class Camera:
     M: np.ndarray
     near: float
     far: float
+    size: tuple[int, int] = IMAGE_SIZE  # width, height in pixels
 
 
-def _view(points: np.ndarray, yaw_deg: float) -> Camera:
+def _view(points: np.ndarray, yaw_deg: float, size: tuple[int, int] = IMAGE_SIZE) -> Camera:
     import pybullet as p
 
     lo, hi = points.min(axis=0), points.max(axis=0)
@@ -252,22 +255,22 @@ def _view(points: np.ndarray, yaw_deg: float) -> Camera:
     fov = 40.0
     distance = max(0.3, 0.45 * extent / math.tan(math.radians(fov / 2)))
     view = p.computeViewMatrixFromYawPitchRoll(target.tolist(), distance, yaw_deg, CAMERA_PITCH_DEG, 0.0, 2)
-    w, h = IMAGE_SIZE
+    w, h = size
     near, far = 0.02, 20 * distance + 10
     projection = p.computeProjectionMatrixFOV(fov, w / h, near, far)
     M = np.array(projection).reshape(4, 4).T @ np.array(view).reshape(4, 4).T
-    return Camera(list(view), list(projection), M, near, far)
+    return Camera(list(view), list(projection), M, near, far, size)
 
 
-def _camera(points: np.ndarray, path: np.ndarray | None = None) -> Camera:
+def _camera(points: np.ndarray, path: np.ndarray | None = None, size: tuple[int, int] = IMAGE_SIZE) -> Camera:
     """A view from above, framing ``points``, from the side that shows ``path`` (the reference) the
     widest: of every 15° of yaw, the one where the path's projection spreads most (the sum of its
     two principal extents; seen edge-on a path is a line), ties to the front-right."""
     if path is None or len(path) < 2:
-        return _view(points, PREFERRED_YAW_DEG)
+        return _view(points, PREFERRED_YAW_DEG, size)
 
     def spread(yaw: float) -> float:
-        pixels = _to_pixels(_view(points, yaw).M, path)
+        pixels = _to_pixels(_view(points, yaw, size).M, path, size)
         pixels = pixels[np.isfinite(pixels).all(axis=1)]
         if len(pixels) < 2:
             return 0.0
@@ -276,11 +279,11 @@ def _camera(points: np.ndarray, path: np.ndarray | None = None) -> Camera:
     scores = {yaw: spread(yaw) for yaw in CAMERA_YAWS_DEG}
     best = max(scores.values())
     near = [yaw for yaw, score in scores.items() if score >= 0.97 * best]  # within 3 %: as good
-    return _view(points, min(near, key=lambda yaw: abs((yaw - PREFERRED_YAW_DEG + 180) % 360 - 180)))
+    return _view(points, min(near, key=lambda yaw: abs((yaw - PREFERRED_YAW_DEG + 180) % 360 - 180)), size)
 
 
-def _to_pixels(M: np.ndarray, points: np.ndarray) -> np.ndarray:
-    w, h = IMAGE_SIZE
+def _to_pixels(M: np.ndarray, points: np.ndarray, size: tuple[int, int] = IMAGE_SIZE) -> np.ndarray:
+    w, h = size
     clip = np.c_[points, np.ones(len(points))] @ M.T
     ndc = clip[:, :3] / clip[:, 3:4]
     return np.c_[(ndc[:, 0] + 1) / 2 * w, (1 - ndc[:, 1]) / 2 * h]
@@ -324,7 +327,12 @@ ARROW_COLOUR = "#e41a1c"
 
 
 def open_scene(
-    rollouts: list[Rollout], setup: RobotSetup, payload_size_m=None, payload_offset_m=None, ticks=None
+    rollouts: list[Rollout],
+    setup: RobotSetup,
+    payload_size_m=None,
+    payload_offset_m=None,
+    ticks=None,
+    size: tuple[int, int] = IMAGE_SIZE,
 ) -> tuple[_Renderer, Camera]:
     """The renderer with a floor and the camera for these rollouts: framing the arm at ``ticks``
     (default 24 spread over the run) and every path, from the side that shows the reference widest."""
@@ -337,7 +345,7 @@ def open_scene(
         paths = np.vstack([r.position[: r.steps] for r in rollouts] + [desired])
         paths = paths[np.isfinite(paths).all(axis=1)]
         scene = np.vstack([*frames, paths])
-        camera = _camera(scene, desired[:: max(1, len(desired) // 400)])
+        camera = _camera(scene, desired[:: max(1, len(desired) // 400)], size)
         renderer.add_floor(scene)
     except BaseException:
         renderer.close()
