@@ -30,8 +30,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hmpc_cli.config import ScenarioConfig
-from hmpc_cli.errors import ConfigError, HmpcError
+from hmpc_cli.errors import ConfigError
 from hmpc_cli.rollout import Rollout
+from hmpc_cli.sweep.session import SweepHooks
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -40,6 +41,7 @@ __all__ = [
     "ComparisonResult",
     "RunResult",
     "ScenarioConfig",
+    "SweepHooks",
     "SweepResult",
     "compare",
     "load",
@@ -244,17 +246,6 @@ class SweepResult:
     folder: Path
 
 
-@dataclass
-class SweepHooks:
-    """What a caller sees of a sweep as it goes (the command's console): all optional."""
-
-    planned: Callable[[list[str], list[str]], None] | None = None  # (controllers, point names)
-    confirm: Callable[[int], bool] | None = None  # a large grid: go on? (None: refused without yes)
-    started: Callable[[int, int], None] | None = None  # (total, already done)
-    finished_point: Callable[[str], None] | None = None
-    damaged: Callable[[Path], None] | None = None  # a damaged point moved aside, to run again
-
-
 def sweep(
     config_path: str | Path | None,
     axes: Mapping[str, Sequence[Any]] | Iterable[str] | None = None,
@@ -278,10 +269,8 @@ def sweep(
     lock) tells an interrupted caller where the sweep stands."""
     from hmpc_cli import results
     from hmpc_cli import sweep as sw
-    from hmpc_cli.scenario import joint_count, simulated_duration
+    from hmpc_cli.sweep.session import run_sweep
 
-    hooks = hooks or SweepHooks()
-    state = {} if state is None else state
     if backend not in ("local", "dask"):
         raise ConfigError(f"hmpc sweep: --backend: '{backend}' is not one of local, dask")
     if scheduler is not None and backend != "dask":
@@ -296,7 +285,7 @@ def sweep(
     args = ([] if isinstance(axes, Mapping) or axes is None else [str(a) for a in axes]) + override_texts(overrides)
     if resume is not None:
         resume = Path(resume)
-        given = [
+        extra = [
             label
             for label, value in (
                 ("a scenario file", config_path),
@@ -307,9 +296,9 @@ def sweep(
             )
             if value
         ]
-        if given:
+        if extra:
             raise ConfigError(
-                f"hmpc sweep --resume {resume}: {', '.join(given)} given too; a resumed sweep runs its own "
+                f"hmpc sweep --resume {resume}: {', '.join(extra)} given too; a resumed sweep runs its own "
                 f"definition ({resume / 'sweep.yaml'}); start a new sweep to change it"
             )
         definition = sw.SweepDefinition.load(resume / "sweep.yaml")
@@ -323,94 +312,12 @@ def sweep(
         definition = sw.definition_from_args(Path(config_path), rest, spec, zip, list(controllers or []), given)
         definition.plots = plots
         sweep_dir = None
-    count = definition.count()
-    if count > sw.MAX_POINTS:
-        raise ConfigError(f"hmpc sweep: {count} runs; at most {sw.MAX_POINTS} in one sweep")
-    if count > sw.MAX_POINTS_WITHOUT_CONFIRMATION and not yes:  # before validating every point
-        if hooks.confirm is None:
-            raise ConfigError(f"hmpc sweep: {count} runs; confirm with --yes")
-        if not hooks.confirm(count):
-            raise ConfigError(f"hmpc sweep: {count} runs not confirmed; nothing was run")
-    base, names, all_jobs = sw.plan_jobs(definition)
-    fingerprint = sw.fingerprint(all_jobs)
-    if resume is not None and definition.fingerprint not in (None, fingerprint):
-        raise ConfigError(
-            f"{resume}: the scenario {definition.config} (or its robot's URDF) changed since this sweep started, "
-            "so its completed runs would not match the rest; restore the file or start a new sweep"
-        )
-    if hooks.planned:
-        hooks.planned(names, [job.name for job in all_jobs])
-    if backend == "dask" and scheduler is not None:
-        sw.check_scheduler(scheduler)
-    created = sweep_dir is None
-    # the run's up-front free-space estimate, for every point (issue 30: a full disk showed up mid-sweep)
-    steps = int(round(simulated_duration(base) / base.simulation.dt_s))
-    needed = results.estimated_bytes(steps, len(names), joint_count(base)) * len(all_jobs)
-    made: list[Path] = []
-    if sweep_dir is None:
-        parent = root / base.name / "sweeps"
-        made = results.make_folders(parent)
-        try:
-            results.check_writable(parent, needed)
-        except BaseException:
-            results.remove_empty(made)
-            raise
-        sweep_dir = results.make_unique_dir(parent, results.stamp())
-        definition.fingerprint = fingerprint
-        (sweep_dir / "sweep.yaml").write_text(definition.dump())
-    state.update(sweep_dir=sweep_dir, total=len(all_jobs))
-    state["lock"] = sw.lock_sweep(sweep_dir)  # held until released: one sweep per folder at a time
-    sw.clean_partials(sweep_dir, only_dead=True)
-    done_names, damaged = sw.triage(sweep_dir, all_jobs, names)
-    for moved in damaged:
-        if hooks.damaged:
-            hooks.damaged(moved)
-    todo = [j for j in all_jobs if j.name not in done_names]
-    state["done"] = len(all_jobs) - len(todo)
-    workers = min(jobs or cores, max(1, len(todo)))
-
-    def advance(name: str) -> None:
-        state["done"] += 1
-        if hooks.finished_point:
-            hooks.finished_point(name)
-
-    if hooks.started:
-        hooks.started(len(all_jobs), state["done"])
-    try:
-        if todo and backend == "dask":
-            sw.run_jobs_dask(definition.config, names, todo, sweep_dir, scheduler, workers, advance)
-        elif todo:
-            sw.run_jobs(definition.config, names, todo, sweep_dir, workers, advance)
-    except HmpcError as exc:
-        _discard_if_empty(state, created, made)
-        if state["done"]:
-            import shlex
-
-            resume_command = f"hmpc sweep --resume {shlex.quote(str(sweep_dir))}"
-            raise type(exc)(
-                f"{exc} ({state['done']} of {state['total']} runs complete; resume with: {resume_command})"
-            ) from None
-        raise
-    except BaseException:
-        _discard_if_empty(state, created, made)
-        raise
-    summary = sw.summarise(sweep_dir, definition, all_jobs)
-    sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
-    return SweepResult(summary, sweep_dir)
-
-
-def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
-    """A sweep this call created that completed no run: removed (nothing to resume)."""
-    import shutil
-
-    from hmpc_cli.results import remove_empty
-
-    if created and state["done"] == 0:
-        shutil.rmtree(state["sweep_dir"], ignore_errors=True)
-        remove_empty(made)
+    outcome = run_sweep(definition, root, sweep_dir, jobs, backend, scheduler, yes, hooks, state)
+    return SweepResult(outcome.summary, outcome.folder)
 
 
 def release(state: dict) -> None:
-    """The sweep folder's lock (``sweep.lock_sweep``) released, once the sweep ended either way."""
-    if state.get("lock") is not None:
-        os.close(state.pop("lock"))
+    """The sweep folder's lock released, once a sweep given ``state`` ended either way."""
+    from hmpc_cli.sweep.session import release as release_lock
+
+    release_lock(state)

@@ -100,7 +100,7 @@ def _split(values: list[str] | None, default: tuple) -> list[str]:
 
 
 def parse_horizons(spec: str | None) -> list[int]:
-    from hmpc_cli.sweep import parse_values
+    from hmpc_cli.overrides import parse_values
 
     if spec is None:
         return list(DEFAULT_HORIZONS)

@@ -16,58 +16,7 @@ from pydantic import BaseModel, ValidationError
 from hmpc_cli import yamlio
 from hmpc_cli.config import CONTROLLER_KINDS, CONTROLLER_MODELS, MAX_STEPS, ScenarioConfig, resolve_delays
 from hmpc_cli.errors import ConfigError, SolverError
-
-
-def clip(text: str, limit: int = 80) -> str:
-    """Text as a message quotes it: the start of it, however long."""
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """``a.b.c=value`` -> (['a', 'b', 'c'], parsed value); the value is read as YAML."""
-    if "=" not in text:
-        raise ConfigError(f"override '{clip(text)}': expected KEY=VALUE, e.g. simulation.duration_s=5")
-    key, raw = text.split("=", 1)
-    path = key.strip().split(".")
-    if not all(path):
-        raise ConfigError(f"override '{clip(text)}': the key '{key}' has an empty part")
-    try:
-        value = yamlio.loads(raw) if raw.strip() else None
-    except ConfigError as exc:
-        raise ConfigError(f"override '{clip(text)}': {exc}") from None
-    return path, value
-
-
-def override_text(key: str, value: Any) -> str:
-    """``key=value`` as the command line writes it, ``value`` any YAML value (a list, a mapping)."""
-    return f"{key}={yamlio.dumps(value).strip().removesuffix('...').strip()}"
-
-
-def apply_override(data: dict, path: list[str], value: Any, text: str) -> None:
-    node: Any = data
-    for depth, part in enumerate(path[:-1]):
-        if isinstance(node, list):
-            node = _list_item(node, part, path[: depth + 1], text)
-            continue
-        if part not in node or node[part] is None:
-            node[part] = {}
-        elif not isinstance(node[part], (dict, list)):
-            raise ConfigError(f"override '{clip(text)}': '{'.'.join(path[: depth + 1])}' is a value, not a section")
-        node = node[part]
-    last = path[-1]
-    if isinstance(node, list):
-        index = int(last) if last.isdigit() else None
-        if index is None or index >= len(node):
-            raise ConfigError(f"override '{clip(text)}': '{'.'.join(path)}' needs an index below {len(node)}")
-        node[index] = value
-    else:
-        node[last] = value
-
-
-def _list_item(node: list, part: str, where: list[str], text: str) -> Any:
-    if not part.isdigit() or int(part) >= len(node):
-        raise ConfigError(f"override '{clip(text)}': '{'.'.join(where)}' needs an index below {len(node)}")
-    return node[int(part)]
+from hmpc_cli.overrides import apply_override, clip, override_text, parse_override  # noqa: F401 - re-exported
 
 
 def _field_names_at(loc: tuple, data: Any) -> list[str]:

@@ -13,58 +13,11 @@ from typing import Any
 
 from hmpc_cli import yamlio
 from hmpc_cli.errors import ConfigError
+from hmpc_cli.overrides import MAX_AXIS_VALUES, is_axis, parse_values  # noqa: F401 - re-exported
 
 MAX_POINTS_WITHOUT_CONFIRMATION = 100
 MAX_POINTS = 100_000
 MAX_RUN_NAME = 100  # characters of a point's folder name (then shortened, with a hash of the rest)
-MAX_AXIS_VALUES = 10_000
-_RANGE = re.compile(r"^\s*(?P<a>[-+0-9.eE]+)\s*\.\.\s*(?P<b>[-+0-9.eE]+)\s*(?::\s*(?P<step>[-+0-9.eE]+)\s*)?$")
-
-
-def parse_values(key: str, spec: str) -> list[Any]:
-    """The values of one axis (see the module docstring); ConfigError on an empty or absurd range."""
-    match = _RANGE.match(spec)
-    if match:
-        a, b, step = match.group("a"), match.group("b"), match.group("step")
-        try:
-            numbers = [yamlio.loads(x) for x in (a, b) + ((step,) if step else ())]
-        except ConfigError:
-            numbers = [None]
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in numbers):
-            raise ConfigError(f"axis {key}: '{spec}' is not a range of numbers (expected a..b or a..b:step)")
-        start, stop = numbers[0], numbers[1]
-        if step is None:
-            if not (isinstance(start, int) and isinstance(stop, int)):
-                raise ConfigError(f"axis {key}: '{spec}' needs a step for non-integer ends (a..b:step)")
-            increment: float = 1
-        else:
-            increment = numbers[2]
-        if increment <= 0 or not math.isfinite(increment):
-            raise ConfigError(f"axis {key}: the step of '{spec}' must be positive")
-        if stop < start:
-            raise ConfigError(f"axis {key}: '{spec}' is empty (the end {stop} is below the start {start})")
-        count = int(math.floor((stop - start) / increment + 1e-9)) + 1
-        if count > MAX_AXIS_VALUES:
-            raise ConfigError(f"axis {key}: '{spec}' has {count} values (at most {MAX_AXIS_VALUES})")
-        if all(isinstance(x, int) for x in numbers):
-            return [start + k * int(increment) for k in range(count)]
-        return [round(start + k * increment, 12) for k in range(count)]
-    if "," in spec:
-        parts = spec.split(",")
-        if any(not part.strip() for part in parts):  # "1,,3" is a typo, not [1, 3]
-            raise ConfigError(f"axis {key}: '{spec}' has an empty value (between or after its commas)")
-        return [yamlio.loads(part) for part in parts]
-    if ".." in spec:
-        raise ConfigError(f"axis {key}: '{spec}' is not a range of numbers (expected a..b or a..b:step)")
-    raise ConfigError(f"axis {key}: '{spec}' is neither a range (a..b, a..b:step) nor a list (a,b,c)")
-
-
-def is_axis(text: str) -> bool:
-    """``key=a..b`` or ``key=a,b`` (an axis) rather than a plain ``key=value`` override."""
-    if "=" not in text:
-        return False
-    spec = text.split("=", 1)[1]
-    return ".." in spec or ("," in spec and not spec.strip().startswith(("[", "{")))
 
 
 @dataclass
@@ -208,7 +161,7 @@ def run_name(point: dict[str, Any]) -> str:
 
 
 def point_overrides(definition: SweepDefinition, point: dict[str, Any], horizon_controllers: list[str]) -> list[str]:
-    from hmpc_cli.scenario import override_text
+    from hmpc_cli.overrides import override_text
 
     out = list(definition.overrides)
     for key, value in point.items():

@@ -399,6 +399,28 @@ def _children(pid: int) -> set[int]:
     return found
 
 
+def _cpu_s(pid: int) -> float:
+    """The CPU seconds process ``pid`` has used (0 once it is gone): a worker that has used some is
+    simulating, whatever the machine's speed."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _workers(pid: int) -> set[int]:
+    """The sweep's worker processes (multiprocessing's resource tracker is not one)."""
+    out = set()
+    for child in _children(pid):
+        try:
+            if "resource_tracker" not in Path(f"/proc/{child}/cmdline").read_text():
+                out.add(child)
+        except OSError:
+            continue
+    return out
+
+
 def _alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/status").read_text()
@@ -414,13 +436,13 @@ def test_workers_exit_when_the_sweep_is_killed(scenario, tmp_path):
         "sweep", scenario, "payload.mass_kg=0,1,2,3", "simulation.duration_s=20", "--jobs", "2",
         "--results-dir", tmp_path / "res", "-q", cwd=tmp_path,
     )  # fmt: skip
-    _wait_for(lambda: len(_children(process.pid)) >= 2)
-    _wait_for(lambda: list((tmp_path / "res").rglob("sweep.yaml")), 60)
-    time.sleep(3)  # the workers are simulating by now
-    workers = _children(process.pid)
+    _wait_for(lambda: len(_workers(process.pid)) >= 2)
+    workers = _workers(process.pid)
+    _wait_for(lambda: all(_cpu_s(p) > 1.0 for p in workers), 60)  # both are simulating
+    assert len(workers) >= 2 and all(_alive(p) for p in workers)
     os.kill(process.pid, signal.SIGKILL)
     process.wait()
-    _wait_for(lambda: not any(_alive(p) for p in workers), 30)
+    _wait_for(lambda: not any(_alive(p) for p in workers), 30)  # they see it and exit (else: timed out)
 
 
 @pytest.mark.slow
@@ -450,11 +472,9 @@ def test_a_worker_killed_mid_sweep_is_one_line_and_leaves_nothing(scenario, tmp_
         "sweep", scenario, "payload.mass_kg=0,1", "simulation.duration_s=20", "--jobs", "1",
         "--results-dir", tmp_path / "res", "-q", cwd=tmp_path,
     )  # fmt: skip
-    _wait_for(lambda: _children(process.pid))
-    _wait_for(lambda: list((tmp_path / "res").rglob("sweep.yaml")), 60)
-    time.sleep(3)  # the worker is simulating by now
-    workers = [p for p in _children(process.pid) if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_text()]
-    assert workers
+    _wait_for(lambda: _workers(process.pid))
+    workers = _workers(process.pid)
+    _wait_for(lambda: all(_cpu_s(p) > 1.0 for p in workers), 60)  # the worker is simulating
     for pid in workers:
         os.kill(pid, signal.SIGKILL)
     _, err = process.communicate(timeout=60)
