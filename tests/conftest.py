@@ -18,16 +18,6 @@ DYNAMIC_MPC_BEFORE_ISSUE_27 = [
 ]
 
 
-def pytest_configure(config):
-    """Compile solver: riccati's kernels once, in the main process, before any xdist worker starts
-    (numba caches them next to the source: the workers then load them instead of each compiling
-    them, ~40 s on 2 cores the first time)."""
-    if not hasattr(config, "workerinput"):
-        from hmpc_cli.qp.riccati import warm_up
-
-        warm_up()
-
-
 @dataclass
 class Built:
     """A controller built the way the runner builds it, reset at the scenario's initial state."""

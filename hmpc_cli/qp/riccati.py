@@ -72,6 +72,7 @@ class RiccatiSolver:
             from hmpc_cli.errors import SolverError
 
             raise SolverError("solver 'riccati' needs numba: pip install numba")
+        warm_up()  # the kernels compiled or loaded once per process, one process at a time
         if not (0 < tolerance < 1):
             raise ValueError("riccati tolerance must be in (0, 1)")
         self.data = data
@@ -110,11 +111,60 @@ class RiccatiSolver:
         return STATUS[status], solved, int(iterations)
 
 
+_WARM = False  # this process has compiled (or loaded) the kernels
+
+
 def warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) on a two-stage problem, so that no
-    timed step pays for it: the solver's, the data check's and the recentring's."""
-    if njit is None:
+    timed step pays for it: the solver's, the data check's and the recentring's. Once per process,
+    and one process at a time (a file lock): with a cold cache the first compiles and writes it, the
+    others wait and load it, instead of each compiling (a sweep's or a test run's workers)."""
+    global _WARM
+    if njit is None or _WARM:
         return
+    with _compile_lock():
+        _WARM = True  # before the tiny solve: its own solver must not come back here
+        try:
+            _solve_tiny()
+        except BaseException:
+            _WARM = False
+            raise
+
+
+def _compile_lock():
+    """An exclusive lock on a file in the temporary folder, named after the kernels' source (POSIX;
+    elsewhere none: each process then compiles for itself)."""
+    import contextlib
+    import hashlib
+    import os
+    import tempfile
+
+    from hmpc_cli.qp import riccati_kernels
+
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return contextlib.nullcontext()
+    tag = hashlib.sha256(os.path.abspath(riccati_kernels.__file__).encode()).hexdigest()[:12]
+    path = os.path.join(tempfile.gettempdir(), f"hmpc-riccati-{tag}.lock")
+
+    @contextlib.contextmanager
+    def locked():
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
+        except OSError:  # an unwritable temp folder: compile without the lock
+            yield
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)
+
+    return locked()
+
+
+def _solve_tiny() -> None:
     qp = StageQp(2, 2, 1)
     qp.A[:] = np.eye(2)
     qp.B[:, 1, 0] = 1.0

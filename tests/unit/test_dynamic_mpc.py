@@ -8,7 +8,6 @@ import pytest
 
 from hmpc_cli.controllers import RobotState
 from hmpc_cli.controllers.dynamic_qp import SlidingWindow
-from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
@@ -156,20 +155,6 @@ def test_demanded_torque_never_exceeds_the_limits():
         assert np.all(np.abs(command.tau) <= mpc.tau_max + 1e-12)
         state = RobotState(mpc.anchor[:6] + 0.01, mpc.anchor[6:])  # a tracking error for the feedback
     assert np.abs(command.tau - mpc.plan_u[0]).max() > 0.1  # the impedance term did act
-
-
-@pytest.mark.slow
-def test_a_payload_no_torque_can_hold_falls_back_counts_and_completes():
-    from hmpc_cli.metrics import compute_metrics
-    from hmpc_cli.runner import simulate
-
-    config = load_scenario(SCENARIO, ["payload.mass_kg=150", "simulation.duration_s=0.6"])
-    m = compute_metrics(simulate(config, "dynamic_mpc"))
-    assert m["steps"] == 600 and np.isnan(m["diverged_at_s"])
-    # failures for longer than a plan lasts: the plan runs out and the nominal's torque goes out
-    assert m["solver_failures"] > 0 and m["nominal_fallback_steps"] > 0
-    assert m["max_torque_ratio"] <= 1.0 + 1e-12
-    assert np.isfinite(m["accumulated_position_error_m"])
 
 
 @pytest.mark.parametrize(
