@@ -128,11 +128,58 @@ class PayloadConfig(_Strict):
         return value
 
 
-class TaskConfig(_Strict):
-    kind: Literal["position", "orientation"]
+Gain = Annotated[float, Field(ge=0)]
+Gains1 = Annotated[list[Gain], Field(min_length=1, max_length=1)]
+
+
+class _TaskBase(_Strict):
+    mpc_weight: float = Field(1.0, ge=0, description="Q_e of this task in the MPCs")
+
+
+class PositionTaskConfig(_TaskBase):
+    """The task point's position [m] on the reference path; kp [1/s²], kd [1/s] per axis x, y, z."""
+
+    kind: Literal["position"]
     kp: Gains3
     kd: Gains3
-    mpc_weight: float = Field(1.0, ge=0, description="Q_e of this task in the MPCs")
+
+
+class OrientationTaskConfig(_TaskBase):
+    """The task frame's orientation on the reference (error log(R_d Rᵀ), rad); gains per axis."""
+
+    kind: Literal["orientation"]
+    kp: Gains3
+    kd: Gains3
+
+
+class HeightTaskConfig(_TaskBase):
+    """The task point's height alone (world z, m) on the reference path's z: one row."""
+
+    kind: Literal["height"]
+    kp: Gains1
+    kd: Gains1
+
+
+class PostureTaskConfig(_TaskBase):
+    """Every joint towards a posture at rest (joint space, rad): the lowest priority, last in the list.
+    Gains per joint; where a posture task is given, the controllers add no null-space posture of their own."""
+
+    kind: Literal["posture"]
+    kp: NonNegList
+    kd: NonNegList
+    target_rad: list[float] | None = Field(None, description="default: robot.posture_rad, else the initial q")
+
+
+TASK_MODELS = {
+    "position": PositionTaskConfig,
+    "orientation": OrientationTaskConfig,
+    "height": HeightTaskConfig,
+    "posture": PostureTaskConfig,
+}
+TASK_KINDS = tuple(TASK_MODELS)
+TaskConfig = Annotated[
+    PositionTaskConfig | OrientationTaskConfig | HeightTaskConfig | PostureTaskConfig, Field(discriminator="kind")
+]
 
 
 class JointImpedanceConfig(_Strict):
@@ -611,8 +658,12 @@ class ScenarioConfig(_Strict):
     @classmethod
     def _distinct_tasks(cls, tasks: list[TaskConfig]) -> list[TaskConfig]:
         kinds = [t.kind for t in tasks]
-        if len(set(kinds)) != len(kinds):
+        if len(set(kinds)) != len(kinds):  # every task is on the one task frame: twice the same is one task
             raise ValueError(f"each task kind may appear once, got {kinds}")
+        if "posture" in kinds[:-1]:  # full rank in joint space: a task after it would get no freedom
+            raise ValueError(f"the posture task is the lowest priority: it must come last, got {kinds}")
+        if "height" in kinds and "position" in kinds:
+            raise ValueError("a height task and a position task drive the same row (z); give one of them")
         return tasks
 
 

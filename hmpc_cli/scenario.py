@@ -14,7 +14,15 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from hmpc_cli import yamlio
-from hmpc_cli.config import CONTROLLER_KINDS, CONTROLLER_MODELS, MAX_STEPS, ScenarioConfig, resolve_delays
+from hmpc_cli.config import (
+    CONTROLLER_KINDS,
+    CONTROLLER_MODELS,
+    MAX_STEPS,
+    TASK_KINDS,
+    TASK_MODELS,
+    ScenarioConfig,
+    resolve_delays,
+)
 from hmpc_cli.errors import ConfigError, SolverError
 from hmpc_cli.overrides import apply_override, clip, override_text, parse_override  # noqa: F401 - re-exported
 
@@ -23,7 +31,17 @@ def _field_names_at(loc: tuple, data: Any) -> list[str]:
     """The valid keys of the model at ``loc`` (for 'did you mean' suggestions)."""
     model: Any = ScenarioConfig
     for part in loc[:-1]:
+        if model == "tasks":  # part: the task's index; its kind picks the model
+            tasks = data.get("tasks") if isinstance(data, dict) else None
+            task = tasks[part] if isinstance(tasks, list) and isinstance(part, int) and part < len(tasks) else None
+            model = TASK_MODELS.get(task.get("kind")) if isinstance(task, dict) else None
+            if model is None:
+                return []
+            continue
         if isinstance(part, int):
+            continue
+        if model is ScenarioConfig and part == "tasks":
+            model = "tasks"
             continue
         if model is ScenarioConfig and part == "controllers":
             model = "controllers"
@@ -76,7 +94,8 @@ def _format_errors(exc: ValidationError, data: Any) -> str:
     msgs = []
     unions: dict[str, list[str]] = {}  # key -> the types its union would take (one message, not one per branch)
     for err in exc.errors():
-        loc = tuple(p for i, p in enumerate(err["loc"]) if not (i >= 2 and err["loc"][0] == "controllers" and i == 2))
+        # a tagged union's tag (a controller's or a task's kind) in the location: not a key of the file
+        loc = tuple(p for i, p in enumerate(err["loc"]) if not (i == 2 and err["loc"][0] in ("controllers", "tasks")))
 
         def _is_branch(part) -> bool:
             return str(part) in _UNION_BRANCHES or "[" in str(part)
@@ -103,7 +122,11 @@ def _format_errors(exc: ValidationError, data: Any) -> str:
             msgs.append(f"{key}: required key is missing")
         elif kind == "union_tag_invalid":
             tag = err.get("ctx", {}).get("tag")
-            msgs.append(f"{key}.kind: '{tag}' is not one of {', '.join(CONTROLLER_KINDS)}")
+            kinds = TASK_KINDS if loc and loc[0] == "tasks" else CONTROLLER_KINDS
+            msgs.append(f"{key}.kind: '{tag}' is not one of {', '.join(kinds)}")
+        elif kind == "union_tag_not_found":
+            kinds = TASK_KINDS if loc and loc[0] == "tasks" else CONTROLLER_KINDS
+            msgs.append(f"{key}.kind: required key is missing (one of {', '.join(kinds)})")
         else:
             value = err.get("input")
             shown = f" (got {short_repr(value)})" if not isinstance(value, (dict, list)) or len(value) <= 6 else ""
@@ -234,6 +257,10 @@ def check_joint_counts(config: ScenarioConfig, path: Path) -> None:
         lists["joint_impedance.kd"] = config.joint_impedance.kd
     for i, wp in enumerate(config.trajectory.waypoints):
         lists[f"trajectory.waypoints.{i}.q_rad"] = wp.q_rad
+    for i, task in enumerate(config.tasks):
+        if task.kind == "posture":  # joint space: a gain (and a target) per joint
+            lists[f"tasks.{i}.kp"], lists[f"tasks.{i}.kd"] = task.kp, task.kd
+            lists[f"tasks.{i}.target_rad"] = task.target_rad
     plant = config.plant
     for key, value in (
         ("plant.damping_nm_s_rad", plant.damping_nm_s_rad),

@@ -18,12 +18,14 @@ _syevd = lapack.dsyevd  # the one np.linalg.eigh calls (1.6 µs against 5 µs at
 
 
 class Task:
-    """One task of the stack: which rows of the model's 6-row world-aligned Jacobian (linear, then
-    angular) it drives, its error e = desired − actual and the reference's derivatives at a time
-    index, its gains and its MPC weight Q_e. A new kind of task (a single axis, a 6-D pose, a
-    posture) is one subclass with its ``rows`` and ``evaluate`` and a name in ``TASK_KINDS``."""
+    """One task of the stack, world-aligned: its ``dim`` rows, its Jacobian J(q) (``jacobian``: dim ×
+    joints, in task units per rad), its drift J̇(q, q̇) q̇ (``drift``: task units per s²), its error
+    e = desired − actual and the reference's velocity and acceleration at a time index (``evaluate``:
+    task units, per s, per s²), its PD gains (kp in 1/s², kd in 1/s, ``dim`` values each) and its MPC
+    weight Q_e. A new kind of task is one subclass and one schema entry (``config.TASK_MODELS``), and
+    its name in ``TASK_KINDS``."""
 
-    rows: np.ndarray  # indices into the 6 Jacobian rows, so ``dim`` = len(rows)
+    dim: int
 
     def __init__(self, kp, kd, weight: float) -> None:
         self.kp = np.asarray(kp, dtype=float)
@@ -32,9 +34,13 @@ class Task:
         if self.kp.shape != (self.dim,) or self.kd.shape != (self.dim,):
             raise ValueError(f"{type(self).__name__}: kp and kd need {self.dim} values each")
 
-    @property
-    def dim(self) -> int:
-        return len(self.rows)
+    def jacobian(self, model, out: np.ndarray) -> None:
+        """Write J(q) at the model's current kinematics into ``out`` (dim × joints)."""
+        raise NotImplementedError
+
+    def drift(self, model, out: np.ndarray) -> None:
+        """Write J̇q̇ at the model's current kinematics (``update_kinematics`` with q̇) into ``out``."""
+        raise NotImplementedError
 
     def evaluate(self, reference, k: int, model, error, velocity, acceleration) -> None:
         """Write the task's error, desired velocity and desired acceleration at reference index k
@@ -42,10 +48,27 @@ class Task:
         raise NotImplementedError
 
 
-class PositionTask(Task):
+class FrameTask(Task):
+    """A task on rows of the task frame's 6-row world-aligned Jacobian (linear [m/rad], then angular
+    [rad/rad]) and of its drift: ``rows``, a slice of them."""
+
+    rows: slice
+
+    @property
+    def dim(self) -> int:
+        return self.rows.stop - self.rows.start
+
+    def jacobian(self, model, out: np.ndarray) -> None:
+        out[:] = model.J[self.rows]
+
+    def drift(self, model, out: np.ndarray) -> None:
+        out[:] = model.dJdq[self.rows]
+
+
+class PositionTask(FrameTask):
     """The task point's position in the world frame [m]."""
 
-    rows = np.arange(0, 3)
+    rows = slice(0, 3)
 
     def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
         np.subtract(reference.position[k], model.position, out=error)
@@ -53,10 +76,10 @@ class PositionTask(Task):
         acceleration[:] = reference.acceleration[k]
 
 
-class OrientationTask(Task):
+class OrientationTask(FrameTask):
     """The task frame's orientation: the error is the rotation vector log(R_d Rᵀ) [rad]."""
 
-    rows = np.arange(3, 6)
+    rows = slice(3, 6)
 
     def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
         error[:] = orientation_error(reference.rotation[k], model.rotation)
@@ -64,11 +87,55 @@ class OrientationTask(Task):
         acceleration[:] = reference.angular_acceleration[k]
 
 
-TASK_KINDS: dict[str, type[Task]] = {"position": PositionTask, "orientation": OrientationTask}
+class HeightTask(FrameTask):
+    """The task point's height, its world z [m], alone (one row): the reference path's z."""
+
+    rows = slice(2, 3)
+
+    def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
+        error[0] = reference.position[k, 2] - model.position[2]
+        velocity[0] = reference.velocity[k, 2]
+        acceleration[0] = reference.acceleration[k, 2]
 
 
-def make_task(kind: str, kp, kd, weight: float) -> Task:
-    return TASK_KINDS[kind](kp, kd, weight)
+class PostureTask(Task):
+    """Every joint towards a posture (``target``, rad), at rest: J = I, no drift; the error is
+    target − q [rad]. Full rank: it is the lowest priority (the schema keeps it last)."""
+
+    def __init__(self, kp, kd, weight: float, target) -> None:
+        self.target = np.asarray(target, dtype=float)
+        self.dim = len(self.target)
+        super().__init__(kp, kd, weight)
+
+    def jacobian(self, model, out: np.ndarray) -> None:
+        out[:] = 0.0
+        out.flat[:: self.dim + 1] = 1.0
+
+    def drift(self, model, out: np.ndarray) -> None:
+        out[:] = 0.0
+
+    def evaluate(self, reference, k, model, error, velocity, acceleration) -> None:
+        np.subtract(self.target, model.q, out=error)
+        velocity[:] = 0.0
+        acceleration[:] = 0.0
+
+
+TASK_KINDS: dict[str, type[Task]] = {
+    "position": PositionTask,
+    "orientation": OrientationTask,
+    "height": HeightTask,
+    "posture": PostureTask,
+}
+
+
+def make_task(config, posture) -> Task:
+    """The task of a task config (``config.TaskConfig``); ``posture``: the robot's posture [rad], the
+    target of a posture task that names none (``target_rad``)."""
+    cls = TASK_KINDS[config.kind]
+    if cls is PostureTask:
+        target = config.target_rad if getattr(config, "target_rad", None) is not None else posture
+        return PostureTask(config.kp, config.kd, config.mpc_weight, target)
+    return cls(config.kp, config.kd, config.mpc_weight)
 
 
 def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:

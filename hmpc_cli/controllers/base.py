@@ -70,20 +70,22 @@ class TaskStack:
     """The tasks (``hmpc_cli.tasks.Task`` objects) in priority order, evaluated against the reference
     at a time index.
 
-    After ``evaluate(k)`` (the model updated first) ``errors[j]`` is e^(j) = desired − actual,
-    ``jacobians[j]`` the task's rows of the world-aligned Jacobian, and ``desired_velocity[j]``,
-    ``desired_acceleration[j]`` the reference's. The per-task vectors are views into stacked
-    arrays (``error``, ``velocity``, ``acceleration``: ``size`` rows, ``slices[j]`` task j's, priority
-    order), overwritten by the next ``evaluate``; ``stacked_rows`` indexes the stacked tasks' rows of
-    the model's 6-row Jacobian, ``weights`` the MPC weight of every stacked row.
+    After ``evaluate(k)`` (the model's kinematics updated first) ``errors[j]`` is e^(j) = desired −
+    actual, ``jacobians[j]`` the task's Jacobian, and ``desired_velocity[j]``, ``desired_acceleration[j]``
+    the reference's; ``update_drift()`` (the kinematics updated with q̇) fills ``drifts[j]`` = J̇q̇.
+    The per-task arrays are views into stacked ones (``error``, ``velocity``, ``acceleration``,
+    ``drift``: ``size`` rows; ``J``: size × joints; ``slices[j]`` task j's rows, priority order),
+    overwritten by the next ``evaluate``; ``weights`` holds the MPC weight of every stacked row.
+    ``posture``: the robot's posture [rad], a posture task's target unless it names one.
     """
 
-    def __init__(self, tasks: list[TaskConfig], model: RobotModel, reference: Reference) -> None:
-        self.tasks: list[Task] = [make_task(t.kind, t.kp, t.kd, t.mpc_weight) for t in tasks]
+    def __init__(
+        self, tasks: list[TaskConfig], model: RobotModel, reference: Reference, posture: np.ndarray | None = None
+    ) -> None:
+        rest = np.zeros(model.n) if posture is None else np.asarray(posture, float)
+        self.tasks: list[Task] = [make_task(t, rest) for t in tasks]
         self.model = model
         self.reference = reference
-        self.rows = [t.rows for t in self.tasks]
-        self.stacked_rows = np.concatenate(self.rows) if tasks else np.zeros(0, int)
         self.kp = [t.kp for t in self.tasks]
         self.kd = [t.kd for t in self.tasks]
         self.stacked_kp = np.concatenate(self.kp) if tasks else np.zeros(0)
@@ -95,9 +97,13 @@ class TaskStack:
         self.error = np.zeros(self.size)
         self.velocity = np.zeros(self.size)
         self.acceleration = np.zeros(self.size)
+        self.drift = np.zeros(self.size)
+        self.J = np.zeros((self.size, model.n))
         self.errors = [self.error[s] for s in self.slices]
         self.desired_velocity = [self.velocity[s] for s in self.slices]
         self.desired_acceleration = [self.acceleration[s] for s in self.slices]
+        self.drifts = [self.drift[s] for s in self.slices]
+        self.jacobians = [self.J[s] for s in self.slices]
         # the reference's time grid as Python floats (``index`` runs every tick)
         self._t0 = float(reference.t[0])
         self._dt = float(reference.t[1] - reference.t[0]) if len(reference.t) > 1 else 1.0
@@ -106,13 +112,14 @@ class TaskStack:
     def index(self, t: float) -> int:
         return min(max(round((t - self._t0) / self._dt), 0), self._last)
 
-    @property
-    def jacobians(self) -> list[np.ndarray]:
-        return [self.model.J[rows] for rows in self.rows]
-
     def evaluate(self, k: int) -> None:
-        """Task errors and desired derivatives at reference index k (model already updated)."""
+        """Task errors, desired derivatives and Jacobians at reference index k (model already updated)."""
+        model, reference = self.model, self.reference
         for j, task in enumerate(self.tasks):
-            task.evaluate(
-                self.reference, k, self.model, self.errors[j], self.desired_velocity[j], self.desired_acceleration[j]
-            )
+            task.evaluate(reference, k, model, self.errors[j], self.desired_velocity[j], self.desired_acceleration[j])
+            task.jacobian(model, self.jacobians[j])
+
+    def update_drift(self) -> None:
+        """Every task's J̇q̇ (the model's kinematics updated with q̇)."""
+        for j, task in enumerate(self.tasks):
+            task.drift(self.model, self.drifts[j])

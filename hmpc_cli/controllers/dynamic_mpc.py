@@ -189,7 +189,7 @@ class DynamicMpc(RecedingHorizon):
         lin.u[s] = u
         J = lin.J[s]
         if self.full_jacobians:
-            J[:] = self.model.J[self.osc.stack.stacked_rows]
+            J[:] = self.osc.stack.J
         else:
             for rows, J_pre in zip(self.osc.stack.slices, self.osc.projected):
                 J[rows] = J_pre

@@ -40,8 +40,8 @@ class HierarchicalIk:
         self.name = name
         self.config = config
         self.model = model
-        self.stack = TaskStack(tasks, model, reference)
         self.posture = np.zeros(model.n) if posture is None else np.asarray(posture, float)
+        self.stack = TaskStack(tasks, model, reference, self.posture)
         self.null_space_gain = null_space_setting(config.null_space_gain, 10.0, model, self.stack)
         self.dt = dt_s
         self.q_ref = np.zeros(model.n)

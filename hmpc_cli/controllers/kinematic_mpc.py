@@ -254,7 +254,7 @@ class KinematicMpc(RecedingHorizon):
         self.q_nom[stage] = q
         J, residual, stack = self.J_nom[stage], self.residual_nom[stage], self.ik.stack
         if self.full_jacobians:
-            J[:] = self.ik.model.J[stack.stacked_rows]
+            J[:] = stack.J
         else:
             for rows, J_pre in zip(stack.slices, projected):
                 J[rows] = J_pre

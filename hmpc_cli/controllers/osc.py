@@ -39,8 +39,8 @@ class Osc:
         self.name = name
         self.config = config
         self.model = model
-        self.stack = TaskStack(tasks, model, reference)
         self.posture = np.zeros(model.n) if posture is None else np.asarray(posture, float)
+        self.stack = TaskStack(tasks, model, reference, self.posture)
         kp = null_space_setting(config.null_space_stiffness, 100.0, model, self.stack)
         redundant = model.n > self.stack.size  # default damping: critical with the posture's stiffness
         kd = config.null_space_damping
@@ -61,20 +61,20 @@ class Osc:
         model, stack = self.model, self.stack
         model.update(q, dq)
         stack.evaluate(k)
-        rows = stack.stacked_rows
-        J = model.J[rows]  # the tasks' rows, stacked in priority order
+        stack.update_drift()
+        J = stack.J  # the tasks' Jacobians, stacked in priority order
         # each task's PD law on the reference with feed-forward, minus the drift J̇q̇ (all tasks at once)
         targets = (
             stack.acceleration
             + stack.stacked_kd * (stack.velocity - J @ dq)
             + stack.stacked_kp * stack.error
-            - model.dJdq[rows]
+            - stack.drift
         )
         self.projected = []
         kd, kp = self.null_space_damping, self.null_space_stiffness
         posture = kd > 0 or kp > 0
         ddq, P_null = hierarchical_acceleration(
-            [J[s] for s in stack.slices],
+            stack.jacobians,
             [targets[s] for s in stack.slices],
             model.inverse_mass_matrix(q),
             self.config.svd_threshold,

@@ -595,4 +595,3 @@ if njit is not None:
                 lam_s[j] = lam_s[j + nx]
             for j in range((N - 1) * nu):
                 lam_s[X + j] = lam_s[X + j + nu]
-

@@ -58,6 +58,7 @@ class RobotModel:
         self.n = self.model.nv
         self._zero = np.zeros(self.n)
         self.J = np.zeros((6, self.n))
+        self.q = np.zeros(self.n)  # the joint position of the last update_kinematics
         self.dJdq = np.zeros(6)
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
@@ -99,6 +100,7 @@ class RobotModel:
     def update_kinematics(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
         """Pose and Jacobian (and J̇q̇ when dq is given) of the task frame."""
         model, data = self.model, self.data
+        self.q[:] = q
         if dq is None:
             pin.forwardKinematics(model, data, q)
         else:

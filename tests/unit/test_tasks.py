@@ -91,38 +91,28 @@ def test_non_finite_input_gives_nan_for_the_callers_checks_not_an_exception():
     assert np.isnan(truncated_inv_psd(np.full((3, 3), np.inf), 1e-3)).all()
 
 
-def test_a_new_kind_of_task_is_one_class(monkeypatch):
-    """A one-row task (the task point's height) is a subclass with its rows and evaluate: the stack
-    sizes its rows, slices, gains and weights from it, and the OSC drives it as the top priority
-    (its commanded acceleration met exactly) beside a 3-row orientation task."""
-    from types import SimpleNamespace
-
-    from hmpc_cli.config import OscConfig
+def test_the_one_row_height_task_is_driven_first():
+    """A one-row task (the task point's height, one class and one schema entry): the stack sizes its
+    rows, slices, gains, weights and Jacobian from it, and the OSC drives it as the top priority (its
+    commanded acceleration met exactly) beside a 3-row orientation task."""
+    from hmpc_cli.config import HeightTaskConfig, OrientationTaskConfig, OscConfig
     from hmpc_cli.controllers.osc import Osc
-    from hmpc_cli.tasks import TASK_KINDS, Task
     from hmpc_cli.trajectories import PosePath
 
-    class HeightTask(Task):
-        rows = np.array([2])
-
-        def evaluate(self, reference, k, model, error, velocity, acceleration):
-            error[:] = reference.position[k, 2] - model.position[2]
-            velocity[:] = reference.velocity[k, 2]
-            acceleration[:] = reference.acceleration[k, 2]
-
-    monkeypatch.setitem(TASK_KINDS, "height", HeightTask)
     model = _model("rs020n")
     q0 = np.array([0.1, 0.3, -1.2, 0.2, -0.8, 0.1])
     p0, R0 = model.pose(q0)
     reference = PosePath.from_poses(p0, R0, [(p0 + [0.0, 0.0, 0.05], R0, 1.0, 0.0)], 0.0).sample(np.arange(3) * 1e-3)
     tasks = [
-        SimpleNamespace(kind="height", kp=[100.0], kd=[20.0], mpc_weight=4.0),
-        SimpleNamespace(kind="orientation", kp=[20.0] * 3, kd=[1.5] * 3, mpc_weight=10.0),
+        HeightTaskConfig(kind="height", kp=[100.0], kd=[20.0], mpc_weight=4.0),
+        OrientationTaskConfig(kind="orientation", kp=[20.0] * 3, kd=[1.5] * 3, mpc_weight=10.0),
     ]
     osc = Osc("osc", OscConfig(), tasks, model, reference)
     stack = osc.stack
     assert stack.size == 4 and [s.stop - s.start for s in stack.slices] == [1, 3]
-    np.testing.assert_array_equal(stack.stacked_rows, [2, 3, 4, 5])
+    model.update(q0, np.zeros(6))
+    stack.evaluate(0)
+    np.testing.assert_array_equal(stack.J, model.J[[2, 3, 4, 5]])  # its Jacobian: the frame's z row
     np.testing.assert_array_equal(stack.weights, [4.0, 10.0, 10.0, 10.0])
     q = q0 + 0.01  # off the reference: both tasks have an error
     dq = np.zeros(6)
@@ -132,3 +122,68 @@ def test_a_new_kind_of_task_is_one_class(monkeypatch):
     ddq = np.linalg.solve(model.M, tau - model.b)
     target = stack.acceleration[0] + 20.0 * (stack.velocity[0] - model.J[2] @ dq) + 100.0 * stack.error[0]
     assert model.J[2] @ ddq + model.dJdq[2] == pytest.approx(target, rel=1e-9, abs=1e-9)
+
+
+POSTURE = {"kind": "posture", "kp": [30.0] * 6, "kd": [11.0] * 6, "mpc_weight": 0.01}
+
+
+def test_a_posture_task_from_yaml_is_joint_space_and_replaces_the_built_in_posture(write_scenario):
+    """issue 32: a posture task written in the file (joint space, the lowest priority) is the stack's
+    last task, J = I, error = target − q; where one is given the controllers add no posture of their own."""
+    from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
+    from hmpc_cli.controllers.osc import Osc
+    from hmpc_cli.robots.model import RobotModel
+    from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.runner import build_reference
+    from hmpc_cli.scenario import load_scenario
+    from tests.conftest import small_scenario
+
+    data = small_scenario()
+    data["tasks"].append(dict(POSTURE, target_rad=[0.0, 0.5, -1.0, 0.0, -1.0, 0.0]))
+    config = load_scenario(write_scenario(data))
+    assert config.tasks[-1].kind == "posture"
+    setup = build_robot_setup(config)
+    reference, _, _ = build_reference(config, setup)
+    model = RobotModel.controller_model(setup)
+    osc = Osc("osc", config.controllers["osc"], config.tasks, model, reference, setup.initial_q)
+    stack = osc.stack
+    assert stack.size == 12 and stack.slices[-1] == slice(6, 12)
+    q = np.array(setup.initial_q, float) + 0.05
+    model.update(q, np.zeros(6))
+    stack.evaluate(0)
+    np.testing.assert_array_equal(stack.jacobians[-1], np.eye(6))
+    np.testing.assert_allclose(stack.errors[-1], np.array(config.tasks[-1].target_rad) - q, rtol=0, atol=1e-15)
+    assert osc.null_space_stiffness == 0.0  # the stack has as many rows as joints and more
+    ik = HierarchicalIk("ik", config.controllers["hierarchical_ik"], config.tasks, model, reference, 1e-3)
+    assert ik.null_space_gain == 0.0
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda t: t.insert(0, dict(POSTURE)), "the posture task is the lowest priority: it must come last"),
+        (lambda t: t.append(dict(POSTURE, kp=[1.0, 2.0])), "tasks.2.kp: has 2 values, the robot has 6 joints"),
+        (lambda t: t.append(dict(POSTURE, target_rad=[0.0])), "tasks.2.target_rad: has 1 values"),
+        (
+            lambda t: t.__setitem__(0, {"kind": "pose", "kp": [1] * 3, "kd": [1] * 3}),
+            "tasks.0.kind: 'pose' is not one of",
+        ),
+        (lambda t: t.__setitem__(0, {"kp": [1] * 3, "kd": [1] * 3}), "tasks.0.kind: required key is missing"),
+        (
+            lambda t: t.__setitem__(0, {"kind": "height", "kp": [1] * 3, "kd": [1]}),
+            "tasks.0.kp: list should have at most 1",
+        ),
+        (lambda t: t.append({"kind": "height", "kp": [1], "kd": [1]}), "a height task and a position task"),
+        (lambda t: t[1].__setitem__("kpp", [1] * 3), "tasks.1.kpp: unknown key; did you mean 'kp'?"),
+    ],
+)
+def test_bad_tasks_are_one_line_naming_the_task(write_scenario, change, message):
+    from hmpc_cli.errors import ConfigError
+    from hmpc_cli.scenario import load_scenario
+    from tests.conftest import small_scenario
+
+    data = small_scenario()
+    change(data["tasks"])
+    with pytest.raises(ConfigError) as info:
+        load_scenario(write_scenario(data))
+    assert message in str(info.value), str(info.value)
