@@ -51,8 +51,8 @@ import numpy as np
 
 from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats
-from hmpc_cli.controllers.dynamic_qp import FORMS
-from hmpc_cli.controllers.mpc import RecedingHorizon, per_joint
+from hmpc_cli.controllers.dynamic_qp import FORMS, DynamicCost, TickTerms
+from hmpc_cli.controllers.mpc import RecedingHorizon
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
@@ -106,24 +106,10 @@ class DynamicMpc(RecedingHorizon):
         )
         self.osc = Osc(f"{name}/nominal", nominal, tasks, model, reference, posture)
         self.reference_length = len(reference)
-        self.w = self.osc.stack.weights  # Q_e of every stacked task row
         self.lin = Linearisation(N, n, self.osc.stack.size)
         self.nominal_step = 0
-        sigma = N * dt_s if config.normalized_time else 1.0
-        self.Q_d = per_joint(config.damping_weight, n) * sigma**2
-        self._damped_to_nominal = config.damping_reference == "nominal"  # (q̇ − q̂̇)ᵀ Q_d (q̇ − q̂̇)
-        self.Q_p = per_joint(config.nominal_position_weight, n)  # on q_s − q̂_s
-        self._posture_weighted = bool(np.any(self.Q_p))
-        self.Q_u = per_joint(config.torque_weight, n)
-        # the rate terms: Q_t on u_k − u_{k−1}, Q_c on the correction's (u_k − û_k) − (u_{k−1} − û_{k−1}).
-        # Together (Q_t + Q_c)‖Δu_k‖² − 2 Q_c ρ_kᵀ Δu_k + const., ρ_k = û_k − û_{k−1} the nominal's own rate:
-        # one Hessian (Q_r = Q_t + Q_c) and a linear term (``rate_reference``)
-        # the correction's rate is read, as Q_d, in the horizon's normalised time (σ d/dt = (σ/dt) Δ per tick)
-        self.Q_c = per_joint(config.correction_rate_weight, n) * (sigma / dt_s) ** 2
-        self.Q_r = per_joint(config.torque_rate_weight, n) + self.Q_c
-        self._correction_weighted = bool(np.any(self.Q_c))
+        self.cost = DynamicCost.from_config(config, n, dt_s, self.osc.stack.weights)  # every weight, once
         self._u_hat_prev: np.ndarray | None = None  # the nominal's torque at the last tick (û_{−1})
-        self.Q_n = per_joint(config.nominal_torque_weight, n)  # on u_k − û_k
         self.semi_implicit = config.discretization == "semi_implicit"
         self.full_jacobians = config.task_jacobians == "full"
         self.tau_prev = np.zeros(n)  # the torque applied at the last tick (u_{−1} of the rate term)
@@ -140,32 +126,10 @@ class DynamicMpc(RecedingHorizon):
         self._A_const = np.eye(2 * n)
         self._A_const[:n, n:] += dt_s * np.eye(n)
         self._dt_eye = dt_s * np.eye(n)
-        # per-tick constants, tiled once
-        self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
-        self.P_u_diag = np.tile(2.0 * (self.Q_u + self.Q_n), N)
-        # the rate term Σ_k (u_k − u_{k−1})ᵀ Q_r (u_k − u_{k−1}), u_{−1} the last applied torque: its
-        # Hessian has 4 Q_r on each stage's diagonal (two differences meet there), 2 Q_r on the last
-        # stage's (one), and −2 Q_r between neighbours
-        rate_diag = np.tile(4.0 * self.Q_r, N)
-        rate_diag[-n:] = 2.0 * self.Q_r
-        self.P_u_diag = self.P_u_diag + rate_diag
-        self.P_u_off = np.tile(-2.0 * self.Q_r, max(N - 1, 0))  # between u_k and u_{k+1}
-        self.u_max_all = np.tile(self.u_max, N)
         self.x_lo_all = np.tile(self.x_lo, (N, 1))
         self.x_hi_all = np.tile(self.x_hi, (N, 1))
-        self.sqrt_w2 = np.sqrt(2.0 * self.w)
-        self.sqrt_qd2 = np.sqrt(2.0 * self.Q_d)
-        # the QP's objective is scaled by 1/dt² (``build_qp``); the condensed Hessian is kept scaled
-        self.cost_scale = 1.0 / dt_s**2
-        self._sqrt_w2_scaled = self.sqrt_w2 * np.sqrt(self.cost_scale)
-        self._P_u_diag_scaled = self.P_u_diag * self.cost_scale
-        self._P_u_off_scaled = self.P_u_off * self.cost_scale
-        self._Q_u2_scaled = 2.0 * self.Q_u * self.cost_scale
-        self._Q_r2_scaled = 2.0 * self.Q_r * self.cost_scale
-        self._rate_weighted = bool(np.any(self.Q_r))
-        # the paper's Q_u = 0 and no rate or deviation weight: no torque terms to add
-        self._torque_weighted = bool(np.any(self.Q_u) or np.any(self.Q_n) or self._rate_weighted)
-        self.form = FORMS[config.formulation](self)  # the QP, in the formulation asked for
+        # the QP, in the formulation asked for: from the cost model, the linearisation and the bounds
+        self.form = FORMS[config.formulation](self.cost, self.lin, self.u_max, self.semi_implicit)
         self.qp = self.form.qp
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
         self.delay = config.delay_compensation_steps or 0  # None (a config built in code): the robot's, 0
@@ -237,39 +201,35 @@ class DynamicMpc(RecedingHorizon):
     def _stage_task_terms(self, s: int) -> None:
         """Stage s's q-block of P (2 ĴᵀWĴ) and the q part of the linear term, kept with the nominal
         (they depend on it alone, so a shifted nominal computes them for its new stage only)."""
-        lin = self.lin
+        lin, cost = self.lin, self.cost
         J = lin.J[s]
-        WJ = J * self.w[:, None]
+        WJ = J * cost.w[:, None]
         lin.P_q[s] = 2.0 * (J.T @ WJ)
         q_hat = lin.x[s, : self.n]
         target = J @ q_hat
-        if self.config.keep_residual:
+        if cost.keep_residual:
             target = target + lin.residual[s]
         lin.lin_q[s] = -2.0 * (WJ.T @ target)
-        if self._posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
-            lin.P_q[s].flat[:: self.n + 1] += 2.0 * self.Q_p  # its diagonal
-            lin.lin_q[s] -= 2.0 * self.Q_p * q_hat
+        if cost.posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
+            lin.P_q[s].flat[:: self.n + 1] += 2.0 * cost.Q_p  # its diagonal
+            lin.lin_q[s] -= 2.0 * cost.Q_p * q_hat
 
     def damping_target(self) -> np.ndarray | None:
         """The velocities Q_d damps stages 1..N towards: the nominal's (``damping_reference: nominal``),
         else None (rest)."""
-        return self.lin.x[1 : self.N + 1, self.n :] if self._damped_to_nominal else None
+        return self.lin.x[1 : self.N + 1, self.n :] if self.cost.damped_to_nominal else None
 
     def rate_reference(self) -> np.ndarray | None:
         """2 Q_c ρ_k per stage k = 0..N−1 (ρ_k = û_k − û_{k−1}, û_{−1} the nominal's torque at the last
         tick): the correction-rate term's linear part is −(this)ᵀ Δu_k; None without that term."""
-        if not self._correction_weighted:
+        if not self.cost.correction_weighted:
             return None
         u_hat = self.lin.u[: self.N]
         rho = np.empty_like(u_hat)
         rho[0] = u_hat[0] - (self._u_hat_prev if self._u_hat_prev is not None else u_hat[0])
         np.subtract(u_hat[1:], u_hat[:-1], out=rho[1:])
-        rho *= 2.0 * self.Q_c
+        rho *= 2.0 * self.cost.Q_c
         return rho
-
-    def task_terms(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per stage s = 1..N: the q-block of P and the q part of the linear term."""
-        return self.lin.P_q[1 : self.N + 1], self.lin.lin_q[1 : self.N + 1]
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The state bounds of stages 1..N (the terminal box on the last when it is active): to be
@@ -308,7 +268,8 @@ class DynamicMpc(RecedingHorizon):
         the positions only through dt², so with Q_u = 0 the Hessian is nearly singular in u and the
         solvers' own regularisation then pulls towards the nominal torque rather than towards zero,
         and the costs stay above the solvers' tolerances."""
-        self.form.build(x0)
+        tick = TickTerms(self.tau_prev, *self.state_bounds(), self.damping_target(), self.rate_reference())
+        self.form.build(x0, tick)
         return self.qp
 
     def unpack(

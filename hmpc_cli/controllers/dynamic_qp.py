@@ -17,28 +17,129 @@ nominal's changes (the condensed form keeps its matrices along the nominal).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 from scipy import sparse
 
+from hmpc_cli.controllers.mpc import per_joint
 from hmpc_cli.qp import QpData, StageQp
 
 
-class Form:
-    """The interface (module docstring). ``qp``: the QP data the solver reads; ``nz``: its unknowns."""
+@dataclass
+class DynamicCost:
+    """The dynamic MPC's cost model, built once from its config (``from_config``; the controller's
+    docstring gives the terms): the weights per joint or per task row, the per-tick constants tiled
+    over the horizon, and the scaled terms (the QP's objective is scaled by 1/dt², ``cost_scale``)."""
 
-    def __init__(self, mpc) -> None:
-        self.mpc = mpc
+    n: int
+    N: int
+    w: np.ndarray  # Q_e of every stacked task row
+    Q_d: np.ndarray  # on the velocity (in the horizon's normalised time by default)
+    Q_p: np.ndarray  # on q_s − q̂_s
+    Q_u: np.ndarray
+    Q_c: np.ndarray  # on the correction's rate (normalised time)
+    Q_r: np.ndarray  # Q_t + Q_c: the rate terms' one Hessian
+    Q_n: np.ndarray  # on u_k − û_k
+    damped_to_nominal: bool
+    keep_residual: bool
+    cost_scale: float = field(init=False)
+    posture_weighted: bool = field(init=False)
+    correction_weighted: bool = field(init=False)
+    rate_weighted: bool = field(init=False)
+    torque_weighted: bool = field(init=False)
+    dt: float = 1e-3
+
+    @classmethod
+    def from_config(cls, config, n: int, dt_s: float, w: np.ndarray) -> DynamicCost:
+        N = config.horizon
+        sigma = N * dt_s if config.normalized_time else 1.0
+        # the rate terms: Q_t on u_k − u_{k−1}, Q_c on the correction's (u_k − û_k) − (u_{k−1} − û_{k−1}).
+        # Together (Q_t + Q_c)‖Δu_k‖² − 2 Q_c ρ_kᵀ Δu_k + const., ρ_k = û_k − û_{k−1} the nominal's own rate:
+        # one Hessian (Q_r = Q_t + Q_c) and a linear term (``DynamicMpc.rate_reference``); the
+        # correction's rate is read, as Q_d, in the horizon's normalised time (σ d/dt = (σ/dt) Δ per tick)
+        Q_c = per_joint(config.correction_rate_weight, n) * (sigma / dt_s) ** 2
+        return cls(
+            n=n,
+            N=N,
+            w=w,
+            Q_d=per_joint(config.damping_weight, n) * sigma**2,
+            Q_p=per_joint(config.nominal_position_weight, n),
+            Q_u=per_joint(config.torque_weight, n),
+            Q_c=Q_c,
+            Q_r=per_joint(config.torque_rate_weight, n) + Q_c,
+            Q_n=per_joint(config.nominal_torque_weight, n),
+            damped_to_nominal=config.damping_reference == "nominal",
+            keep_residual=config.keep_residual,
+            dt=dt_s,
+        )
+
+    def __post_init__(self) -> None:
+        n, N = self.n, self.N
+        self.posture_weighted = bool(np.any(self.Q_p))
+        self.correction_weighted = bool(np.any(self.Q_c))
+        self.rate_weighted = bool(np.any(self.Q_r))
+        # the paper's Q_u = 0 and no rate or deviation weight: no torque terms to add
+        self.torque_weighted = bool(np.any(self.Q_u) or np.any(self.Q_n) or self.rate_weighted)
+        self.P_dq_diag = np.tile(2.0 * self.Q_d, N)
+        # the rate term Σ_k (u_k − u_{k−1})ᵀ Q_r (u_k − u_{k−1}), u_{−1} the last applied torque: its
+        # Hessian has 4 Q_r on each stage's diagonal (two differences meet there), 2 Q_r on the last
+        # stage's (one), and −2 Q_r between neighbours
+        rate_diag = np.tile(4.0 * self.Q_r, N)
+        rate_diag[-n:] = 2.0 * self.Q_r
+        self.P_u_diag = np.tile(2.0 * (self.Q_u + self.Q_n), N) + rate_diag
+        self.P_u_off = np.tile(-2.0 * self.Q_r, max(N - 1, 0))  # between u_k and u_{k+1}
+        self.sqrt_w2 = np.sqrt(2.0 * self.w)
+        self.sqrt_qd2 = np.sqrt(2.0 * self.Q_d)
+        self.cost_scale = 1.0 / self.dt**2
+        self.sqrt_w2_scaled = self.sqrt_w2 * np.sqrt(self.cost_scale)
+        self.P_u_diag_scaled = self.P_u_diag * self.cost_scale
+        self.P_u_off_scaled = self.P_u_off * self.cost_scale
+        self.Q_u2_scaled = 2.0 * self.Q_u * self.cost_scale
+        self.Q_r2_scaled = 2.0 * self.Q_r * self.cost_scale
+
+
+@dataclass
+class TickTerms:
+    """What one tick's QP needs beside the cost model and the linearisation: the torque applied at
+    the last tick (u_{−1}), the state bounds of stages 1..N (the terminal box on the last when
+    active), the velocities Q_d damps towards (None: rest) and the correction-rate term's linear part
+    (None: no such term)."""
+
+    tau_prev: np.ndarray
+    state_lo: np.ndarray
+    state_hi: np.ndarray
+    damping_target: np.ndarray | None
+    rate_reference: np.ndarray | None
+
+
+class Form:
+    """The interface (module docstring). ``qp``: the QP data the solver reads; ``nz``: its unknowns.
+    Built from the cost model, the linearisation along the nominal (``lin``: shared with the MPC,
+    which writes it), the torque bound and the discretisation; owns its buffers."""
+
+    def __init__(self, cost: DynamicCost, lin, u_max: np.ndarray, semi_implicit: bool) -> None:
+        self.cost = cost
+        self.lin = lin
+        self.n, self.N = cost.n, cost.N
+        self.u_max = u_max
+        self.u_max_all = np.tile(u_max, cost.N)
+        self.semi_implicit = semi_implicit
         self.z_bar: np.ndarray | None = None
         self._setup()
 
     def _setup(self) -> None:
         raise NotImplementedError
 
-    def build(self, x0: np.ndarray) -> None:
+    def build(self, x0: np.ndarray, tick: TickTerms) -> None:
         raise NotImplementedError
 
     def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
         raise NotImplementedError
+
+    def task_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per stage s = 1..N: the q-block of P and the q part of the linear term (the nominal's)."""
+        return self.lin.P_q[1 : self.N + 1], self.lin.lin_q[1 : self.N + 1]
 
     def rolled_out(self) -> None:
         """The nominal was rolled out afresh."""
@@ -99,14 +200,14 @@ class SparseForm(Form):
     """z = [x_1..x_N, u_0..u_{N−1}] with the dynamics as equality rows."""
 
     def _setup(self) -> None:
-        m = self.mpc
-        n, N = m.n, m.N
+        cost = self.cost
+        n, N = self.n, self.N
         nx, nu = 2 * n * N, n * N
         self.nz = nx + nu
         eyeN = sparse.identity(N, format="csc")
         sub = sparse.diags([np.ones(N - 1)], [-1], shape=(N, N), format="csc")
         dyn_x = sparse.kron(eyeN, np.eye(2 * n)) + sparse.kron(sub, np.ones((2 * n, 2 * n)))
-        b_rows = 2 * n if m.semi_implicit else n  # explicit Euler: B's upper half is zero
+        b_rows = 2 * n if self.semi_implicit else n  # explicit Euler: B's upper half is zero
         self.B_rows = slice(2 * n - b_rows, 2 * n)
         dyn_u = sparse.kron(eyeN, np.vstack([np.zeros((2 * n - b_rows, n)), np.ones((b_rows, n))]))
         C_pattern = sparse.hstack([dyn_x, dyn_u], format="csc")  # the bounds on z are the QP's lb/ub
@@ -114,7 +215,7 @@ class SparseForm(Form):
         q_block = np.zeros((2 * n, 2 * n))
         q_block[:n, :n] = 1.0
         u_block = sparse.identity(nu)
-        if m._rate_weighted:  # the rate term couples neighbouring stages' torques
+        if cost.rate_weighted:  # the rate term couples neighbouring stages' torques
             u_block = u_block + sparse.kron(sub + sub.T, np.eye(n))
         P_pattern = sparse.block_diag([sparse.kron(eyeN, q_block) + sparse.identity(nx), u_block], format="csc")
         self.qp = QpData(P_pattern, C_pattern)
@@ -145,13 +246,13 @@ class SparseForm(Form):
         self.Pdq_pos = qp.positions("P", dq_idx, dq_idx)
         u_idx = nx + np.arange(nu)
         self.Pu_pos = qp.positions("P", u_idx, u_idx)
-        self.Pu_off_pos = qp.positions("P", u_idx[:-n], u_idx[n:]) if m._rate_weighted else None
+        self.Pu_off_pos = qp.positions("P", u_idx[:-n], u_idx[n:]) if cost.rate_weighted else None
         diag_q = (offsets[:, None] + np.arange(n)).ravel()
         self.Pq_diag_pos = qp.positions("P", diag_q, diag_q)
 
-    def _write(self, x0: np.ndarray) -> None:
-        m = self.mpc
-        n, N, lin, qp = m.n, m.N, m.lin, self.qp
+    def _write(self, x0: np.ndarray, tick: TickTerms) -> None:
+        cost = self.cost
+        n, N, lin, qp = self.n, self.N, self.lin, self.qp
         nx = 2 * n * N
         # dynamics: x_1 − B_0 u_0 = A_0 x_0 + r_0;  x_{k+1} − A_k x_k − B_k u_k = r_k
         if N > 1:
@@ -162,41 +263,41 @@ class SparseForm(Form):
         qp.l[:nx] = rhs.reshape(-1)
         qp.u[:nx] = qp.l[:nx]
         # cost
-        P_q, lin_q = m.task_terms()
+        P_q, lin_q = self.task_terms()
         qp.P_data[:] = 0.0
         qp.P_data[self.Pq_pos] = P_q[:, self.Pq_rows, self.Pq_cols]
-        qp.P_data[self.Pdq_pos] = m.P_dq_diag
-        qp.P_data[self.Pu_pos] = m.P_u_diag
+        qp.P_data[self.Pdq_pos] = cost.P_dq_diag
+        qp.P_data[self.Pu_pos] = cost.P_u_diag
         if self.Pu_off_pos is not None:
-            qp.P_data[self.Pu_off_pos] = m.P_u_off
+            qp.P_data[self.Pu_off_pos] = cost.P_u_off
         qp.q[:] = 0.0
         qx = qp.q[:nx].reshape(N, 2 * n)
         qx[:, :n] = lin_q
-        target = m.damping_target()
+        target = tick.damping_target
         if target is not None:
-            qx[:, n:] = -2.0 * m.Q_d * target
-        if m._torque_weighted:  # deviation from the nominal torques, and the rate from the last applied
+            qx[:, n:] = -2.0 * cost.Q_d * target
+        if cost.torque_weighted:  # deviation from the nominal torques, and the rate from the last applied
             qu = qp.q[nx:].reshape(N, n)
-            qu[:] = -2.0 * m.Q_n * lin.u[:N]
-            qu[0] -= 2.0 * m.Q_r * m.tau_prev
-            rho = m.rate_reference()
+            qu[:] = -2.0 * cost.Q_n * lin.u[:N]
+            qu[0] -= 2.0 * cost.Q_r * tick.tau_prev
+            rho = tick.rate_reference
             if rho is not None:  # −ρ_kᵀ (u_k − u_{k−1})
                 qu -= rho
                 qu[:-1] += rho[1:]
         # bounds on z
-        lo_x, hi_x = m.state_bounds()
+        lo_x, hi_x = tick.state_lo, tick.state_hi
         qp.lb[:nx] = lo_x.reshape(-1)
         qp.ub[:nx] = hi_x.reshape(-1)
-        qp.lb[nx:] = -m.u_max_all
-        qp.ub[nx:] = m.u_max_all
+        qp.lb[nx:] = -self.u_max_all
+        qp.ub[nx:] = self.u_max_all
 
-    def build(self, x0: np.ndarray) -> None:
+    def build(self, x0: np.ndarray, tick: TickTerms) -> None:
         """The QP in z, then moved to the deviation δ = z − z̄ from the nominal z̄ and scaled."""
-        m, N, qp = self.mpc, self.mpc.N, self.qp
-        self._write(x0)
-        self.z_bar = np.concatenate([m.lin.x[1 : N + 1].reshape(-1), m.lin.u[:N].reshape(-1)])
-        qp.P_data *= m.cost_scale
-        qp.q *= m.cost_scale
+        cost, N, qp = self.cost, self.N, self.qp
+        self._write(x0, tick)
+        self.z_bar = np.concatenate([self.lin.x[1 : N + 1].reshape(-1), self.lin.u[:N].reshape(-1)])
+        qp.P_data *= cost.cost_scale
+        qp.q *= cost.cost_scale
         qp.q += qp.hessian_times(self.z_bar)
         Cz = qp.constraints_times(self.z_bar)
         qp.l -= Cz
@@ -206,7 +307,7 @@ class SparseForm(Form):
         qp.u[qp.equality_rows] = qp.l[qp.equality_rows]  # keep equalities bit-identical
 
     def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
-        n, N = self.mpc.n, self.mpc.N
+        n, N = self.n, self.N
         z = self.z_bar + delta
         return z[: 2 * n * N].reshape(N, 2 * n), z[2 * n * N :].reshape(N, n)
 
@@ -220,37 +321,37 @@ class StagewiseForm(Form):
         (w_{k+1} = u_k, w_0 the torque applied at the last tick), so that (u_k − w_k)ᵀ Q_r (u_k − w_k)
         is a stage cost (its cross term in S). The constant parts are written once; each tick writes
         the nominal's A_k, B_k, r_k, the task blocks and the bounds (``build``)."""
-        m = self.mpc
-        n, N, c = m.n, m.N, m.cost_scale
-        nw = n if m._rate_weighted else 0
+        cost = self.cost
+        n, N, c = self.n, self.N, cost.cost_scale
+        nw = n if cost.rate_weighted else 0
         self.nz = N * (3 * n + nw)
         qp = self.qp = StageQp(N, 2 * n + nw, n, nw)  # A and B: the [q; q̇] rows; w_{k+1} = u_k
-        qp.R[:] = np.diag(2.0 * (m.Q_u + m.Q_n + m.Q_r) * c)
-        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * m.Q_d * c)
+        qp.R[:] = np.diag(2.0 * (cost.Q_u + cost.Q_n + cost.Q_r) * c)
+        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * cost.Q_d * c)
         if nw:
-            qp.S[:, :, 2 * n :] = np.diag(-2.0 * m.Q_r * c)
-            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * m.Q_r * c)  # x_N has no next torque
+            qp.S[:, :, 2 * n :] = np.diag(-2.0 * cost.Q_r * c)
+            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * cost.Q_r * c)  # x_N has no next torque
         self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
 
-    def build(self, x0: np.ndarray) -> None:
+    def build(self, x0: np.ndarray, tick: TickTerms) -> None:
         """The QP in x and u, then recentred on the nominal (``StageQp.recentre``: its unknowns are
         the deviations from the nominal's states, torques and, for the rate term, previous torques,
         as the other formulations' δ)."""
-        m = self.mpc
-        n, N, lin, qp, c = m.n, m.N, m.lin, self.qp, m.cost_scale
+        cost = self.cost
+        n, N, lin, qp, c = self.n, self.N, self.lin, self.qp, cost.cost_scale
         qp.A[:] = lin.A[:N]
         qp.B[:] = lin.B[:N]
         qp.b[:] = 0.0
         qp.b[:, : 2 * n] = lin.r[:N]
-        P_q, lin_q = m.task_terms()
+        P_q, lin_q = self.task_terms()
         np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
         qp.q[:] = 0.0
         np.multiply(lin_q, c, out=qp.q[1:, :n])
-        target = m.damping_target()
+        target = tick.damping_target
         if target is not None:
-            np.multiply(target, -2.0 * m.Q_d * c, out=qp.q[1:, n : 2 * n])
-        np.multiply(lin.u[:N], -2.0 * m.Q_n * c, out=qp.r)
-        rho = m.rate_reference()
+            np.multiply(target, -2.0 * cost.Q_d * c, out=qp.q[1:, n : 2 * n])
+        np.multiply(lin.u[:N], -2.0 * cost.Q_n * c, out=qp.r)
+        rho = tick.rate_reference
         if rho is not None:  # −ρ_kᵀ (u_k − w_k)
             qp.r -= c * rho
             qp.q[:N, 2 * n :] += c * rho
@@ -258,31 +359,30 @@ class StagewiseForm(Form):
         x_bar[:, : 2 * n] = lin.x
         qp.x0[: 2 * n] = x0
         if qp.nx > 2 * n:
-            qp.x0[2 * n :] = m.tau_prev
-            x_bar[0, 2 * n :] = m.tau_prev
+            qp.x0[2 * n :] = tick.tau_prev
+            x_bar[0, 2 * n :] = tick.tau_prev
             x_bar[1:, 2 * n :] = lin.u[:N]
-        lo_x, hi_x = m.state_bounds()
+        lo_x, hi_x = tick.state_lo, tick.state_hi
         qp.lx[1:, : 2 * n] = lo_x
         qp.ux[1:, : 2 * n] = hi_x
-        qp.lu[:] = -m.u_max
-        qp.uu[:] = m.u_max
+        qp.lu[:] = -self.u_max
+        qp.uu[:] = self.u_max
         qp.recentre(x_bar, lin.u[:N])
         self.z_bar = None
 
     def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
         """δ of [x_1..x_N (with w), u_0..u_{N−1}], recentred back."""
-        m = self.mpc
-        n, N, nx = m.n, m.N, self.qp.nx
+        n, N, nx = self.n, self.N, self.qp.nx
         xs = delta[: N * nx].reshape(N, nx)[:, : 2 * n] + self._stage_centre[1:, : 2 * n]
-        return xs, delta[N * nx :].reshape(N, n) + m.lin.u[:N]
+        return xs, delta[N * nx :].reshape(N, n) + self.lin.u[:N]
 
 
 class CondensedForm(Form):
     """Decision δ (the torques' deviation), x_{1..N} = x_free + G δ."""
 
     def _setup(self) -> None:
-        m = self.mpc
-        n, N = m.n, m.N
+        cost = self.cost
+        n, N = self.n, self.N
         nx, nu = 2 * n * N, n * N
         self.nz = nu
         # full patterns; G and the Hessian are sliding windows handed to the QP by reference
@@ -292,12 +392,12 @@ class CondensedForm(Form):
         self._P = SlidingWindow(N, n, n)
         self._T = SlidingWindow(N, 2 * n, 2 * n, mirrored=True)  # T_kj = A_k ⋯ A_j (j ≤ k): the transitions
         self.x_free = np.zeros((N, 2 * n))
-        self.task_rows = t = m.w.size
-        rows = t + n + (n if m._posture_weighted else 0)
+        self.task_rows = t = cost.w.size
+        rows = t + n + (n if cost.posture_weighted else 0)
         self._F = np.zeros((N, rows, 2 * n))
-        self._F[:, t : t + n, n:] = np.diag(m.sqrt_qd2 * np.sqrt(m.cost_scale))
-        if m._posture_weighted:
-            self._F[:, t + n :, :n] = np.diag(np.sqrt(2.0 * m.Q_p * m.cost_scale))
+        self._F[:, t : t + n, n:] = np.diag(cost.sqrt_qd2 * np.sqrt(cost.cost_scale))
+        if cost.posture_weighted:
+            self._F[:, t + n :, :n] = np.diag(np.sqrt(2.0 * cost.Q_p * cost.cost_scale))
         self._outer = np.zeros((nu, nu))
         self._condensed_at: np.ndarray | None = None
         self._G_valid = False
@@ -306,9 +406,8 @@ class CondensedForm(Form):
     def _condense(self, x0: np.ndarray) -> None:
         """G and the free response of x_{1..N} = x_free + G δ (eq. 20–22, in the deviation δ from the
         nominal torques) at the present state x0."""
-        m = self.mpc
         p = self._pending_shifts
-        if self._G_valid and p < m.N:
+        if self._G_valid and p < self.N:
             for j in range(1, p + 1):  # the j-th shift's new last stage is now p − j stages back
                 self._shift_condensed(p - j)
         else:
@@ -329,8 +428,8 @@ class CondensedForm(Form):
     def _condense_matrices(self) -> None:
         """G by forward recursion over the stages (only the block lower triangle is written; the
         rest of G stays zero), and the Hessian it makes."""
-        m = self.mpc
-        n, N, lin = m.n, m.N, m.lin
+        cost = self.cost
+        n, N, lin = self.n, self.N, self.lin
         nu = n * N
         G, T, r = self.G, self._T.view, 2 * n
         G[:] = 0.0
@@ -347,16 +446,16 @@ class CondensedForm(Form):
         self._T.mirror()
         # Σ_s ‖√(2W) Ĵ_s q_s‖² + ‖√(2Q_d) q̇_s‖² with x_s = rows of G u + h: P = (FG)ᵀ(FG) + 2Q_u
         F = self._F  # per stage blockdiag(√(2W) Ĵ_s, √(2Q_d)) · √scale: the cost's square root on x_s
-        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * m._sqrt_w2_scaled[None, :, None]
+        F[:, : self.task_rows, :n] = lin.J[1 : N + 1] * cost.sqrt_w2_scaled[None, :, None]
         TV = np.matmul(F, G.reshape(N, 2 * n, nu)).reshape(-1, nu)
         Pu = self.Pu
         np.matmul(TV.T, TV, out=Pu)
         diagonal = np.arange(nu)
-        Pu[diagonal, diagonal] += m._P_u_diag_scaled
-        if m._rate_weighted:
+        Pu[diagonal, diagonal] += cost.P_u_diag_scaled
+        if cost.rate_weighted:
             off = diagonal[: nu - n]
-            Pu[off, off + n] += m._P_u_off_scaled
-            Pu[off + n, off] += m._P_u_off_scaled
+            Pu[off, off + n] += cost.P_u_off_scaled
+            Pu[off + n, off] += cost.P_u_off_scaled
         self._G_valid = True
 
     def _shift_condensed(self, back: int = 0) -> None:
@@ -364,8 +463,8 @@ class CondensedForm(Form):
         new stage of products, instead of the O(N³) recursion): along a shifted nominal the condensed
         matrices are the old ones without their first stage and input, plus one new last stage,
         whose linearisation now sits ``back`` stages before the end when several shifts are pending."""
-        m = self.mpc
-        n, N, lin = m.n, m.N, m.lin
+        cost = self.cost
+        n, N, lin = self.n, self.N, self.lin
         nu = n * N
         r = 2 * n
         nx = r * N
@@ -383,69 +482,68 @@ class CondensedForm(Form):
         Pu[nu - n :, :] = 0.0
         Pu[:, nu - n :] = 0.0
         F_last = self._F[-1]
-        F_last[: self.task_rows, :n] = lin.J[N - back] * m._sqrt_w2_scaled[:, None]
+        F_last[: self.task_rows, :n] = lin.J[N - back] * cost.sqrt_w2_scaled[:, None]
         TV_last = F_last @ G[nx - r :]
         Pu += np.matmul(TV_last.T, TV_last, out=self._outer)  # one buffer, reused: it stays in cache
-        if m._torque_weighted:
+        if cost.torque_weighted:
             last = np.arange(nu - n, nu)
-            Pu[last, last] += m._P_u_diag_scaled[last]
-            if m._rate_weighted and N > 1:  # the old last stage gains its second difference
+            Pu[last, last] += cost.P_u_diag_scaled[last]
+            if cost.rate_weighted and N > 1:  # the old last stage gains its second difference
                 before = last - n
-                Pu[before, before] += m._Q_r2_scaled
-                Pu[before, last] += m._P_u_off_scaled[-n:]
-                Pu[last, before] += m._P_u_off_scaled[-n:]
+                Pu[before, before] += cost.Q_r2_scaled
+                Pu[before, last] += cost.P_u_off_scaled[-n:]
+                Pu[last, before] += cost.P_u_off_scaled[-n:]
 
     def _condense_free(self, x0: np.ndarray) -> None:
         """The states the nominal torques give from x0: the nominal's, plus the transitions of the
         deviation x0 − x̂_0 (the model is exact on the nominal, eq. 19)."""
-        m = self.mpc
-        n, N = m.n, m.N
-        delta0 = x0 - m.lin.x[0]
+        n, N = self.n, self.N
+        delta0 = x0 - self.lin.x[0]
         np.matmul(self._T.view[:, : 2 * n], delta0, out=self.x_free.reshape(-1))
-        self.x_free += m.lin.x[1 : N + 1]
+        self.x_free += self.lin.x[1 : N + 1]
         self._condensed_at = x0.copy()
 
-    def build(self, x0: np.ndarray) -> None:
+    def build(self, x0: np.ndarray, tick: TickTerms) -> None:
         """The QP in the deviation δ from the nominal torques z̄: x_{1..N} = x_free + G δ, so the
         state rows are bounds minus x_free, and the gradient is Gᵀ (the state cost's gradient at
         x_free) + 2 Q_u z̄ — all scaled as the Hessian (``build_qp``)."""
-        m = self.mpc
-        n, N, qp = m.n, m.N, self.qp
+        cost = self.cost
+        n, N, qp = self.n, self.N, self.qp
         self._condense(x0)
-        self.z_bar = z_bar = m.lin.u[:N].reshape(-1).copy()
+        self.z_bar = z_bar = self.lin.u[:N].reshape(-1).copy()
         xs = self.x_free
-        P_q, lin_q = m.task_terms()
+        P_q, lin_q = self.task_terms()
         g = np.empty((N, 2 * n))
         g[:, :n] = np.matmul(P_q, xs[:, :n, None])[:, :, 0] + lin_q
-        target = m.damping_target()
-        g[:, n:] = 2.0 * m.Q_d * (xs[:, n:] if target is None else xs[:, n:] - target)
-        g *= m.cost_scale
+        target = tick.damping_target
+        g[:, n:] = 2.0 * cost.Q_d * (xs[:, n:] if target is None else xs[:, n:] - target)
+        g *= cost.cost_scale
         np.matmul(self.G.T, g.reshape(-1), out=qp.q)
-        if m._torque_weighted:  # the torque terms' gradient at δ = 0 (the deviation term's is zero)
+        if cost.torque_weighted:  # the torque terms' gradient at δ = 0 (the deviation term's is zero)
             u_bar = z_bar.reshape(N, n)
-            grad = m._Q_u2_scaled * u_bar
-            if m._rate_weighted:
+            grad = cost.Q_u2_scaled * u_bar
+            if cost.rate_weighted:
                 w = np.empty((N, n))
-                w[0] = u_bar[0] - m.tau_prev
+                w[0] = u_bar[0] - tick.tau_prev
                 np.subtract(u_bar[1:], u_bar[:-1], out=w[1:])
-                w *= m._Q_r2_scaled
-                rho = m.rate_reference()
+                w *= cost.Q_r2_scaled
+                rho = tick.rate_reference
                 if rho is not None:
-                    w -= m.cost_scale * rho
+                    w -= cost.cost_scale * rho
                 grad += w
                 grad[:-1] -= w[1:]
             qp.q += grad.reshape(-1)
-        lo_x, hi_x = m.state_bounds()
+        lo_x, hi_x = tick.state_lo, tick.state_hi
         np.subtract(lo_x.reshape(-1), xs.reshape(-1), out=qp.l)
         np.subtract(hi_x.reshape(-1), xs.reshape(-1), out=qp.u)
-        np.subtract(-m.u_max_all, z_bar, out=qp.lb)
-        np.subtract(m.u_max_all, z_bar, out=qp.ub)
+        np.subtract(-self.u_max_all, z_bar, out=qp.lb)
+        np.subtract(self.u_max_all, z_bar, out=qp.ub)
         qp.set_hessian_dense(self.Pu)
         qp.set_constraints_dense(self.G)
 
     def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):
         """``G_delta``: G δ where the solver computed it, else None."""
-        N, n = self.mpc.N, self.mpc.n
+        N, n = self.N, self.n
         z = self.z_bar + delta
         if self._condensed_at is None or not (self._condensed_at == x0).all():
             self._condense(x0)

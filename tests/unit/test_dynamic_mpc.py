@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from hmpc_cli.controllers import RobotState
-from hmpc_cli.controllers.dynamic_qp import SlidingWindow
+from hmpc_cli.controllers.dynamic_qp import SlidingWindow, TickTerms
 from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"
@@ -260,13 +260,15 @@ def test_the_shifted_condensed_matrices_equal_a_fresh_condensing(terms):
     assert sum(b < a for a, b in zip(offsets, offsets[1:])) == 1  # wrapped once
     mpc.advance_nominal(303 + SlidingWindow.CAPACITY * N + 2)  # three at once
     mpc.build_qp(x0)
-    G_shifted, P_shifted, T_shifted = form.G.copy(), form.Pu.copy(), form._T.view.copy()
-    form._G_valid = False
-    form._condense_matrices()  # the O(N³) recursion on the same (shifted) nominal
-    scale = np.abs(form.Pu).max()
-    np.testing.assert_allclose(G_shifted, form.G, rtol=0, atol=1e-12 * np.abs(form.G).max())
-    np.testing.assert_allclose(P_shifted, form.Pu, rtol=0, atol=1e-10 * scale)
-    np.testing.assert_allclose(T_shifted, form._T.view, rtol=0, atol=1e-12 * np.abs(form._T.view).max())
+    # a form built afresh on the same (shifted) nominal, by the O(N³) recursion, poses the same QP
+    fresh = type(form)(mpc.cost, mpc.lin, mpc.u_max, mpc.semi_implicit)
+    tick = TickTerms(mpc.tau_prev, *mpc.state_bounds(), mpc.damping_target(), mpc.rate_reference())
+    fresh.build(x0, tick)
+    np.testing.assert_allclose(form.G, fresh.G, rtol=0, atol=1e-12 * np.abs(fresh.G).max())
+    np.testing.assert_allclose(form.Pu, fresh.Pu, rtol=0, atol=1e-10 * np.abs(fresh.Pu).max())
+    for name in ("q", "l", "u", "lb", "ub"):
+        a, b = getattr(form.qp, name), getattr(fresh.qp, name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(1.0, np.abs(b).max()), err_msg=name)
 
 
 def test_solver_settings_from_the_config_reach_the_solver():
