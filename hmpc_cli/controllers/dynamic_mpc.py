@@ -52,6 +52,7 @@ import numpy as np
 from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats
 from hmpc_cli.controllers.dynamic_qp import FORMS, DynamicCost, TickTerms
+from hmpc_cli.controllers.estimation import DelayPredictor, StateObserver
 from hmpc_cli.controllers.mpc import RecedingHorizon
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
@@ -133,11 +134,9 @@ class DynamicMpc(RecedingHorizon):
         self.qp = self.form.qp
         self.solver = QpSolver(self.qp, config.solver, tolerance=config.solver_tolerance, **config.solver_settings)
         self.delay = config.delay_compensation_steps or 0  # None (a config built in code): the robot's, 0
-        self._in_flight: list[np.ndarray] = []  # the torques sent and not yet acting (delay compensation)
-        self.observer = config.observer
-        self._estimate: tuple[np.ndarray, np.ndarray] | None = None  # the observer's (q, q̇), None: none yet
+        self.predictor = DelayPredictor(model, dt_s, self.delay)  # the torques sent and not yet acting
+        self.observer = StateObserver(model, dt_s, config.observer) if config.observer is not None else None
         self._acting = np.zeros(n)  # the torque acting over the present tick (the observer's input)
-        self._disturbance = np.zeros(n)  # the observer's estimate of the joint torque the model misses
         self.anchor = np.zeros(2 * n)
         self._linearisation_s = 0.0  # the nominal's linearisation is timed apart (``_stage``)
 
@@ -280,41 +279,11 @@ class DynamicMpc(RecedingHorizon):
         return self.form.unpack(delta, x0, G_delta)
 
     # -- the controller interface -------------------------------------------------------------------
-    def _model_step(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One tick of the model under torque tau: the semi-implicit Euler step (the simulator's)."""
-        dq = dq + self.dt * self.model.forward_dynamics(q, dq, tau)
-        return q + self.dt * dq, dq
-
-    def _predicted(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The state ``delay`` ticks ahead: the model's steps under the torques still in flight, oldest first."""
-        for tau in self._in_flight:
-            q, dq = self._model_step(q, dq, tau)
-        return q, dq
-
-    def _observed(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The observer's estimate of the present state (``ObserverConfig``): the model's step from the
-        last estimate under the torque that acted and the estimated disturbance, corrected by the
-        measurement (q, dq)."""
-        if self._estimate is None:  # the first tick: nothing predicted yet
-            self._estimate = (q.copy(), dq.copy())
-            self._disturbance = np.zeros(self.n)
-            return self._estimate
-        q_hat, dq_hat = self._estimate
-        dt, obs = self.dt, self.observer
-        q_pred, dq_pred = self._model_step(q_hat, dq_hat, self._acting + self._disturbance)
-        r_q, r_dq = q - q_pred, dq - dq_pred
-        if obs.disturbance_gain:  # the torque that explains the residual, taken in by a share per tick
-            unexplained = self.model.mass_matrix(q_hat) @ (r_dq + r_q / dt) / dt
-            self._disturbance = self._disturbance + obs.disturbance_gain * unexplained
-        q_hat = q_pred + obs.position_gain * r_q
-        dq_hat = dq_pred + obs.velocity_gain * r_dq + (obs.position_to_velocity_gain / dt) * r_q
-        self._estimate = (q_hat, dq_hat)
-        return self._estimate
-
     def reset(self, state: RobotState) -> None:
-        self._estimate = None
+        if self.observer is not None:
+            self.observer.reset()
         # before the first command the drive holds the robot: the torques in flight are its gravity torque
-        self._in_flight = [np.clip(self.model.gravity(state.q), -self.tau_max, self.tau_max)] * self.delay
+        self.predictor.reset(np.clip(self.model.gravity(state.q), -self.tau_max, self.tau_max))
         self.anchor = np.concatenate([state.q, state.dq])
         self.rollout_fresh(0, self.anchor)
         self.tau_prev = np.clip(self.lin.u[0], -self.tau_max, self.tau_max)
@@ -325,9 +294,9 @@ class DynamicMpc(RecedingHorizon):
     def compute(self, t: float, state: RobotState) -> Command:
         n = self.n
         if self.observer is not None:  # the estimate stands for the measurement from here on
-            state = RobotState(*self._observed(state.q, state.dq))
+            state = RobotState(*self.observer.observe(state.q, state.dq, self._acting))
         if self.delay:  # plan for the tick this torque will act at, from the state predicted for it
-            q_pred, dq_pred = self._predicted(state.q, state.dq)
+            q_pred, dq_pred = self.predictor.predict(state.q, state.dq)
             state = RobotState(q_pred, dq_pred)
             t = t + self.delay * self.dt
         i = self.osc.stack.index(t)
@@ -342,8 +311,7 @@ class DynamicMpc(RecedingHorizon):
         u_hat = self.lin.u[0]  # a blown-up nominal's is no reference for the next tick's correction
         self._u_hat_prev = u_hat.copy() if np.isfinite(u_hat).all() else tau.copy()
         if self.delay:  # the oldest torque in flight reaches the drive now; this one joins the queue
-            self._acting = self._in_flight[0]
-            self._in_flight = [*self._in_flight[1:], tau]
+            self._acting = self.predictor.send(tau)
         else:
             self._acting = tau
         self.anchor = x1
