@@ -53,7 +53,7 @@ from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, T
 from hmpc_cli.controllers.base import Command, RobotState, StepStats
 from hmpc_cli.controllers.dynamic_qp import FORMS, DynamicCost, TickTerms
 from hmpc_cli.controllers.estimation import DelayPredictor, StateObserver
-from hmpc_cli.controllers.mpc import RecedingHorizon
+from hmpc_cli.controllers.mpc import RecedingHorizon, box_about, fill_task_jacobians
 from hmpc_cli.controllers.osc import Osc
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
@@ -150,12 +150,7 @@ class DynamicMpc(RecedingHorizon):
         u = self.osc.compute_torque(k, q, dq)
         lin.x[s] = x
         lin.u[s] = u
-        J = lin.J[s]
-        if self.full_jacobians:
-            J[:] = self.osc.stack.J
-        else:
-            for rows, J_pre in zip(self.osc.stack.slices, self.osc.projected):
-                J[rows] = J_pre
+        fill_task_jacobians(lin.J[s], self.osc.stack, self.osc.projected, self.full_jacobians)
         lin.residual[s] = self.osc.stack.error  # the tasks' errors, stacked
         self._stage_task_terms(s)
         t0 = time.perf_counter()
@@ -245,8 +240,7 @@ class DynamicMpc(RecedingHorizon):
                 np.full(n, self.config.terminal_velocity_tolerance_rad_s),
             ]
         )
-        lo[-1] = np.maximum(lo[-1], x_hat - eps)
-        hi[-1] = np.minimum(hi[-1], x_hat + eps)
+        box_about(lo[-1], hi[-1], x_hat, eps)
         return lo, hi
 
     @property

@@ -29,6 +29,24 @@ def per_joint(value: float | list[float], n: int) -> np.ndarray:
     return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
 
 
+def box_about(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, tolerance, scale: float = 1.0) -> None:
+    """Narrow the bounds [lo, hi] (in place) to [(centre − tolerance) scale, (centre + tolerance) scale]
+    where those are tighter: the terminal box about the nominal's last stage (positions, velocities,
+    or velocities as the per-tick differences a sparse form bounds, ``scale`` = dt)."""
+    np.maximum(lo, (centre - tolerance) * scale, out=lo)
+    np.minimum(hi, (centre + tolerance) * scale, out=hi)
+
+
+def fill_task_jacobians(out: np.ndarray, stack, projected: list[np.ndarray], full: bool) -> None:
+    """A nominal stage's stacked task Jacobians into ``out``: each task's own (``task_jacobians:
+    full``) or the nominal's projected J^(j|pre) (``projected``, the paper's)."""
+    if full:
+        out[:] = stack.J
+    else:
+        for rows, J_pre in zip(stack.slices, projected):
+            out[rows] = J_pre
+
+
 class PlanBuffer:
     """The last solved plan of an MPC (arrays of N stages each), kept for the fallback of a tick whose
     QP is not solved: the plan moved on by one stage, as long as two or more stages are left."""

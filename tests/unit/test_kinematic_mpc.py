@@ -219,7 +219,7 @@ def test_riccati_and_daqp_plan_the_same_where_acceleration_limits_bind():
     C in the sparse form; the same tick's QP gives the same plan."""
     mpc, state, _, tick = _through_the_pass()
     staged, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=riccati"])
-    assert staged.stagewise
+    assert type(staged.form).__name__ == "StagewiseForm"
     ref, x_ref, x_got = plans_of_both_forms(mpc, staged, state, tick)
     acc = planned_accelerations(mpc, state, x_ref)
     assert np.isclose(np.abs(acc), mpc.a_max, rtol=1e-6).any()  # some bind
@@ -249,7 +249,7 @@ def test_a_joint_running_into_its_position_limit_brakes_in_time():
     """The first step's braking bound: from the fastest velocity it allows, braking at the assumed
     share of the limit, a joint stops before its limit, and the bound allows that braking every tick."""
     mpc, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=daqp"])
-    dt, a = mpc.dt, mpc.VIABLE_BRAKING * mpc.a_max
+    dt, a = mpc.dt, mpc.form.VIABLE_BRAKING * mpc.a_max
     q = mpc.upper - 0.3
     v = mpc.viable_velocity(q)[1]  # at the bound: as fast as allowed towards the upper limit
     for _ in range(100_000):
