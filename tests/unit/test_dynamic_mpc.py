@@ -232,6 +232,24 @@ def transitions_and_G(mpc):
     return G, T
 
 
+@pytest.mark.parametrize("shifts", [1, 3])
+def test_a_condensed_form_shifted_poses_the_qp_a_fresh_one_does(shifts):
+    """The fast check of the condensed form's shift (the slow test below goes through the windows'
+    wrap): after one shift, or three pending at once, the QP equals a form built afresh."""
+    mpc, state, _ = make_mpc(["controllers.dynamic_mpc.formulation=condensed", "controllers.dynamic_mpc.horizon=6"])
+    state = moving_state(mpc, 300)  # moving: every stage's linearisation is its own
+    x0 = np.concatenate([state.q, state.dq])
+    mpc.rollout_fresh(300, x0)
+    mpc.build_qp(x0)
+    mpc.advance_nominal(300 + shifts)
+    mpc.build_qp(x0)
+    fresh = type(mpc.form)(mpc.cost, mpc.lin, mpc.u_max, mpc.semi_implicit)
+    fresh.build(x0, TickTerms(mpc.tau_prev, *mpc.state_bounds(), mpc.damping_target(), mpc.rate_reference()))
+    np.testing.assert_allclose(mpc.form.G, fresh.G, rtol=0, atol=1e-12 * np.abs(fresh.G).max())
+    np.testing.assert_allclose(mpc.form.Pu, fresh.Pu, rtol=0, atol=1e-10 * np.abs(fresh.Pu).max())
+    np.testing.assert_allclose(mpc.qp.q, fresh.qp.q, rtol=0, atol=1e-9 * max(1.0, np.abs(fresh.qp.q).max()))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("terms", TORQUE_TERMS)
 def test_the_shifted_condensed_matrices_equal_a_fresh_condensing(terms):

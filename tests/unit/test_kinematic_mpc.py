@@ -23,6 +23,9 @@ def drive_to(mpc, state, tick):
     return state
 
 
+RICCATI_PLAN_GAP_RAD = 1e-5  # riccati's plan against daqp's on the same QP (see its use)
+
+
 def plans_of_both_forms(sparse_mpc, staged_mpc, state, tick):
     """The same tick's QP built by both forms from the same nominal and solved by daqp (sparse) and
     riccati (stage-wise): daqp's result and both plans (N × n positions)."""
@@ -180,7 +183,10 @@ def test_the_stagewise_form_solved_by_riccati_plans_what_clarabel_plans(margin):
     assert np.all(np.abs(velocity) <= mpc.v_max + 1e-6)
     if margin < 0.5:
         assert np.isclose(np.abs(velocity), mpc.v_max, rtol=1e-5).any()
-    np.testing.assert_allclose(x_got, x_ref, atol=1e-6)
+    # the plans' gap measured (2026-12-17, ticks 2300, 2450 and 2600, both margins): at most 3.4e-6 rad,
+    # riccati's relative tolerance 1e-9 on a Hessian that is nearly flat near the singularity; 3 x that
+    # (Clarabel's own gap here, 2.6e-5, stays outside it); the objective is the sharper check below
+    np.testing.assert_allclose(x_got, x_ref, atol=RICCATI_PLAN_GAP_RAD)
     assert dense_objective(mpc.qp, deviation(mpc, x_got)) == pytest.approx(
         dense_objective(mpc.qp, ref.x), rel=1e-9, abs=1e-15
     )
