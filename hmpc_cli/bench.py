@@ -31,12 +31,14 @@ import numpy as np
 from hmpc_cli.calibration import measure
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.errors import ConfigError, SolverError
+from hmpc_cli.formulations import FORMULATIONS as _TABLE
 from hmpc_cli.scenario import load_scenario
 
 DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
 DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")
 DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
-FORMULATIONS = ("sparse", "condensed", "stagewise", "paper")
+# every MPC formulation of the table (formulations.FORMULATIONS) and the paper's set-up
+FORMULATIONS = (*dict.fromkeys(f for forms in _TABLE.values() for f in forms), "paper")
 MPC_KINDS = ("kinematic_mpc", "dynamic_mpc")
 BASELINE_KINDS = ("osc", "hierarchical_ik")
 SCALING_MIN_HORIZON = 5
@@ -126,7 +128,9 @@ def plan_bench(
     baselines: bool = True,
 ) -> list[BenchJob]:
     """Every combination, each config validated (so nothing runs when any is wrong)."""
-    from hmpc_cli.qp import SOLVERS, STAGEWISE_SOLVERS, available_solvers
+    from hmpc_cli.formulations import AUTO, SOLVERS, takes
+    from hmpc_cli.formulations import FORMULATIONS as FORMS_OF
+    from hmpc_cli.qp import available_solvers
 
     installed = available_solvers()
     formulations = _split(formulations, FORMULATIONS)
@@ -162,18 +166,16 @@ def plan_bench(
         for name in names:
             kind = base.controllers[name].kind
             for formulation in formulations:
-                if formulation == "condensed" and kind != "dynamic_mpc":
+                # the paper's: the controller's dense form, quadprog, the nominal rolled out every tick
+                form = AUTO[kind].dense if formulation == "paper" else formulation
+                if form not in FORMS_OF[kind]:
                     continue
-                combos = ["quadprog"] if formulation == "paper" else solvers
-                # riccati solves the stagewise form alone, and only it does (the others: sparse, condensed)
-                combos = [s for s in combos if (s in STAGEWISE_SOLVERS) == (formulation == "stagewise")]
+                combos = ["quadprog"] if formulation == "paper" else [s for s in solvers if takes(kind, form, s)]
                 for solver in combos:
                     for N in horizons:
                         o = [f"controllers.{name}.horizon={N}", f"controllers.{name}.solver={solver}"]
                         if formulation == "paper":
                             o.append(f"controllers.{name}.nominal=fresh")
-                        dense = "condensed" if kind == "dynamic_mpc" else "sparse"  # the paper's form
-                        form = dense if formulation == "paper" else formulation
                         o.append(f"controllers.{name}.formulation={form}")
                         jobs.append(BenchJob(base.name, Path(path), name, kind, formulation, solver, N, extra + o))
     # an explicit --controller must exist somewhere; the default pair runs wherever it is defined

@@ -17,9 +17,7 @@ from typing import Annotated
 import typer
 
 from hmpc_cli.errors import ConfigError, HmpcError, Interrupted, OutputError
-
-# for --help without importing the solvers (tests/integration/test_cli.py checks it is qp.SOLVERS)
-SOLVER_CHOICES = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
+from hmpc_cli.formulations import SOLVERS as SOLVER_CHOICES  # plain data: --help loads no solver
 
 
 def _controllers_option(what: str):

@@ -8,9 +8,11 @@ forbid unknown keys; NaN and infinity are rejected everywhere. Errors come out a
 from __future__ import annotations
 
 import re
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from hmpc_cli.formulations import AUTO, FORMULATIONS, STAGE_SOLVERS, takes
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Gains3 = Annotated[list[Annotated[float, Field(ge=0)]], Field(min_length=3, max_length=3)]
@@ -356,40 +358,35 @@ class _MpcConfig(_Strict):
     @model_validator(mode="before")
     @classmethod
     def _resolve_auto(cls, data: Any) -> Any:
-        """``formulation: auto`` and ``solver: auto`` (the defaults) become what they pick, so the config
-        shows (and the run's config.yaml records) the ones used: with both on auto, the stage-wise form
-        and riccati from the horizon where they are the faster (``STAGEWISE_FROM``, measured), the
-        controller's dense form and daqp below it; ``solver: riccati`` alone implies the stage-wise form."""
+        """``formulation: auto`` and ``solver: auto`` (the defaults) become what they pick
+        (``formulations.AUTO``, the one table), so the config shows (and the run's config.yaml
+        records) the ones used; ``solver: riccati`` alone implies the stage-wise form."""
         if not isinstance(data, dict):
             return data
         data = dict(data)
+        kind = cls.model_fields["kind"].default
         solver = data.get("solver", "auto")
         if data.get("formulation", "auto") == "auto":
-            if solver == "riccati" or solver == "auto" and cls._long_horizon(data):
-                data["formulation"] = "stagewise"
-            else:
-                data["formulation"] = cls.DENSE_FORMULATION
-        if solver == "auto":
-            data["solver"] = cls._auto_solver(data)
+            stage = solver in STAGE_SOLVERS or solver == "auto" and cls._long_horizon(data)
+            data["formulation"] = "stagewise" if stage else AUTO[kind].dense
+        if solver == "auto" and data["formulation"] in FORMULATIONS[kind]:
+            data["solver"] = FORMULATIONS[kind][data["formulation"]].auto
         return data
 
     @classmethod
     def _long_horizon(cls, data: dict) -> bool:
         horizon = data.get("horizon", cls.model_fields["horizon"].default)
-        return isinstance(horizon, int) and not isinstance(horizon, bool) and horizon >= cls.STAGEWISE_FROM
+        stagewise_from = AUTO[cls.model_fields["kind"].default].stagewise_from
+        return isinstance(horizon, int) and not isinstance(horizon, bool) and horizon >= stagewise_from
 
     @model_validator(mode="after")
     def _solver_fits_the_formulation(self) -> _MpcConfig:
         formulation = self.formulation  # every MPC config has one
-        if (self.solver == "riccati") != (formulation == "stagewise"):
-            if self.solver == "riccati":
+        if not takes(self.kind, formulation, self.solver):
+            if self.solver in STAGE_SOLVERS:
                 raise ValueError(f"solver: riccati solves formulation: stagewise only (got formulation: {formulation})")
             raise ValueError(f"formulation: stagewise is solved by solver: riccati only (got solver: {self.solver})")
         return self
-
-    @classmethod
-    def _auto_solver(cls, data: dict) -> str:
-        raise NotImplementedError
 
 
 # ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, docs/performance.md
@@ -476,13 +473,6 @@ class KinematicMpcConfig(_MpcConfig):
     )
     terminal_position_tolerance_rad: float = Field(0.01, gt=0, description="terminal box half-width (eps_q)")
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0, description="terminal box half-width (eps_v)")
-
-    DENSE_FORMULATION: ClassVar[str] = "sparse"
-    STAGEWISE_FROM: ClassVar[int] = 20  # hmpc bench configs/singularity.yaml -c kinematic_mpc (docs/performance.md)
-
-    @classmethod
-    def _auto_solver(cls, data: dict) -> str:
-        return "riccati" if data.get("formulation") == "stagewise" else "daqp"
 
 
 class DynamicMpcConfig(_MpcConfig):
@@ -610,14 +600,6 @@ class DynamicMpcConfig(_MpcConfig):
     velocity_limit_margin: float = Field(0.95, gt=0, le=1)
     terminal_position_tolerance_rad: float = Field(0.01, gt=0)
     terminal_velocity_tolerance_rad_s: float = Field(0.05, gt=0)
-
-    DENSE_FORMULATION: ClassVar[str] = "condensed"
-    STAGEWISE_FROM: ClassVar[int] = 20  # hmpc bench configs/payload.yaml -c dynamic_mpc (docs/performance.md)
-
-    @classmethod
-    def _auto_solver(cls, data: dict) -> str:
-        formulation = data["formulation"]
-        return {"condensed": "daqp", "stagewise": "riccati"}.get(formulation, "clarabel")
 
 
 ControllerConfig = Annotated[

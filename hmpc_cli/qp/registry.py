@@ -15,11 +15,11 @@ import time
 import numpy as np
 
 from hmpc_cli.errors import SolverError
+from hmpc_cli.formulations import SOLVERS, STAGE_SOLVERS  # the one table
 from hmpc_cli.qp.data import QpData, QpResult
 
-SOLVERS = ("clarabel", "daqp", "quadprog", "osqp", "piqp", "riccati")
 SOLVER_MODULES = {**{name: name for name in SOLVERS}, "riccati": "numba"}  # what each needs installed
-STAGEWISE_SOLVERS = ("riccati",)  # the solvers of a StageQp (every other takes a QpData)
+STAGEWISE_SOLVERS = STAGE_SOLVERS  # the solvers of a StageQp (every other takes a QpData)
 
 
 def adapter_class(solver: str):

@@ -169,3 +169,30 @@ def test_solver_auto_picks_by_formulation_and_records_the_choice():
     chosen = load_scenario(path, ["controllers.dynamic_mpc.solver=clarabel"])
     assert chosen.controllers["dynamic_mpc"].solver == "clarabel"
     assert to_plain(config)["controllers"]["dynamic_mpc"]["solver"] == "daqp"  # what config.yaml records
+
+
+def test_one_table_says_which_forms_each_mpc_has_and_which_solvers_take_them():
+    """issue 32: config validation, auto, the controllers' FORMS, bench and the registry read one table."""
+    from hmpc_cli.bench import FORMULATIONS as BENCH_FORMS
+    from hmpc_cli.cli import SOLVER_CHOICES
+    from hmpc_cli.config import DynamicMpcConfig, KinematicMpcConfig
+    from hmpc_cli.controllers import dynamic_qp, kinematic_qp
+    from hmpc_cli.formulations import AUTO, FORMULATIONS, SOLVERS
+    from hmpc_cli.qp import SOLVERS as REGISTRY_SOLVERS
+
+    assert set(FORMULATIONS["dynamic_mpc"]) == set(dynamic_qp.FORMS)
+    assert set(FORMULATIONS["kinematic_mpc"]) == set(kinematic_qp.FORMS)
+    assert SOLVER_CHOICES == REGISTRY_SOLVERS == SOLVERS
+    assert set(BENCH_FORMS) == {f for forms in FORMULATIONS.values() for f in forms} | {"paper"}
+    for cls in (KinematicMpcConfig, DynamicMpcConfig):
+        kind = cls.model_fields["kind"].default
+        for formulation, form in FORMULATIONS[kind].items():  # auto takes the form's auto solver
+            assert cls(formulation=formulation).solver == form.auto
+            for solver in SOLVERS:
+                if solver in form.solvers:
+                    cls(formulation=formulation, solver=solver)
+                else:
+                    with pytest.raises(ValueError):
+                        cls(formulation=formulation, solver=solver)
+        short, long = cls(horizon=AUTO[kind].stagewise_from - 1), cls(horizon=AUTO[kind].stagewise_from)
+        assert (short.formulation, long.formulation) == (AUTO[kind].dense, "stagewise")
