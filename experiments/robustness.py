@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -74,12 +73,6 @@ def points(torque_nm, velocity_rad_s) -> list[tuple[str, str, float, list[str], 
     realistic = ["plant.actuation_delay_steps=1", "plant.torque_bandwidth_hz=200", "plant.friction_nm=2", *_noise(1)]
     out.append(("together", "1 tick + 200 Hz + 2 N.m + 1 x", 2.0, realistic, 1))
     return out
-
-
-def _simulate(scenario: str, overrides: list[str], name: str) -> dict:
-    from hmpc_cli import api
-
-    return api.run(scenario, controllers=[name], overrides=overrides).metrics.iloc[0].to_dict()
 
 
 def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
@@ -200,11 +193,11 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def collect(tasks, futures, copy: list[str]) -> list[dict]:
-    """The rows, in the planned order, printed as they come."""
+def collect(tasks, results, copy: list[str]) -> list[dict]:
+    """The rows, in the planned order, printed as they come (``results``: each task's metrics)."""
     rows = []
-    for (effect, label, level, name, overrides), future in zip(tasks, futures):
-        m = future.result()
+    for (effect, label, level, name, overrides), metrics in zip(tasks, results):
+        m = metrics.iloc[0].to_dict()
         shown = [o for o in overrides if o not in copy]  # the copy's definition is the same everywhere
         rows.append({"effect": effect, "label": label, "level": level, "overrides": " ".join(shown), **m})
         print(
@@ -262,13 +255,8 @@ def main() -> None:
                     extra = [f"controllers.{COMPENSATED}.delay_compensation_steps={delay}"]
                 tasks.append((effect, label, level, name, [*common, *overrides, *extra]))
         print(f"{len(tasks)} simulations on {args.jobs} workers")
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            futures = [pool.submit(_simulate, str(source), t[4], t[3]) for t in tasks]
-            try:
-                rows = collect(tasks, futures, copy)
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)  # nothing more is started
-                raise
+        specs = [api.RunSpec(source, [t[3]], t[4]) for t in tasks]
+        rows = collect(tasks, api.run_many(specs, args.jobs), copy)  # nothing more starts on an error
         pd.DataFrame(rows).to_csv(run.tmp / "metrics.csv", index=False)
         (run.tmp / "table.md").write_text(table(rows))
         plot(run.tmp / "robustness.png", rows)

@@ -24,7 +24,7 @@ This module's names (``__all__``) are the stable surface; the rest of the packag
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ComparisonResult",
     "RunResult",
+    "RunSpec",
     "ScenarioConfig",
     "SweepHooks",
     "SweepResult",
@@ -47,6 +48,7 @@ __all__ = [
     "load",
     "open_run",
     "run",
+    "run_many",
     "sweep",
 ]
 
@@ -148,7 +150,7 @@ def run(
 
     from hmpc_cli import jobs, results
     from hmpc_cli.metrics import METRIC_COLUMNS, compute_metrics
-    from hmpc_cli.scenario import joint_count, select_controllers, simulated_duration
+    from hmpc_cli.scenario import joint_count, select_controllers, simulated_steps
 
     config, path, texts = _source(config_or_path, overrides)
     if isinstance(controllers, str):
@@ -159,7 +161,7 @@ def run(
         rows = [compute_metrics(r) for r in rollouts]
         folder = None
     else:
-        steps = int(round(simulated_duration(config) / config.simulation.dt_s))
+        steps = simulated_steps(config)
         needed = results.estimated_bytes(steps, len(names), joint_count(config))
         root = results.results_root(results_dir)
         with results.RunDirectory(root / config.name, needed_bytes=needed) as run_dir:
@@ -190,6 +192,40 @@ def open_run(folder: str | Path, controllers: Sequence[str] | None = None) -> Ru
     names = [n for n in names if n in set(metrics["controller"])]
     metrics = metrics[metrics["controller"].isin(names)].reset_index(drop=True)
     return RunResult(config, metrics, {n: results.read_rollout(folder, n) for n in names}, folder)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of ``run_many``: a scenario file, its controllers (None: all) and overrides."""
+
+    config: str | Path
+    controllers: Sequence[str] | None = None
+    overrides: Overrides = None
+
+
+def _metrics_of(spec: RunSpec) -> pd.DataFrame:
+    return run(spec.config, spec.controllers, spec.overrides).metrics
+
+
+def run_many(specs: Sequence[RunSpec], jobs: int = 0) -> Iterator[pd.DataFrame]:
+    """Each spec run in memory in ``jobs`` worker processes (0: one per core), its metrics yielded in
+    the order given as they arrive (a study's many one-off runs; a grid of one scenario is
+    ``sweep``'s). An error or an interruption starts nothing more: the pending runs are cancelled."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    if jobs < 0:
+        raise ConfigError(f"run_many: jobs {jobs}: expected 0 (one per core) or more")
+    specs = list(specs)
+    workers = max(1, min(jobs or (os.cpu_count() or 1), len(specs) or 1))
+    pool = ProcessPoolExecutor(max_workers=workers)
+    try:
+        futures = [pool.submit(_metrics_of, spec) for spec in specs]
+        for future in futures:
+            yield future.result()
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 @dataclass

@@ -92,13 +92,10 @@ class BenchJob:
     config: ScenarioConfig | None = None
 
 
-def _split(values: list[str] | None, default: tuple) -> list[str]:
-    if not values:
-        return list(default)
-    out: list[str] = []
-    for value in values:
-        out += [part.strip() for part in value.split(",") if part.strip()]
-    return out
+def _split(values: list[str] | None, default: tuple, option: str) -> list[str]:
+    from hmpc_cli.overrides import split_names
+
+    return split_names(values, option) or list(default)
 
 
 def parse_horizons(spec: str | None) -> list[int]:
@@ -133,12 +130,12 @@ def plan_bench(
     from hmpc_cli.qp import available_solvers
 
     installed = available_solvers()
-    formulations = _split(formulations, FORMULATIONS)
+    formulations = _split(formulations, FORMULATIONS, "--formulation")
     for f in formulations:
         if f not in FORMULATIONS:
             raise ConfigError(f"--formulation: '{f}' is not one of {', '.join(FORMULATIONS)}")
     if solvers:
-        solvers = _split(solvers, ())
+        solvers = _split(solvers, (), "--solver")
         for s in solvers:
             if s not in SOLVERS:
                 raise ConfigError(f"--solver: '{s}' is not one of {', '.join(SOLVERS)}")
@@ -148,7 +145,7 @@ def plan_bench(
         solvers = installed
     if "paper" in formulations and "quadprog" not in installed:
         raise SolverError("--formulation paper needs quadprog; pip install -e '.[solvers]'")
-    wanted = _split(controllers, DEFAULT_CONTROLLERS)
+    wanted = _split(controllers, DEFAULT_CONTROLLERS, "--controller")
     jobs: list[BenchJob] = []
     found: set[str] = set()
     for path in config_paths:

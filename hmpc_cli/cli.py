@@ -107,14 +107,9 @@ def run(
 
 
 def _names(values: list[str] | None, option: str = "--controller") -> list[str] | None:
-    """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both. An empty name
-    (``-c ''``, ``-c a,``) is refused: it would otherwise mean "all"."""
-    if not values:
-        return None
-    parts = [part.strip() for value in values for part in value.split(",")]
-    if any(not part for part in parts):
-        raise ConfigError(f"{option}: an empty name in {', '.join(repr(v) for v in values)}")
-    return parts
+    from hmpc_cli.overrides import split_names
+
+    return split_names(values, option)
 
 
 def _run(

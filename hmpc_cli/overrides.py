@@ -118,3 +118,14 @@ def is_axis(text: str) -> bool:
         return False
     spec = text.split("=", 1)[1]
     return ".." in spec or ("," in spec and not spec.strip().startswith(("[", "{")))
+
+
+def split_names(values: list[str] | None, option: str) -> list[str] | None:
+    """``-c a,b -c c`` → [a, b, c]: every list option takes commas, repeats, or both (None: none
+    given). An empty name (``-c ''``, ``-c a,``) is refused: it would otherwise mean "all"."""
+    if not values:
+        return None
+    parts = [part.strip() for value in values for part in value.split(",")]
+    if any(not part for part in parts):
+        raise ConfigError(f"{option}: an empty name in {', '.join(repr(v) for v in values)}")
+    return parts

@@ -27,6 +27,7 @@ from hmpc_cli.plant import Plant
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import RobotSetup, build_robot_setup
 from hmpc_cli.rollout import Rollout
+from hmpc_cli.scenario import simulated_steps
 from hmpc_cli.tasks import orientation_error
 from hmpc_cli.trajectories import PosePath, Reference, rpy_to_matrix
 
@@ -105,11 +106,6 @@ def build_path(config: ScenarioConfig, model: RobotModel, q0: np.ndarray) -> Pos
     return PosePath.from_poses(p0, R0, targets, config.trajectory.start_dwell_s, config.trajectory.time_scaling)
 
 
-def steps_of(config: ScenarioConfig, path: PosePath) -> int:
-    duration = config.simulation.duration_s if config.simulation.duration_s is not None else path.duration
-    return max(1, int(round(duration / config.simulation.dt_s)))
-
-
 def build_reference(
     config: ScenarioConfig, setup: RobotSetup, names: list[str] | None = None, model: RobotModel | None = None
 ) -> tuple[Reference, int, int]:
@@ -122,7 +118,7 @@ def build_reference(
     model = model or RobotModel.controller_model(setup)
     check_reach(config, model, setup.limits)
     path = build_path(config, model, setup.initial_q)
-    K = steps_of(config, path)
+    K = simulated_steps(config)
     dt = config.simulation.dt_s
     chosen = [config.controllers[n] for n in names] if names is not None else config.controllers.values()
     margin = max((getattr(c, "horizon", 0) for c in chosen), default=0)

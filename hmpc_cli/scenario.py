@@ -308,11 +308,19 @@ def check_problem_sizes(config: ScenarioConfig, path: Path, n: int) -> None:
 
 
 def simulated_duration(config: ScenarioConfig) -> float:
-    """Seconds one rollout simulates: ``simulation.duration_s``, else the trajectory's own."""
+    """Seconds one rollout simulates: ``simulation.duration_s``, else the trajectory's own (summed in
+    the order the path's moves are laid out, ``PosePath.from_poses``, so the two agree to the bit)."""
     if config.simulation.duration_s is not None:
         return config.simulation.duration_s
-    trajectory = config.trajectory
-    return trajectory.start_dwell_s + sum(w.duration_s + w.dwell_s for w in trajectory.waypoints)
+    t = config.trajectory.start_dwell_s
+    for w in config.trajectory.waypoints:
+        t += w.duration_s + w.dwell_s
+    return t
+
+
+def simulated_steps(config: ScenarioConfig) -> int:
+    """Ticks one rollout simulates (at least one)."""
+    return max(1, int(round(simulated_duration(config) / config.simulation.dt_s)))
 
 
 def check_length(config: ScenarioConfig, path: Path) -> None:

@@ -47,7 +47,7 @@ def run_sweep(
     is the caller's to release (``release``)."""
     from hmpc_cli import results
     from hmpc_cli import sweep as sw
-    from hmpc_cli.scenario import joint_count, simulated_duration
+    from hmpc_cli.scenario import joint_count, simulated_steps
 
     hooks = hooks or SweepHooks()
     state = {} if state is None else state
@@ -74,7 +74,7 @@ def run_sweep(
         sw.check_scheduler(scheduler)
     created = sweep_dir is None
     # the run's up-front free-space estimate, for every point (issue 30: a full disk showed up mid-sweep)
-    steps = int(round(simulated_duration(base) / base.simulation.dt_s))
+    steps = simulated_steps(base)
     needed = results.estimated_bytes(steps, len(names), joint_count(base)) * len(all_jobs)
     made: list[Path] = []
     if sweep_dir is None:

@@ -96,3 +96,14 @@ def test_bad_api_input_is_one_clear_error(tmp_path, write_scenario):
         api.compare([api.RunResult(config, pd.DataFrame(), {})])  # made in memory
     with pytest.raises(ConfigError, match="not a controller"):
         api.run(path, controllers=["nope"])
+
+
+def test_run_many_gives_each_runs_metrics_in_the_order_given(write_scenario):
+    path = write_scenario(small_scenario())
+    specs = [api.RunSpec(path, ["osc"], {**SHORT, "payload.mass_kg": m}) for m in (0, 3)]
+    frames = list(api.run_many(specs, jobs=2))
+    alone = [api.run(s.config, s.controllers, s.overrides).metrics for s in specs]
+    for got, want in zip(frames, alone):
+        pd.testing.assert_frame_equal(_deterministic(got), _deterministic(want))
+    with pytest.raises(ConfigError, match="payload.mass_kg"):
+        list(api.run_many([api.RunSpec(path, ["osc"], {"payload.mass_kg": -1})], jobs=1))
