@@ -374,3 +374,68 @@ def plot(path: Path, rows: list[dict]) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120, format="png")
     plt.close(fig)
+
+
+@dataclass
+class BenchPlan:
+    """``hmpc bench``'s combinations, checked and planned, and where its table goes."""
+
+    out: Path
+    jobs: list[BenchJob]
+    budget_s: float
+    made: list[Path]  # the folders planning made for ``out``: removed again if the bench fails
+
+
+def plan_to(
+    out,
+    config_paths,
+    controllers,
+    horizon: str | None,
+    solvers,
+    formulations,
+    duration_s: float | None,
+    budget_s: float,
+    overrides: list[str],
+    results_dir: str | Path = "results",
+) -> BenchPlan:
+    """Check the times and plan every combination (``out`` default ``<results_dir>/bench/<time>.csv``);
+    nothing runs yet, and on an error no folder this call made is left."""
+    from hmpc_cli.results import remove_empty, results_root
+
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
+        raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")
+    if not (math.isfinite(budget_s) and budget_s > 0):
+        raise ConfigError(f"--budget: expected positive seconds (got {budget_s})")
+    paths = config_paths or [Path(p) for p in DEFAULT_CONFIGS]
+    out = Path(out) if out else results_root(results_dir) / "bench" / f"{time.strftime('%Y%m%d-%H%M%S')}.csv"
+    made = prepare_outputs(out)
+    try:
+        jobs = plan_bench(
+            paths, controllers, parse_horizons(horizon), solvers, formulations, duration_s or None, overrides
+        )
+    except BaseException:
+        remove_empty(made)
+        raise
+    return BenchPlan(out, jobs, budget_s, made)
+
+
+def execute(plan: BenchPlan, advance: Callable[[BenchJob], None] | None = None) -> tuple[list[dict], list[dict]]:
+    """Run a planned bench and write its table, scaling fit and plot to ``plan.out``: (rows, scale)."""
+    from hmpc_cli.errors import OutputError
+    from hmpc_cli.results import remove_empty
+
+    try:
+        rows = run_bench(plan.jobs, plan.budget_s, advance)
+        scale = scaling(rows)
+        try:
+            write_outputs(plan.out, rows, scale)
+        except OSError as exc:  # a full disk (ENOSPC) names no file: name the output
+            if exc.filename:
+                raise
+            raise OutputError(
+                f"--out {plan.out}: {exc.strerror or type(exc).__name__} (while writing the table)"
+            ) from None
+    except BaseException:
+        remove_empty(plan.made)
+        raise
+    return rows, scale

@@ -16,7 +16,8 @@ from typing import Annotated
 
 import typer
 
-from hmpc_cli.errors import ConfigError, HmpcError, Interrupted, OutputError
+from hmpc_cli.console import make_console, print_bench, print_comparison, print_summary
+from hmpc_cli.errors import ConfigError, HmpcError, Interrupted
 from hmpc_cli.formulations import SOLVERS as SOLVER_CHOICES  # plain data: --help loads no solver
 
 
@@ -126,7 +127,7 @@ def _run(
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    console = _console(quiet)
+    console = make_console(quiet)
     with Progress(
         TextColumn("{task.description:<18}"),
         BarColumn(),
@@ -143,7 +144,7 @@ def _run(
             return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
         result = api.run(config, chosen, results_dir=results_dir, plots=plots, progress=progress_for)
-    _print_summary(console, result.metrics.to_dict("records"))
+    print_summary(console, result.metrics.to_dict("records"))
     return result.folder
 
 
@@ -245,7 +246,7 @@ def _sweep(
 
     from hmpc_cli import api
 
-    console = _console(quiet)
+    console = make_console(quiet)
     progress = Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console)
     bar: dict = {}
 
@@ -318,32 +319,8 @@ def _compare(dirs: list[Path], chosen: list[str] | None, out: str | None, result
     from hmpc_cli import api
 
     result = api.compare(dirs, chosen, out=out, results_dir=results_dir)
-    _print_comparison(_console(quiet), result.table, result.differing)
+    print_comparison(make_console(quiet), result.table, result.differing)
     return result.folder
-
-
-def _print_comparison(console, table, differ: list[str]) -> None:
-    from rich.markup import escape
-    from rich.table import Table
-
-    from hmpc_cli.compare import HEADLINE, best_rows
-
-    shown = [c for c in HEADLINE if c[1] in table.columns]
-    best = {column: best_rows(table, column) for _, column, _ in shown}
-    out = Table(title="comparison (*: the best of its controller kind; comparison.csv has every column)")
-    for header in ["run", "controller", *(h for h, _, _ in shown), *differ[:4]]:
-        out.add_column(escape(header), justify="right", no_wrap=header in ("run", "controller"))
-    for i, row in table.iterrows():
-        cells = [str(row["run"]), str(row["controller"])]
-        for _, column, fmt in shown:
-            value = row[column]
-            text = "" if isinstance(value, float) and value != value else fmt.format(value)
-            cells.append(f"{text} *" if i in best[column] and text else text)
-        cells += [escape(str(row[key])) for key in differ[:4]]
-        out.add_row(*cells)
-    console.print(out)
-    if len(differ) > 4:
-        console.print(f"and {len(differ) - 4} more differing keys in comparison.csv: {', '.join(differ[4:])}")
 
 
 @app.command(short_help="Render a run as a video, its controllers side by side.")
@@ -378,7 +355,7 @@ def _animate(run_dir: Path, chosen, fps: float, out: str | None, jobs: int, quie
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
-        console=_console(quiet),
+        console=make_console(quiet),
     ) as progress:
         task = progress.add_task("frames", total=None)
         return render(
@@ -461,41 +438,14 @@ def bench(
 def _bench(
     config_paths, controller, horizon, solver, formulation, duration_s, budget_s, out, overrides, quiet, results_dir
 ) -> Path:
-    import math
-    import time as _time
-
-    from hmpc_cli import bench as b
-    from hmpc_cli.results import remove_empty, results_root
-
-    if duration_s is not None and not (math.isfinite(duration_s) and duration_s >= 0):
-        raise ConfigError(f"--duration: expected seconds ≥ 0 (got {duration_s})")
-    if not (math.isfinite(budget_s) and budget_s > 0):
-        raise ConfigError(f"--budget: expected positive seconds (got {budget_s})")
-    paths = config_paths or [Path(p) for p in b.DEFAULT_CONFIGS]
-    out = out or results_root(results_dir) / "bench" / f"{_time.strftime('%Y%m%d-%H%M%S')}.csv"
-    made = b.prepare_outputs(out)
-    try:
-        return _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet)
-    except BaseException:
-        remove_empty(made)
-        raise
-
-
-def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, quiet) -> Path:
-    from hmpc_cli import bench as b
-
-    jobs = b.plan_bench(
-        paths,
-        controller,
-        b.parse_horizons(horizon),
-        solver,
-        formulation,
-        duration_s if duration_s else None,
-        overrides,
-    )
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    console = _console(quiet)
+    from hmpc_cli import bench as b
+
+    plan = b.plan_to(
+        out, config_paths, controller, horizon, solver, formulation, duration_s, budget_s, overrides, results_dir
+    )
+    console = make_console(quiet)
     with Progress(
         TextColumn("{task.description:<60}"),
         BarColumn(),
@@ -504,7 +454,7 @@ def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s
         console=console,
         auto_refresh=False,  # no refresh thread taking the GIL mid-tick: redrawn between combinations
     ) as progress:
-        task = progress.add_task("bench", total=len(jobs))
+        task = progress.add_task("bench", total=len(plan.jobs))
 
         def advance(job) -> None:
             if progress.tasks[task].description != "bench":
@@ -512,104 +462,10 @@ def _bench_into(out, paths, controller, horizon, solver, formulation, duration_s
             label = f"{job.scenario}/{job.controller} {job.formulation} {job.solver} N={job.horizon or '-'}"
             progress.update(task, description=label, refresh=True)
 
-        rows = b.run_bench(jobs, budget_s, advance)
-        progress.update(task, completed=len(jobs), description="bench")
-    scale = b.scaling(rows)
-    try:
-        b.write_outputs(out, rows, scale)
-    except OSError as exc:  # a full disk (ENOSPC) names no file: name the output
-        if exc.filename:
-            raise
-        raise OutputError(f"--out {out}: {exc.strerror or type(exc).__name__} (while writing the table)") from None
-    _print_bench(console, rows, scale)
-    return out
-
-
-# a bench row's combination, as the tables show it: (header, key, format)
-_COMBINATION = [
-    ("scenario", "scenario", "{}"),
-    ("controller", "controller", "{}"),
-    ("form", "formulation", "{}"),
-    ("solver", "solver", "{}"),
-]
-
-
-def _print_bench(console, rows: list[dict], scale: list[dict]) -> None:
-    from rich.table import Table
-
-    table = Table(title="step time per tick [ms] (closed loop; split: medians)")
-    columns = [
-        *_COMBINATION,
-        ("N", "horizon", "{}"),
-        ("median", "median_ms", "{:.3f}"),
-        ("p90", "p90_ms", "{:.3f}"),
-        ("p99", "p99_ms", "{:.3f}"),
-        ("max", "max_ms", "{:.2f}"),
-        ("nominal", "nominal_median_ms", "{:.3f}"),
-        ("lin.", "linearization_median_ms", "{:.3f}"),
-        ("build", "build_median_ms", "{:.3f}"),
-        ("solve", "solve_median_ms", "{:.3f}"),
-        ("×OSC", "median_vs_osc", "{:.1f}"),
-        ("steps", "steps", "{}"),
-    ]
-    _print_table(console, table, columns, rows)
-    if scale:
-        scaling_columns = [
-            *_COMBINATION,
-            ("N", "horizons", "{}"),
-            ("b", "exponent", "{:.2f}"),
-            ("median at max N [ms]", "median_ms_at_max_horizon", "{:.3f}"),
-            ("partial", "partial", "{}"),
-        ]
-        _print_table(console, Table(title="scaling: median ∝ N^b (fit over N ≥ 5)"), scaling_columns, scale)
-
-
-def _print_table(console, table, columns: list[tuple[str, str, str]], rows: list[dict]) -> None:
-    """Columns (header, key, format) of ``rows`` into a rich table; NaN cells stay empty."""
-    from rich.markup import escape
-
-    for i, (header, _, _) in enumerate(columns):  # the first column names the row: never cut
-        # escaped: "[m]" would be read as rich markup and vanish
-        table.add_column(escape(header), justify="right", no_wrap=i == 0, min_width=None if i else 8)
-    for row in rows:
-        cells = []
-        for _, key, fmt in columns:
-            value = row[key]
-            cells.append("" if isinstance(value, float) and value != value else fmt.format(value))
-        table.add_row(*cells)
-    console.print(table)
-
-
-def _console(quiet: bool):
-    from rich.console import Console
-
-    console = Console(stderr=True, quiet=quiet)
-    if not console.is_terminal:
-        console.width = 170
-    return console
-
-
-def _print_summary(console, rows: list[dict]) -> None:
-    from rich.table import Table
-
-    table = Table(title="metrics (see metrics.csv for all columns)")
-    columns = [
-        ("controller", "controller", "{}"),
-        ("Σ‖e_pos‖ [m]", "accumulated_position_error_m", "{:.4g}"),
-        ("Σ‖e_ori‖ [rad]", "accumulated_orientation_error_rad", "{:.4g}"),
-        ("max τ/lim", "max_torque_ratio", "{:.3g}"),
-        ("saturated", "saturated_steps", "{}"),
-        ("Δτ/lim mean", "torque_step_mean_ratio", "{:.3g}"),
-        ("chatter", "chatter_share", "{:.2%}"),
-        ("HF τ/lim", "torque_hf_ratio", "{:.3g}"),
-        ("at limit", "torque_limit_share", "{:.2%}"),
-        ("max q̇/lim", "max_velocity_ratio", "{:.3g}"),
-        ("fault", "velocity_fault", "{}"),
-        ("median [ms]", "compute_time_median_ms", "{:.3f}"),
-        ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),
-        ("failed QPs", "solver_failures", "{}"),
-    ]
-    _print_table(console, table, columns, rows)
+        rows, scale = b.execute(plan, advance)
+        progress.update(task, completed=len(plan.jobs), description="bench")
+    print_bench(console, rows, scale)
+    return plan.out
 
 
 def main() -> None:

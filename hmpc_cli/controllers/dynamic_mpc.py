@@ -51,7 +51,8 @@ import numpy as np
 
 from hmpc_cli.config import DynamicMpcConfig, JointImpedanceConfig, OscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats
-from hmpc_cli.controllers.dynamic_qp import FORMS, DynamicCost, TickTerms
+from hmpc_cli.controllers.dynamic_cost import DynamicCost, TickTerms
+from hmpc_cli.controllers.dynamic_qp import FORMS
 from hmpc_cli.controllers.estimation import DelayPredictor, StateObserver
 from hmpc_cli.controllers.mpc import RecedingHorizon, box_about, fill_task_jacobians
 from hmpc_cli.controllers.osc import Osc

@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 
 from hmpc_cli.controllers import RobotState
-from hmpc_cli.controllers.dynamic_qp import SlidingWindow, TickTerms
+from hmpc_cli.controllers.dynamic_cost import TickTerms
+from hmpc_cli.controllers.sliding_window import SlidingWindow
 from tests.conftest import CONFIGS, build_from_scenario
 
 SCENARIO = CONFIGS / "ci" / "payload_short.yaml"

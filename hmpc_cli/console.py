@@ -1,0 +1,115 @@
+"""What the commands show on the terminal: the console (stderr; stdout carries only the output
+path) and the rich tables of a run's metrics, a comparison and a bench."""
+
+from __future__ import annotations
+
+
+def print_comparison(console, table, differ: list[str]) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
+    from hmpc_cli.compare import HEADLINE, best_rows
+
+    shown = [c for c in HEADLINE if c[1] in table.columns]
+    best = {column: best_rows(table, column) for _, column, _ in shown}
+    out = Table(title="comparison (*: the best of its controller kind; comparison.csv has every column)")
+    for header in ["run", "controller", *(h for h, _, _ in shown), *differ[:4]]:
+        out.add_column(escape(header), justify="right", no_wrap=header in ("run", "controller"))
+    for i, row in table.iterrows():
+        cells = [str(row["run"]), str(row["controller"])]
+        for _, column, fmt in shown:
+            value = row[column]
+            text = "" if isinstance(value, float) and value != value else fmt.format(value)
+            cells.append(f"{text} *" if i in best[column] and text else text)
+        cells += [escape(str(row[key])) for key in differ[:4]]
+        out.add_row(*cells)
+    console.print(out)
+    if len(differ) > 4:
+        console.print(f"and {len(differ) - 4} more differing keys in comparison.csv: {', '.join(differ[4:])}")
+
+
+# a bench row's combination, as the tables show it: (header, key, format)
+_COMBINATION = [
+    ("scenario", "scenario", "{}"),
+    ("controller", "controller", "{}"),
+    ("form", "formulation", "{}"),
+    ("solver", "solver", "{}"),
+]
+
+
+def print_bench(console, rows: list[dict], scale: list[dict]) -> None:
+    from rich.table import Table
+
+    table = Table(title="step time per tick [ms] (closed loop; split: medians)")
+    columns = [
+        *_COMBINATION,
+        ("N", "horizon", "{}"),
+        ("median", "median_ms", "{:.3f}"),
+        ("p90", "p90_ms", "{:.3f}"),
+        ("p99", "p99_ms", "{:.3f}"),
+        ("max", "max_ms", "{:.2f}"),
+        ("nominal", "nominal_median_ms", "{:.3f}"),
+        ("lin.", "linearization_median_ms", "{:.3f}"),
+        ("build", "build_median_ms", "{:.3f}"),
+        ("solve", "solve_median_ms", "{:.3f}"),
+        ("×OSC", "median_vs_osc", "{:.1f}"),
+        ("steps", "steps", "{}"),
+    ]
+    print_table(console, table, columns, rows)
+    if scale:
+        scaling_columns = [
+            *_COMBINATION,
+            ("N", "horizons", "{}"),
+            ("b", "exponent", "{:.2f}"),
+            ("median at max N [ms]", "median_ms_at_max_horizon", "{:.3f}"),
+            ("partial", "partial", "{}"),
+        ]
+        print_table(console, Table(title="scaling: median ∝ N^b (fit over N ≥ 5)"), scaling_columns, scale)
+
+
+def print_table(console, table, columns: list[tuple[str, str, str]], rows: list[dict]) -> None:
+    """Columns (header, key, format) of ``rows`` into a rich table; NaN cells stay empty."""
+    from rich.markup import escape
+
+    for i, (header, _, _) in enumerate(columns):  # the first column names the row: never cut
+        # escaped: "[m]" would be read as rich markup and vanish
+        table.add_column(escape(header), justify="right", no_wrap=i == 0, min_width=None if i else 8)
+    for row in rows:
+        cells = []
+        for _, key, fmt in columns:
+            value = row[key]
+            cells.append("" if isinstance(value, float) and value != value else fmt.format(value))
+        table.add_row(*cells)
+    console.print(table)
+
+
+def make_console(quiet: bool):
+    from rich.console import Console
+
+    console = Console(stderr=True, quiet=quiet)
+    if not console.is_terminal:
+        console.width = 170
+    return console
+
+
+def print_summary(console, rows: list[dict]) -> None:
+    from rich.table import Table
+
+    table = Table(title="metrics (see metrics.csv for all columns)")
+    columns = [
+        ("controller", "controller", "{}"),
+        ("Σ‖e_pos‖ [m]", "accumulated_position_error_m", "{:.4g}"),
+        ("Σ‖e_ori‖ [rad]", "accumulated_orientation_error_rad", "{:.4g}"),
+        ("max τ/lim", "max_torque_ratio", "{:.3g}"),
+        ("saturated", "saturated_steps", "{}"),
+        ("Δτ/lim mean", "torque_step_mean_ratio", "{:.3g}"),
+        ("chatter", "chatter_share", "{:.2%}"),
+        ("HF τ/lim", "torque_hf_ratio", "{:.3g}"),
+        ("at limit", "torque_limit_share", "{:.2%}"),
+        ("max q̇/lim", "max_velocity_ratio", "{:.3g}"),
+        ("fault", "velocity_fault", "{}"),
+        ("median [ms]", "compute_time_median_ms", "{:.3f}"),
+        ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),
+        ("failed QPs", "solver_failures", "{}"),
+    ]
+    print_table(console, table, columns, rows)
