@@ -5,7 +5,7 @@ from one camera for the whole video (the snapshots' view: the side that shows th
 on the snapshots' floor. Over each panel: the reference path (black dashed) and the path the end
 effector has travelled so far (the controller's colour), both hidden where the arm is in front of
 them (the depth buffer), the end effector now (a dot) and the tool's z axis (a red arrow). Frames are
-rendered in worker processes (the pictures are the cost: ~40 ms per panel) and written in order by
+rendered in worker processes (the pictures are the cost) and written in order by
 imageio, MP4 (H.264, through the ffmpeg binary of the ``imageio-ffmpeg`` package) or GIF; the file
 is written under a temporary name and renamed into place, so an interrupted animation leaves nothing.
 """

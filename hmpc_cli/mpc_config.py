@@ -24,7 +24,7 @@ class ObserverConfig(_Strict):
     velocity_gain: float = Field(0.1, ge=0, le=1)
     position_to_velocity_gain: float = Field(0.05, ge=0, le=1)
     disturbance_gain: float = Field(
-        0.02, ge=0, le=1, description="per tick; 0: no disturbance estimate (measured: 0.1 is too much)"
+        0.02, ge=0, le=1, description="per tick; 0: no disturbance estimate (much more and it rings: docs/measurements)"
     )
 
 
@@ -86,7 +86,7 @@ class _MpcConfig(_Strict):
 
 # ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, docs/performance.md
 # "Real-time performance"): daqp, the dual active set method, where the QP is dense and small (the
-# kinematic MPC, the condensed dynamic MPC: 4-19x faster than Clarabel there); Clarabel's sparse
+# kinematic MPC, the condensed dynamic MPC: several times faster than Clarabel there); Clarabel's sparse
 # interior point where the structure is banded (the sparse dynamic MPC, whose time grows linearly in N)
 Solver = Literal[("auto", *SOLVERS)]  # the one table's (formulations.SOLVERS)
 _SOLVER_HELP = (
@@ -143,8 +143,8 @@ class KinematicMpcConfig(_MpcConfig):
         description="the known present of each plan (q_i, q_i-1): the measured state, or the last command "
         "(the plan then runs open loop on its own reference and the joint loop absorbs tracking errors)",
     )
-    # with a 1 kg parcel (nothing binds) projected tracks within 1.05x / 1.17x of the IK nominal; through the
-    # singularity full lost the orientation away from the pass (8.6x the IK's, projected 2.4x)
+    # projected: the hierarchy carries into the plan (with full Jacobians the plan traded the orientation for
+    # the position away from the singular pass: docs/measurements/2026-12-17-structure.md)
     task_jacobians: TaskJacobians = _task_jacobians("projected")
     svd_threshold: float = Field(0.02, gt=0, description="truncated SVD of the nominal hierarchical IK")
     null_space_gain: float | None = Field(
@@ -189,7 +189,7 @@ class DynamicMpcConfig(_MpcConfig):
         description="what Q_d damps the plan's joint velocity towards: rest (the paper's q_dot^T Q_d q_dot) or the "
         "nominal's velocity ((q_dot - q_dot^)^T Q_d (q_dot - q_dot^): the plan's departure from its nominal is damped, "
         "the motion itself is not dragged; with Q_d read in normalised time a 40-step horizon's damping is 16 x a "
-        "10-step one's, and towards rest it made the Panda track 0.65 % worse than its nominal OSC)",
+        "10-step one's, and towards rest it made the Panda track worse than its nominal OSC)",
     )
     nominal_position_weight: PerJoint = Field(
         1e-3,

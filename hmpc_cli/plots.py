@@ -267,7 +267,7 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
                     a.plot(r.t[sel], r.tau_applied[sel, j], **style)
             for value in (-limit[j], limit[j]):
                 a.axhline(value, color=LIMIT_COLOR, lw=0.8, ls="--")
-            # wide enough for the largest demand too (3.3 x the limit for the kinematic MPC under the payload)
+            # wide enough for the largest demand too (a position-controlled arm's can be several limits)
             demanded = max(float(np.nanmax(np.abs(r.tau_demanded[:, j]), initial=0.0)) for r in rollouts)
             reach = max(1.15 * limit[j], 1.05 * demanded) if np.isfinite(demanded) else 1.15 * limit[j]
             a.set_ylim(-reach, reach)

@@ -300,7 +300,7 @@ def _loop(parts: LoopParts) -> Rollout:
                 r.timings_s[phase][k] = seconds
             p, R = measure.pose(q)
             r.position[k] = p
-            quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, ~50x faster)
+            quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, far cheaper per call)
             r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
             r.position_error[k] = reference.position[k] - p
             r.orientation_error[k] = orientation_error(reference.rotation[k], R)

@@ -13,8 +13,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-_gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without its ~4 µs of dispatch
-_syevd = lapack.dsyevd  # the one np.linalg.eigh calls (1.6 µs against 5 µs at 3×3)
+_gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without numpy's dispatch around it
+_syevd = lapack.dsyevd  # the one np.linalg.eigh calls, likewise (at 3×3 the dispatch is most of the cost)
 
 
 class Task:
@@ -139,7 +139,7 @@ def make_task(config, posture) -> Task:
 
 
 def orientation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """log(R_d Rᵀ) as a rotation vector (Pinocchio's log3: ~1 µs, SciPy's Rotation ~90 µs)."""
+    """log(R_d Rᵀ) as a rotation vector (Pinocchio's log3: far cheaper per call than SciPy's Rotation)."""
     return pin.log3(R_desired @ R.T)
 
 

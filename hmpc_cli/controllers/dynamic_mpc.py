@@ -28,7 +28,7 @@ so on a redundant arm nothing else holds the plan's null space to the nominal's,
 self-motion, unstable under gravity, drifted away from the nominal's (which the nominal OSC damps).
 Q_d is read, by default, on the paper's normalised-time velocity σ q̇ (eq. 14, σ = N dt): taken
 on q̇ in rad/s, the paper's Q_d = 1e-4 outweighs Q_e = 10 so much that each plan slows the motion
-by ~10 % and the lag compounds tick after tick (``normalized_time: false`` takes it literally).
+noticeably and the lag compounds tick after tick (``normalized_time: false`` takes it literally).
 Constraints: dynamics, |u| ≤ ``torque_limit_margin`` × limit, joint position and velocity limits,
 and the terminal box once the horizon reaches the end of the trajectory.
 

@@ -241,8 +241,8 @@ class SparseForm(KinematicForm):
         """Pose the sparse QP in the deviations δ = x − q̂ from the nominal's positions (the same
         minimiser, shifted; the cost's constant dropped), as the stage-wise form is: its gradients and
         bounds are then of the size of the correction, and an interior point's tolerances mean what they
-        say (in positions of ~1 rad, Clarabel's plan at rest was 1e-6 rad off the nominal with the
-        acceleration rows' bounds of ~1e-5 rad about it)."""
+        say (posed in positions of about a radian, Clarabel's plan at rest sat off the nominal by a
+        sizeable share of the acceleration rows' bounds about it)."""
         qp, centre = self.qp, self.q_nom[1:].reshape(-1)
         qp.q += qp.hessian_times(centre)
         Cx = qp.C @ centre

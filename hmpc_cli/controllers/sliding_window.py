@@ -14,8 +14,8 @@ class SlidingWindow:
     never written stay zero, so a block triangular matrix keeps its zero blocks when only its lower
     blocks are written; the buffer's pages are touched only as the window reaches them.
 
-    Going back copies the window to the buffer's start (~0.1 ms for the condensed MPC's matrices
-    at N = 20), unless the matrix is ``mirrored``: one whose block rows, once written, never change
+    Going back copies the window to the buffer's start (a whole window's copy, the cost shifting
+    saves), unless the matrix is ``mirrored``: one whose block rows, once written, never change
     (G, the transitions) has each row that lies in the buffer's last N block rows written to its
     place after the wrap as well, as it is written (``mirror``), so going back is free."""
 

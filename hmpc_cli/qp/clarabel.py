@@ -9,11 +9,10 @@ from hmpc_cli.qp.data import QpData, QpResult, _extended_data
 from hmpc_cli.qp.registry import require
 
 TIGHT_CLARABEL = {"tol_gap_abs": 1e-9, "tol_gap_rel": 1e-9, "tol_feas": 1e-9, "tol_ktratio": 1e-7}
-# Clarabel's iterative refinement of each KKT solve costs as much as the solve itself on the MPCs'
-# QPs (time per iteration 0.20 -> 0.11 ms for the sparse dynamic MPC at N = 10, 0.058 -> 0.038 ms for
-# the kinematic one, same iteration counts) and, checked against a 1e-10 reference and daqp, buys
-# no accuracy there (tests/unit/test_dynamic_mpc.py, test_kinematic_mpc.py). A solver setting
-# passed by the caller takes precedence.
+# Clarabel's iterative refinement of each KKT solve costs about as much as the solve itself on the
+# MPCs' QPs, at the same iteration counts (docs/measurements/2026-12-17-structure.md) and, checked
+# against a 1e-10 reference and daqp, buys no accuracy there (tests/unit/test_dynamic_mpc.py,
+# test_kinematic_mpc.py). A solver setting passed by the caller takes precedence.
 CLARABEL_BASE = {"iterative_refinement_enable": False}
 
 

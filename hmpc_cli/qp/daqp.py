@@ -27,12 +27,12 @@ class Adapter:
     C's rows general. Warm start: the previous solution's active set (sign of its multipliers,
     moved on by one stage where the QP declares its stages).
 
-    ``factorize``: daqp's own set-up factorises P with unblocked loops (~1 ms for the condensed
-    dynamic MPC's dense P at n = 120); with ``lapack`` P = L Lᵀ is factorised here with LAPACK and
+    ``factorize``: daqp's own set-up factorises P with unblocked loops (slow for the condensed
+    dynamic MPC's dense P); with ``lapack`` P = L Lᵀ is factorised here with LAPACK and
     daqp gets the equivalent least-distance problem min ½‖v‖², v = Lᵀx + L⁻¹q, whose identity
     Hessian it does not factorise (every constraint row then is a row of [I; C] L⁻ᵀ). ``daqp`` hands
     it P as it is. Default: ``lapack`` for a dense C (condensed), ``daqp`` otherwise (the kinematic
-    MPC's banded P: 0.20 ms median solve at N = 20 against 0.37 ms through LAPACK).
+    MPC's banded P, whose own factorisation is the cheaper there: docs/measurements/2026-12-17-structure.md).
 
     ``lazy_rows`` (default: with ``lapack``): C's inequality rows enter only when needed — the QP is
     solved with the bounds, the equalities and the rows active at the previous tick; any other row the
