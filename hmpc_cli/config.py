@@ -8,7 +8,7 @@ forbid unknown keys; NaN and infinity are rejected everywhere. Errors come out a
 from __future__ import annotations
 
 import re
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
@@ -167,9 +167,8 @@ TASK_MODELS = {
     "posture": PostureTaskConfig,
 }
 TASK_KINDS = tuple(TASK_MODELS)
-TaskConfig = Annotated[
-    PositionTaskConfig | OrientationTaskConfig | HeightTaskConfig | PostureTaskConfig, Field(discriminator="kind")
-]
+# a tagged union of the kinds above: a new kind of task is its model and its line in TASK_MODELS
+TaskConfig = Annotated[Union[tuple(TASK_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007
 
 
 class JointImpedanceConfig(_Strict):
@@ -301,15 +300,13 @@ class PlantConfig(_Strict):
     seed: int = Field(0, ge=0, description="seed of the sensor noise (runs stay deterministic)")
 
 
-ControllerConfig = Annotated[
-    OscConfig | HierarchicalIkConfig | KinematicMpcConfig | DynamicMpcConfig, Field(discriminator="kind")
-]
 CONTROLLER_MODELS = {
     "osc": OscConfig,
     "hierarchical_ik": HierarchicalIkConfig,
     "kinematic_mpc": KinematicMpcConfig,
     "dynamic_mpc": DynamicMpcConfig,
 }
+ControllerConfig = Annotated[Union[tuple(CONTROLLER_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007
 CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)
 
 
