@@ -227,76 +227,22 @@ def _sweep_interrupted(state: dict) -> str:
 
 
 def _sweep(
-    config_path,
-    args,
-    horizon,
-    chosen,
-    zip_axes,
-    jobs,
-    yes,
-    resume,
-    results_dir,
-    quiet,
-    backend,
-    scheduler,
-    state,
+    config_path, args, horizon, chosen, zip_axes, jobs, yes, resume, results_dir, quiet, backend, scheduler, state,
     no_plots=False,
-) -> Path:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
+) -> Path:  # fmt: skip
     from hmpc_cli import api
+    from hmpc_cli.console import SweepConsole
 
-    console = make_console(quiet)
-    progress = Progress(TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console)
-    bar: dict = {}
-
-    def planned(names: list[str], points: list[str]) -> None:
-        console.print(f"{len(points)} runs of {', '.join(names)}:")
-        for point in points:
-            console.print(f"  {point}")
-
-    def confirm(count: int) -> bool:
-        if not sys.stdin.isatty():
-            raise ConfigError(f"hmpc sweep: {count} runs; confirm with --yes")
-        if not typer.confirm(f"run {count} simulations?"):
-            raise typer.Exit(1)
-        return True
-
-    def started(total: int, done: int) -> None:
-        progress.start()
-        bar["task"] = progress.add_task("runs", total=total, completed=done)
-
-    def damaged(moved: Path) -> None:  # said even with --quiet: a result of the folder was set aside
-        typer.echo(
-            f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True
-        )
-
-    hooks = api.SweepHooks(
-        planned=planned,
-        confirm=confirm,
-        started=started,
-        finished_point=lambda _name: progress.advance(bar["task"]),
-        damaged=damaged,
-    )
+    shown = SweepConsole(make_console(quiet))
     axes = [*(args or []), *([f"horizon={horizon}"] if horizon is not None else [])]
     try:
         result = api.sweep(
-            config_path,
-            axes,
-            controllers=chosen,
-            zip=zip_axes,
-            jobs=jobs,
-            results_dir=results_dir,
-            plots=not no_plots,
-            resume=resume,
-            backend=backend,
-            scheduler=scheduler,
-            yes=yes,
-            hooks=hooks,
+            config_path, axes, controllers=chosen, zip=zip_axes, jobs=jobs, results_dir=results_dir,
+            plots=not no_plots, resume=resume, backend=backend, scheduler=scheduler, yes=yes, hooks=shown.hooks(),
             state=state,
-        )
+        )  # fmt: skip
     finally:
-        progress.stop()
+        shown.stop()
     return result.folder
 
 

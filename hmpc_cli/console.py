@@ -113,3 +113,60 @@ def print_summary(console, rows: list[dict]) -> None:
         ("failed QPs", "solver_failures", "{}"),
     ]
     print_table(console, table, columns, rows)
+
+
+class SweepConsole:
+    """``hmpc sweep``'s terminal: the planned points, the confirmation of a large grid, a progress bar,
+    and the warning for a damaged point set aside (said even with --quiet)."""
+
+    def __init__(self, console) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.console = console
+        self.progress = Progress(
+            TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), console=console
+        )
+        self.task = None
+
+    def hooks(self):
+        from hmpc_cli.api import SweepHooks
+
+        return SweepHooks(
+            planned=self.planned,
+            confirm=self.confirm,
+            started=self.started,
+            finished_point=lambda _name: self.progress.advance(self.task),
+            damaged=self.damaged,
+        )
+
+    def planned(self, names: list[str], points: list[str]) -> None:
+        self.console.print(f"{len(points)} runs of {', '.join(names)}:")
+        for point in points:
+            self.console.print(f"  {point}")
+
+    def confirm(self, count: int) -> bool:
+        import sys
+
+        import typer
+
+        from hmpc_cli.errors import ConfigError
+
+        if not sys.stdin.isatty():
+            raise ConfigError(f"hmpc sweep: {count} runs; confirm with --yes")
+        if not typer.confirm(f"run {count} simulations?"):
+            raise typer.Exit(1)
+        return True
+
+    def started(self, total: int, done: int) -> None:
+        self.progress.start()
+        self.task = self.progress.add_task("runs", total=total, completed=done)
+
+    def damaged(self, moved) -> None:
+        import typer
+
+        typer.echo(
+            f"hmpc: warning: damaged run (no intact metrics.csv) moved aside to {moved}; running it again", err=True
+        )
+
+    def stop(self) -> None:
+        self.progress.stop()
