@@ -100,12 +100,15 @@ _SOURCES: dict[int, tuple[Path, list[str]]] = {}
 class RunResult:
     """One run: the metrics (a DataFrame, one row per controller, the columns of metrics.csv), the
     rollouts (plain arrays, float64) and the time series (``timeseries[name]``: the DataFrame of
-    ``timeseries_<name>.parquet``), and the run folder when one was written (else None)."""
+    ``timeseries_<name>.parquet``), the run folder when one was written (else None), and the machine's
+    calibration rows (``calibration``: median_ms, p99_ms, mix_median_ms, mix_p99_ms; the step times
+    compare across machines only through them)."""
 
     config: ScenarioConfig
     metrics: pd.DataFrame
     rollouts: dict[str, Rollout]
     folder: Path | None = None
+    calibration: dict[str, float] | None = None  # the machine's, measured before the run (ms; jobs.measure_machine)
     _frames: dict[str, pd.DataFrame] = field(default_factory=dict, repr=False)
 
     @property
@@ -157,6 +160,7 @@ def run(
         controllers = [controllers]
     names = select_controllers(config, list(controllers) if controllers else None, path)
     if results_dir is None:
+        machine = jobs.measure_machine()
         rollouts = jobs.simulate_all(config, names, path, progress)
         rows = [compute_metrics(r) for r in rollouts]
         folder = None
@@ -165,10 +169,10 @@ def run(
         needed = results.estimated_bytes(steps, len(names), joint_count(config))
         root = results.results_root(results_dir)
         with results.RunDirectory(root / config.name, needed_bytes=needed) as run_dir:
-            rows, rollouts = jobs.write_run(config, names, run_dir.tmp, path, texts, progress, plots=plots)
+            rows, rollouts, machine = jobs.write_run(config, names, run_dir.tmp, path, texts, progress, plots=plots)
         folder = run_dir.final
     metrics = pd.DataFrame(rows, columns=METRIC_COLUMNS)
-    return RunResult(config, metrics, {r.controller: r for r in rollouts}, folder)
+    return RunResult(config, metrics, {r.controller: r for r in rollouts}, folder, machine)
 
 
 def open_run(folder: str | Path, controllers: Sequence[str] | None = None) -> RunResult:

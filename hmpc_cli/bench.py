@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmpc_cli.calibration import measure
+from hmpc_cli.calibration import measure, measure_mix
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.errors import ConfigError, SolverError
 from hmpc_cli.formulations import FORMULATIONS as _TABLE
@@ -224,14 +224,14 @@ def run_job(job: BenchJob, budget_s: float) -> dict:
     return row
 
 
-def calibration(steps: int = 5000) -> dict:
-    """The calibration row (``hmpc_cli.calibration``): the machine's speed and jitter, timed ``steps``
-    times."""
-    machine = measure(steps)
+def calibration(steps: int = 5000, mix: bool = False) -> dict:
+    """A calibration row (``hmpc_cli.calibration``): the machine's speed and jitter, timed ``steps``
+    times; ``mix``: the step's own mix (``calibration_mix``) instead of the BLAS reference."""
+    machine = measure_mix(steps) if mix else measure(steps)
     row = {c: math.nan for c in COLUMNS}
     row.update(
         scenario="-",
-        controller="calibration",
+        controller="calibration_mix" if mix else "calibration",
         kind="calibration",
         formulation="-",
         solver="-",
@@ -249,13 +249,14 @@ def run_bench(jobs: list[BenchJob], budget_s: float, advance: Callable[[BenchJob
     machine whose speed drifts); the rows come back in the planned order."""
     order = sorted(range(len(jobs)), key=lambda j: (jobs[j].horizon or 0, j))
     timed: dict[int, dict] = {}
-    first = calibration()
+    first = [calibration(), calibration(2000, mix=True)]
     for j in order:
         if advance is not None:
             advance(jobs[j])
         timed[j] = run_job(jobs[j], budget_s)
-    rows = [first, *(timed[j] for j in range(len(jobs)))]
-    rows.append(calibration())  # again at the end: the machine may have changed during the run
+    rows = [*first, *(timed[j] for j in range(len(jobs)))]
+    # again at the end: the machine may have changed during the run
+    rows += [calibration(), calibration(2000, mix=True)]
     osc = {r["scenario"]: r["median_ms"] for r in rows if r["kind"] == "osc"}
     for r in rows:
         r["median_vs_osc"] = r["median_ms"] / osc[r["scenario"]] if r["scenario"] in osc else math.nan

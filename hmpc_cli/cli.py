@@ -144,7 +144,7 @@ def _run(
             return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
         result = api.run(config, chosen, results_dir=results_dir, plots=plots, progress=progress_for)
-    print_summary(console, result.metrics.to_dict("records"))
+    print_summary(console, result.metrics.to_dict("records"), result.calibration)
     return result.folder
 
 

@@ -92,10 +92,27 @@ def make_console(quiet: bool):
     return console
 
 
-def print_summary(console, rows: list[dict]) -> None:
+def print_summary(console, rows: list[dict], calibration: dict | None = None) -> None:
+    """A run's headline metrics; with the machine's calibration the step times scaled to the
+    reference machine beside the measured ones, and both calibration rows in the caption (a deadline
+    miss is then the machine's or the controller's at a glance)."""
     from rich.table import Table
 
-    table = Table(title="metrics (see metrics.csv for all columns)")
+    from hmpc_cli.calibration import REFERENCE_MS, scale_factor
+
+    factor = scale_factor(calibration["median_ms"]) if calibration else None
+    rows = [dict(r) for r in rows]
+    caption = None
+    if factor is not None:
+        for r in rows:
+            r["median_scaled_ms"] = r["compute_time_median_ms"] * factor
+            r["p99_scaled_ms"] = r["compute_time_p99_ms"] * factor
+        mix = calibration.get("mix_median_ms", float("nan"))
+        caption = (
+            f"calibration {calibration['median_ms']:.3f} ms (step mix {mix:.3f} ms); scaled: × {factor:.2f}, "
+            f"the step times on a machine whose calibration reads {REFERENCE_MS} ms"
+        )
+    table = Table(title="metrics (see metrics.csv for all columns)", caption=caption)
     columns = [
         ("controller", "controller", "{}"),
         ("Σ‖e_pos‖ [m]", "accumulated_position_error_m", "{:.4g}"),
@@ -110,8 +127,10 @@ def print_summary(console, rows: list[dict]) -> None:
         ("fault", "velocity_fault", "{}"),
         ("median [ms]", "compute_time_median_ms", "{:.3f}"),
         ("p99 [ms]", "compute_time_p99_ms", "{:.3f}"),
-        ("failed QPs", "solver_failures", "{}"),
     ]
+    if factor is not None:
+        columns += [("median scaled", "median_scaled_ms", "{:.3f}"), ("p99 scaled", "p99_scaled_ms", "{:.3f}")]
+    columns.append(("failed QPs", "solver_failures", "{}"))
     print_table(console, table, columns, rows)
 
 

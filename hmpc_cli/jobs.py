@@ -44,6 +44,16 @@ def resolved_plain(config: ScenarioConfig, setup) -> dict:
     return plain
 
 
+def measure_machine() -> dict[str, float]:
+    """Both calibration rows (``hmpc_cli.calibration``) before a run: the BLAS reference's median and
+    p99 (``median_ms``, ``p99_ms``) and the step mix's (``mix_median_ms``, ``mix_p99_ms``)."""
+    from hmpc_cli.calibration import measure, measure_mix
+
+    blas, mix = measure(1000), measure_mix(300)
+    return {"median_ms": blas["median_ms"], "p99_ms": blas["p99_ms"], "mix_median_ms": mix["median_ms"],
+            "mix_p99_ms": mix["p99_ms"]}  # fmt: skip
+
+
 def prepare(config: ScenarioConfig, config_path: Path | str) -> tuple:
     """The robot and the (controller, plant) models of a run, its path's reach checked: refused here,
     not mid-run (errors name ``config_path``)."""
@@ -75,19 +85,18 @@ def write_run(
     done: dict[str, tuple[Rollout, float]] | None = None,
     plots: bool = True,
     **meta,
-) -> tuple[list[dict], list[Rollout]]:
+) -> tuple[list[dict], list[Rollout], dict]:
     """Simulate ``names`` and write config.yaml, timeseries, metrics.csv, plots and meta.json into
-    ``directory``; returns the metrics rows and the rollouts. ``done``: rollouts already simulated (a sweep's reused
-    runs), name -> (rollout, its wall seconds); those are written, not simulated again. ``plots``:
-    False skips the PNGs and snapshots (``--no-plots``; the data files are the same)."""
+    ``directory``; returns the metrics rows, the rollouts and the machine's calibration
+    (``measure_machine``). ``done``: rollouts already simulated (a sweep's reused runs), name ->
+    (rollout, its wall seconds); those are written, not simulated again. ``plots``: False skips the
+    PNGs and snapshots (``--no-plots``; the data files are the same)."""
     setup, models = prepare(config, config_path)
-    from hmpc_cli.calibration import measure
-
     done = done or {}
     started = dt.datetime.now()
     t_start = time.perf_counter()
     results.write_config(directory / "config.yaml", resolved_plain(config, setup))
-    machine = measure(1000)  # how fast this machine was: step times elsewhere are only comparable with it
+    machine = measure_machine()  # how fast this machine was: step times elsewhere are only comparable with it
     rollouts, rows, wall = [], [], {}
     for name in names:
         if name in done:
@@ -101,7 +110,7 @@ def write_run(
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     if plots:
-        run_plots.write_plots(directory, rollouts)
+        run_plots.write_plots(directory, rollouts, machine["median_ms"])
         try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
             write_snapshots(
                 directory / "snapshots.png",
@@ -129,6 +138,10 @@ def write_run(
         real_time_factor=round(simulated / total, 3) if total > 0 else None,
         simulation_wall_s=wall,
         calibration_ms={"median": round(machine["median_ms"], 4), "p99": round(machine["p99_ms"], 4)},
+        calibration_mix_ms={
+            "median": round(machine["mix_median_ms"], 4),
+            "p99": round(machine["mix_p99_ms"], 4),
+        },
         **meta,
     )
-    return rows, rollouts
+    return rows, rollouts, machine

@@ -23,14 +23,16 @@ def pyplot():
     return plt
 
 
-def write_plots(directory: Path, rollouts: list[Rollout]) -> list[Path]:
+def write_plots(directory: Path, rollouts: list[Rollout], calibration_ms: float | None = None) -> list[Path]:
+    """Every plot of a run; ``calibration_ms``: the machine's calibration row, which
+    ``compute_time.png`` quotes and scales the step times by."""
     plt = pyplot()
     paths = [
         _plot_tracking(plt, directory / "tracking.png", rollouts),
         _plot_accumulated(plt, directory / "accumulated_errors.png", rollouts),
         _plot_joints(plt, directory / "joints.png", rollouts),
         _plot_torques(plt, directory / "torques.png", rollouts),
-        _plot_compute_time(plt, directory / "compute_time.png", rollouts),
+        _plot_compute_time(plt, directory / "compute_time.png", rollouts, calibration_ms),
     ]
     plt.close("all")
     return paths
@@ -286,26 +288,38 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     return path
 
 
-def _plot_compute_time(plt, path: Path, rollouts: list[Rollout]) -> Path:
+def _plot_compute_time(plt, path: Path, rollouts: list[Rollout], calibration_ms: float | None = None) -> Path:
     """Each controller's step time (its bucket maxima, so no spike is hidden) against the 1 kHz
-    deadline; the legend, above the axis, gives each one's median and p99."""
+    deadline; the legend, above the axis, gives each one's median and p99, and with the machine's
+    calibration the same scaled to the reference machine (in brackets), the calibration in the title."""
+    from hmpc_cli.calibration import REFERENCE_MS, scale_factor
+
+    factor = scale_factor(calibration_ms)
     fig, ax = plt.subplots(figsize=(11, 4.4))
     colors = controller_colors(plt)
     for c, r in enumerate(rollouts):
         ms = r.compute_time_s * 1e3
         ok = ms[np.isfinite(ms)]
-        label = (
-            r.controller if not ok.size else f"{r.controller} ({np.median(ok):.3g} / {np.percentile(ok, 99):.3g} ms)"
-        )
+        label = r.controller
+        if ok.size:
+            median, p99 = float(np.median(ok)), float(np.percentile(ok, 99))
+            label += f" ({median:.3g} / {p99:.3g} ms"
+            label += f"; [{median * factor:.3g} / {p99 * factor:.3g}])" if factor else ")"
         ax.plot(*thinned(r.t, ms), color=colors[c % len(colors)], lw=0.5, label=label)
     ax.axhline(rollouts[0].dt * 1e3, color=LIMIT_COLOR, ls="--", lw=1, label="deadline (dt)")
     ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("compute time per step [ms]")
     ax.grid(alpha=0.3, which="both")
-    fig.suptitle("Step time per tick (legend: median / p99)", y=1 - 0.1 / fig.get_figheight())
-    _figure_legend(fig, ax, ncol=min(4, len(rollouts) + 1), top_in=0.4)
-    rows = -(-(len(rollouts) + 1) // 4)
+    title = "Step time per tick (legend: median / p99"
+    if factor:
+        title += (
+            f"; [× {factor:.2f}: a machine whose calibration is {REFERENCE_MS} ms; this one's {calibration_ms:.3f}]"
+        )
+    fig.suptitle(title + ")", y=1 - 0.1 / fig.get_figheight(), fontsize=10 if factor else None)
+    _figure_legend(fig, ax, ncol=min(3 if factor else 4, len(rollouts) + 1), top_in=0.4)
+    per_row = 3 if factor else 4
+    rows = -(-(len(rollouts) + 1) // per_row)
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.07, right=0.98, top=1 - (0.55 + 0.22 * rows) / height, bottom=0.5 / height)
     fig.savefig(path, dpi=110)

@@ -107,7 +107,7 @@ def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) ->
                 done[name] = (rollout, wall)
                 if source != job.name:
                     reused[name] = source
-        rows, _ = write_run(
+        rows, _, _ = write_run(
             config,
             names,
             run.tmp,

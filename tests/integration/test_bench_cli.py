@@ -22,7 +22,13 @@ def test_a_small_bench_writes_table_scaling_and_plot(tmp_path):
     assert result.exit_code == 0, result.output
     table = pd.read_csv(out)
     assert list(table.columns) == COLUMNS
-    assert sorted(set(table["controller"])) == ["calibration", "dynamic_mpc", "hierarchical_ik", "osc"]
+    assert sorted(set(table["controller"])) == [
+        "calibration",
+        "calibration_mix",
+        "dynamic_mpc",
+        "hierarchical_ik",
+        "osc",
+    ]
     mpc = table[table["controller"] == "dynamic_mpc"]
     assert sorted(zip(mpc["formulation"], mpc["horizon"])) == [
         ("condensed", 2),

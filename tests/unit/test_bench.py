@@ -87,3 +87,11 @@ def test_the_calibration_row_times_fixed_work():
     row = bench.calibration(200)
     assert row["steps"] == 200 and row["median_ms"] > 0
     assert math.isnan(row["solve_median_ms"])
+    mix = bench.calibration(200, mix=True)  # the step's own mix (issue 33): its own row
+    assert mix["controller"] == "calibration_mix" and mix["median_ms"] > 0 and mix["steps"] == 200
+
+
+def test_a_step_time_is_scaled_to_the_reference_machine_by_its_calibration():
+    from hmpc_cli.calibration import REFERENCE_MS, scale_factor
+
+    assert scale_factor(2 * REFERENCE_MS) == 0.5 and scale_factor(None) is None and scale_factor(0.0) is None
