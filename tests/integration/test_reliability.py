@@ -144,9 +144,9 @@ def test_the_folder_removed_mid_run_is_one_line(scenario, tmp_path, monkeypatch)
 
     original = plots.write_plots
 
-    def remove_then_plot(directory, rollouts):
+    def remove_then_plot(directory, rollouts, *args):
         shutil.rmtree(directory)
-        return original(directory, rollouts)
+        return original(directory, rollouts, *args)
 
     monkeypatch.setattr(plots, "write_plots", remove_then_plot)
     result = _invoke("run", scenario, SHORT, "--results-dir", tmp_path / "res", "-q")
