@@ -24,6 +24,7 @@ This module's names (``__all__``) are the stable surface; the rest of the packag
 from __future__ import annotations
 
 import os
+import weakref
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.errors import ConfigError
 from hmpc_cli.rollout import Rollout
-from hmpc_cli.sweep.session import SweepHooks
+from hmpc_cli.sweep.session import SweepHooks, SweepResult
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -88,12 +89,21 @@ def load(path: str | Path, overrides: Overrides = None, **keys: Any) -> Scenario
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     config = load_scenario(path, texts)
-    _SOURCES[id(config)] = (Path(path), texts)
+    key = id(config)
+    _SOURCES[key] = (weakref.ref(config, lambda _ref: _SOURCES.pop(key, None)), Path(path), texts)
     return config
 
 
-# where a config that ``load`` returned came from: a run of it records its file and overrides
-_SOURCES: dict[int, tuple[Path, list[str]]] = {}
+# where a config that ``load`` returned came from (a run of it records its file and overrides): by
+# id, with a weak reference that both checks the id is still that object's and drops the entry with it
+_SOURCES: dict[int, tuple[weakref.ref, Path, list[str]]] = {}
+
+
+def _source_of(config: ScenarioConfig) -> tuple[Path, list[str]]:
+    entry = _SOURCES.get(id(config))
+    if entry is None or entry[0]() is not config:
+        return Path(f"<{config.name}>"), []
+    return entry[1], entry[2]
 
 
 @dataclass
@@ -131,7 +141,7 @@ def _source(config_or_path: ScenarioConfig | str | Path, overrides: Overrides) -
     if isinstance(config_or_path, ScenarioConfig):
         if overrides:
             raise ConfigError("run: overrides go with a scenario file; for a loaded config give them to load()")
-        path, texts = _SOURCES.get(id(config_or_path), (Path(f"<{config_or_path.name}>"), []))
+        path, texts = _source_of(config_or_path)
         return config_or_path, path, texts
     texts = override_texts(overrides)
     return load(config_or_path, texts), Path(config_or_path), texts
@@ -277,15 +287,6 @@ def compare(
     return ComparisonResult(table, differ, folder.final)
 
 
-@dataclass
-class SweepResult:
-    """``hmpc sweep``'s result: summary.csv as a DataFrame (one row per point and controller, the axis
-    values first) and the sweep folder."""
-
-    summary: pd.DataFrame
-    folder: Path
-
-
 def sweep(
     config_path: str | Path | None,
     axes: Mapping[str, Sequence[Any]] | Iterable[str] | None = None,
@@ -352,8 +353,7 @@ def sweep(
         definition = sw.definition_from_args(Path(config_path), rest, spec, zip, list(controllers or []), given)
         definition.plots = plots
         sweep_dir = None
-    outcome = run_sweep(definition, root, sweep_dir, jobs, backend, scheduler, yes, hooks, state)
-    return SweepResult(outcome.summary, outcome.folder)
+    return run_sweep(definition, root, sweep_dir, jobs, backend, scheduler, yes, hooks, state)
 
 
 def release(state: dict) -> None:

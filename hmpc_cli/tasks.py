@@ -26,6 +26,7 @@ class Task:
     its name in ``TASK_KINDS``."""
 
     dim: int
+    constant_jacobian = False  # True: J does not depend on q (the stack writes it once)
 
     def __init__(self, kp, kd, weight: float) -> None:
         self.kp = np.asarray(kp, dtype=float)
@@ -101,6 +102,8 @@ class HeightTask(FrameTask):
 class PostureTask(Task):
     """Every joint towards a posture (``target``, rad), at rest: J = I, no drift; the error is
     target − q [rad]. Full rank: it is the lowest priority (the schema keeps it last)."""
+
+    constant_jacobian = True
 
     def __init__(self, kp, kd, weight: float, target) -> None:
         self.target = np.asarray(target, dtype=float)

@@ -104,6 +104,10 @@ class TaskStack:
         self.desired_acceleration = [self.acceleration[s] for s in self.slices]
         self.drifts = [self.drift[s] for s in self.slices]
         self.jacobians = [self.J[s] for s in self.slices]
+        for task, J in zip(self.tasks, self.jacobians):  # written once, not every tick
+            if task.constant_jacobian:
+                task.jacobian(model, J)
+        self._varying = [(task, J) for task, J in zip(self.tasks, self.jacobians) if not task.constant_jacobian]
         # the reference's time grid as Python floats (``index`` runs every tick)
         self._t0 = float(reference.t[0])
         self._dt = float(reference.t[1] - reference.t[0]) if len(reference.t) > 1 else 1.0
@@ -117,7 +121,8 @@ class TaskStack:
         model, reference = self.model, self.reference
         for j, task in enumerate(self.tasks):
             task.evaluate(reference, k, model, self.errors[j], self.desired_velocity[j], self.desired_acceleration[j])
-            task.jacobian(model, self.jacobians[j])
+        for task, J in self._varying:
+            task.jacobian(model, J)
 
     def update_drift(self) -> None:
         """Every task's J̇q̇ (the model's kinematics updated with q̇)."""

@@ -25,8 +25,11 @@ class SweepHooks:
 
 
 @dataclass
-class SweepOutcome:
-    summary: object  # pandas.DataFrame: summary.csv
+class SweepResult:
+    """``hmpc sweep``'s result: summary.csv as a DataFrame (one row per point and controller, the axis
+    values first) and the sweep folder."""
+
+    summary: object  # pandas.DataFrame
     folder: Path
 
 
@@ -40,7 +43,7 @@ def run_sweep(
     yes: bool = False,
     hooks: SweepHooks | None = None,
     state: dict | None = None,
-) -> SweepOutcome:
+) -> SweepResult:
     """Run ``definition`` into a new folder under ``root/<scenario>/sweeps/`` or, with ``sweep_dir``,
     the missing points of that one (its ``sweep.yaml`` is ``definition``). ``state`` (filled as it
     goes: sweep_dir, total, done, lock) tells an interrupted caller where the sweep stands; the lock
@@ -126,7 +129,7 @@ def run_sweep(
         raise
     summary = sw.summarise(sweep_dir, definition, all_jobs)
     sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
-    return SweepOutcome(summary, sweep_dir)
+    return SweepResult(summary, sweep_dir)
 
 
 def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
