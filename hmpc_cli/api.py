@@ -154,24 +154,34 @@ def run(
     results_dir: str | Path | None = None,
     plots: bool = True,
     progress: Progress | None = None,
+    jobs: int = 1,
 ) -> RunResult:
     """Simulate the controllers (default: every one of the scenario) and compute their metrics.
     With ``results_dir``, write the run directory as ``hmpc run --results-dir`` does
     (``<results_dir>/<scenario>/<run id>/``, ``plots`` False as ``--no-plots``) and set ``folder``;
-    without, nothing is written."""
+    without, nothing is written. ``jobs``: the controllers simulated side by side in this many
+    processes (``hmpc run -j``, whose default is 0: one per core, none for a short run); the default,
+    1, simulates them one after the other in this process. Spawned processes, as ``sweep``'s: a
+    script that asks for them runs its work under ``if __name__ == "__main__":``."""
     import pandas as pd
 
-    from hmpc_cli import jobs, results
+    from hmpc_cli import jobs as run_jobs
+    from hmpc_cli import results
     from hmpc_cli.metrics import METRIC_COLUMNS, compute_metrics
     from hmpc_cli.scenario import joint_count, select_controllers, simulated_steps
+    from hmpc_cli.workers import workers_for
 
     config, path, texts = _source(config_or_path, overrides)
     if isinstance(controllers, str):
         controllers = [controllers]
     names = select_controllers(config, list(controllers) if controllers else None, path)
+    try:
+        workers = workers_for(config, names, jobs)
+    except ValueError as exc:
+        raise ConfigError(f"run: {exc}") from None
     if results_dir is None:
-        machine = jobs.measure_machine()
-        rollouts = jobs.simulate_all(config, names, path, progress)
+        machine = run_jobs.measure_machine()
+        rollouts = run_jobs.simulate_all(config, names, path, progress, workers)
         rows = [compute_metrics(r) for r in rollouts]
         folder = None
     else:
@@ -179,7 +189,9 @@ def run(
         needed = results.estimated_bytes(steps, len(names), joint_count(config))
         root = results.results_root(results_dir)
         with results.RunDirectory(root / config.name, needed_bytes=needed) as run_dir:
-            rows, rollouts, machine = jobs.write_run(config, names, run_dir.tmp, path, texts, progress, plots=plots)
+            rows, rollouts, machine = run_jobs.write_run(
+                config, names, run_dir.tmp, path, texts, progress, plots=plots, workers=workers
+            )
         folder = run_dir.final
     metrics = pd.DataFrame(rows, columns=METRIC_COLUMNS)
     return RunResult(config, metrics, {r.controller: r for r in rollouts}, folder, machine)

@@ -97,12 +97,20 @@ def run(
     no_plots: Annotated[
         bool, typer.Option("--no-plots", help="no PNGs or snapshots (data files only; faster)")
     ] = False,
+    jobs: Annotated[
+        int,
+        typer.Option(
+            "--jobs",
+            "-j",
+            help="controllers simulated side by side in this many processes (0: one per core; 1: in turn)",
+        ),
+    ] = 0,
     quiet: Quiet = False,
 ) -> None:
     """Simulate every controller of CONFIG (or those given with --controller) and write
     results/<scenario>/<run_id>/: config.yaml, meta.json, timeseries_<controller>.parquet, metrics.csv, plots."""
     _guarded(
-        lambda: _run(config_path, overrides or [], controller, results_dir, quiet, not no_plots),
+        lambda: _run(config_path, overrides or [], controller, results_dir, quiet, not no_plots, jobs),
         "interrupted: no result was written",
     )
 
@@ -114,10 +122,18 @@ def _names(values: list[str] | None, option: str = "--controller") -> list[str] 
 
 
 def _run(
-    config_path: Path, overrides: list[str], chosen: list[str] | None, results_dir: str, quiet: bool, plots: bool = True
+    config_path: Path,
+    overrides: list[str],
+    chosen: list[str] | None,
+    results_dir: str,
+    quiet: bool,
+    plots: bool = True,
+    jobs: int = 0,
 ) -> Path:
     from hmpc_cli import api
 
+    if jobs < 0:
+        raise ConfigError(f"hmpc run: --jobs {jobs}: expected 0 (one per core) or more")
     try:
         overrides = api.override_texts(overrides)
         chosen = _names(chosen)
@@ -143,7 +159,7 @@ def _run(
             task = progress.add_task(name, total=1.0)
             return lambda done, total: progress.update(task, completed=done / total, refresh=True)
 
-        result = api.run(config, chosen, results_dir=results_dir, plots=plots, progress=progress_for)
+        result = api.run(config, chosen, results_dir=results_dir, plots=plots, progress=progress_for, jobs=jobs)
     print_summary(console, result.metrics.to_dict("records"), result.calibration)
     return result.folder
 

@@ -68,10 +68,19 @@ def prepare(config: ScenarioConfig, config_path: Path | str) -> tuple:
 
 
 def simulate_all(
-    config: ScenarioConfig, names: list[str], config_path: Path | str, progress: ProgressFactory | None = None
+    config: ScenarioConfig,
+    names: list[str],
+    config_path: Path | str,
+    progress: ProgressFactory | None = None,
+    workers: int = 1,
 ) -> list[Rollout]:
-    """Every controller of ``names`` simulated, in memory (nothing written)."""
+    """Every controller of ``names`` simulated, in memory (nothing written); ``workers`` as ``write_run``'s."""
     setup, models = prepare(config, config_path)
+    if workers > 1 and len(names) > 1:
+        from hmpc_cli.workers import simulate_in_workers
+
+        done = simulate_in_workers(config, names, min(workers, len(names)), progress)
+        return [done[name][0] for name in names]
     return [simulate(config, name, progress(name) if progress else None, setup=setup, models=models) for name in names]
 
 
@@ -84,23 +93,34 @@ def write_run(
     progress: ProgressFactory | None = None,
     done: dict[str, tuple[Rollout, float]] | None = None,
     plots: bool = True,
+    workers: int = 1,
     **meta,
 ) -> tuple[list[dict], list[Rollout], dict]:
     """Simulate ``names`` and write config.yaml, timeseries, metrics.csv, plots and meta.json into
     ``directory``; returns the metrics rows, the rollouts and the machine's calibration
     (``measure_machine``). ``done``: rollouts already simulated (a sweep's reused runs), name ->
     (rollout, its wall seconds); those are written, not simulated again. ``plots``: False skips the
-    PNGs and snapshots (``--no-plots``; the data files are the same)."""
+    PNGs and snapshots (``--no-plots``; the data files are the same). ``workers``: more than one
+    simulates the controllers side by side in as many processes (``hmpc_cli.workers``; the same
+    rollouts, bit for bit)."""
     setup, models = prepare(config, config_path)
     done = done or {}
     started = dt.datetime.now()
     t_start = time.perf_counter()
     results.write_config(directory / "config.yaml", resolved_plain(config, setup))
     machine = measure_machine()  # how fast this machine was: step times elsewhere are only comparable with it
+    pending = [name for name in names if name not in done]
+    side_by_side = {}
+    if workers > 1 and len(pending) > 1:
+        from hmpc_cli.workers import simulate_in_workers
+
+        side_by_side = simulate_in_workers(config, pending, min(workers, len(pending)), progress)
     rollouts, rows, wall = [], [], {}
     for name in names:
         if name in done:
             rollout, wall[name] = done[name]
+        elif name in side_by_side:
+            rollout, wall[name] = side_by_side[name]
         else:
             t0 = time.perf_counter()
             rollout = simulate(config, name, progress(name) if progress else None, setup=setup, models=models)
@@ -137,6 +157,7 @@ def write_run(
         wall_s=round(total, 3),
         real_time_factor=round(simulated / total, 3) if total > 0 else None,
         simulation_wall_s=wall,
+        simulation_workers=min(workers, len(pending)) if len(pending) > 1 else 1,
         calibration_ms={"median": round(machine["median_ms"], 4), "p99": round(machine["p99_ms"], 4)},
         calibration_mix_ms={
             "median": round(machine["mix_median_ms"], 4),

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from hmpc_cli.errors import ConfigError, SimulationError
 from hmpc_cli.sweep.grid import Job
+from hmpc_cli.workers import watch_parent
 
 CACHE = ".cache"  # in a sweep directory: the simulations shared by several points, until all are written
 
@@ -61,31 +62,6 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
         raise ConfigError(
             f"--scheduler {address}: no Dask scheduler answered within {timeout_s:g} s ({reason})"
         ) from None
-
-
-def _watch_parent(parent: int) -> None:
-    """In a worker: exit as soon as the sweep's main process is gone (a SIGKILL gives it no chance to
-    stop its pool); on Linux the kernel is asked to signal us too."""
-    import signal
-    import threading
-
-    # Ctrl-C in a terminal reaches the whole process group: the main process handles it (it stops
-    # the pool and cleans up); a worker's own KeyboardInterrupt would only print a traceback
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-    def watch() -> None:
-        while True:
-            if os.getppid() != parent:
-                os._exit(1)
-            time.sleep(0.5)
-
-    threading.Thread(target=watch, daemon=True, name="hmpc-parent-watch").start()
 
 
 def execute_job(config_path: str, names: list[str], job: Job, sweep_dir: str) -> tuple[str, list[dict]]:
@@ -249,7 +225,7 @@ def run_jobs(
     waiting = list(jobs)
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        max_workers=workers, mp_context=context, initializer=_watch_parent, initargs=(os.getpid(),)
+        max_workers=workers, mp_context=context, initializer=watch_parent, initargs=(os.getpid(),)
     )
     running: dict = {}
 
