@@ -43,8 +43,9 @@ controllers:
                                # task's mpc_weight); read on rad/s it drags the whole path (sum|e_pos| 3.3 m)
     acceleration_weight: 1e-6  # not given in the paper; with Q_a = 0 the truncated SVD's switches
                                # reach the joints as acceleration spikes (hmpc's choice, see docs/models.md)
-    solver: auto               # daqp at this horizon: with the acceleration limits' rows and the terminal cost,
-                               # Clarabel ends 7 % of these ticks AlmostSolved (a failed step) at 1.9 ms a tick
+    solver: auto               # riccati (the stage-wise form, auto's at every horizon since 2026-12-17); with the
+                               # acceleration limits' rows and the terminal cost Clarabel ends 7 % of these ticks
+                               # AlmostSolved (a failed step) at 1.9 ms a tick
     nominal: shifted           # shifted + re-anchored when it drifts from the plan (1 IK step per tick)
     reanchor_tolerance_rad: 0.05  # the default 0.01 tracks about as well here (1.6x the IK away from the pass
                                # instead of 1.7x) but its accelerations buzz on 0.9 % of ticks (0.04 % with 0.05)

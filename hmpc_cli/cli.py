@@ -133,7 +133,7 @@ def _run(
     from hmpc_cli import api
 
     if jobs < 0:
-        raise ConfigError(f"hmpc run: --jobs {jobs}: expected 0 (one per core) or more")
+        raise ConfigError(f"{config_path}: --jobs {jobs}: expected 0 (one per core) or more")
     try:
         overrides = api.override_texts(overrides)
         chosen = _names(chosen)

@@ -6,8 +6,10 @@ the solver registry read (plain data: importing it loads no solver).
   matrices) by those of ``STAGE_SOLVERS``.
 - ``auto``: with ``formulation: auto`` and ``solver: auto``, the controller's dense form below
   ``stagewise_from`` steps of horizon and the stage-wise one from there; ``solver: auto`` then takes
-  the form's ``auto`` solver; ``solver: riccati`` alone implies the stage-wise form. The choices come
-  from ``hmpc bench`` (docs/performance.md).
+  the form's ``auto`` solver; ``solver: riccati`` alone implies the stage-wise form, a dense solver
+  named alone the dense form. The choices come from ``hmpc bench``: since 2026-12-17 the stage-wise
+  form from N = 1 for both MPCs (riccati 19-35 % faster than daqp's dense forms at N = 1..20,
+  docs/measurements/2026-12-17-calibration.md; before, from N = 20).
 """
 
 from __future__ import annotations
@@ -43,8 +45,8 @@ FORMULATIONS: dict[str, dict[str, Formulation]] = {
     },
 }
 AUTO: dict[str, AutoChoice] = {
-    "kinematic_mpc": AutoChoice("sparse", 20),
-    "dynamic_mpc": AutoChoice("condensed", 20),
+    "kinematic_mpc": AutoChoice("sparse", 1),
+    "dynamic_mpc": AutoChoice("condensed", 1),
 }
 
 

@@ -84,15 +84,17 @@ class _MpcConfig(_Strict):
         return self
 
 
-# ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 10`, docs/performance.md
-# "Real-time performance"): daqp, the dual active set method, where the QP is dense and small (the
-# kinematic MPC, the condensed dynamic MPC: several times faster than Clarabel there); Clarabel's sparse
-# interior point where the structure is banded (the sparse dynamic MPC, whose time grows linearly in N)
+# ``solver: auto`` picks by measurement (`hmpc bench configs/payload.yaml --horizon 1,5,10,20,40`,
+# docs/measurements/2026-12-17-calibration.md): riccati with the stage-wise form at every horizon; for a
+# form a file names, daqp, the dual active set method, where the QP is dense and small (the kinematic
+# MPC's sparse form, the condensed dynamic MPC: several times faster than Clarabel there), Clarabel's
+# sparse interior point where the structure is banded (the sparse dynamic MPC)
 Solver = Literal[("auto", *SOLVERS)]  # the one table's (formulations.SOLVERS)
 _SOLVER_HELP = (
-    "QP solver; auto: daqp for the dense QPs (kinematic MPC, condensed dynamic MPC), clarabel for the sparse "
-    "dynamic MPC, riccati for the stage-wise one (the choice is written to the run's config.yaml); riccati: "
-    "hmpc's stage-wise interior point (formulation: stagewise, which it implies)"
+    "QP solver; auto: riccati for the stage-wise form (auto's form at every horizon), daqp for the dense QPs "
+    "(kinematic MPC's sparse form, condensed dynamic MPC), clarabel for the sparse dynamic MPC (the choice is "
+    "written to the run's config.yaml); riccati: hmpc's stage-wise interior point (formulation: stagewise, "
+    "which it implies)"
 )
 
 

@@ -107,3 +107,43 @@ def test_run_many_gives_each_runs_metrics_in_the_order_given(write_scenario):
         pd.testing.assert_frame_equal(_deterministic(got), _deterministic(want))
     with pytest.raises(ConfigError, match="payload.mass_kg"):
         list(api.run_many([api.RunSpec(path, ["osc"], {"payload.mass_kg": -1})], jobs=1))
+
+
+def test_controllers_simulated_side_by_side_are_the_serial_runs_bit_for_bit(tmp_path, write_scenario):
+    """``hmpc run -j 2`` (issue 33): each controller in its own spawned process gives the rollout the
+    serial run gives, every array equal; the progress of each reaches the caller; meta.json says how."""
+    import json
+
+    path = write_scenario(small_scenario())
+    serial = api.run(path, overrides=SHORT)
+    calls: dict[str, list[tuple[int, int]]] = {}
+
+    def progress(name):
+        calls[name] = []
+        return lambda done, total: calls[name].append((done, total))
+
+    parallel = api.run(path, overrides=SHORT, results_dir=tmp_path, plots=False, progress=progress, jobs=2)
+    for name, rollout in serial.rollouts.items():
+        other = parallel.rollouts[name]
+        for field_name in ("q", "dq", "tau_demanded", "tau_applied", "position_error", "orientation_error"):
+            assert np.array_equal(getattr(rollout, field_name), getattr(other, field_name)), (name, field_name)
+        assert calls[name][-1] == (300, 300) and len(calls[name]) > 10  # reported as it went
+    pd.testing.assert_frame_equal(_deterministic(serial.metrics), _deterministic(parallel.metrics))
+    meta = json.loads((parallel.folder / "meta.json").read_text())
+    assert meta["simulation_workers"] == 2 and set(meta["simulation_wall_s"]) == {"osc", "hierarchical_ik"}
+
+
+def test_how_many_workers_a_run_takes():
+    from hmpc_cli.workers import PARALLEL_FROM_TICKS, cost, workers_for
+
+    config = api.load("configs/payload.yaml")  # 32.2 s: worth a process per controller, up to the cores
+    names = list(config.controllers)
+    assert workers_for(config, names, 0) == min(len(names), __import__("os").cpu_count())
+    assert workers_for(config, names, 1) == 1 and workers_for(config, names[:1], 4) == 1
+    assert workers_for(config, names, 8) == len(names)
+    short = api.load("configs/payload.yaml", simulation__duration_s=PARALLEL_FROM_TICKS / 1000 / len(names) / 2)
+    assert workers_for(short, names, 0) == 1 and workers_for(short, names, 2) == 2  # asked for: given
+    with pytest.raises(ValueError, match="jobs -1"):
+        workers_for(config, names, -1)
+    # the costliest first: the dynamic MPC at its horizon of 40, then the kinematic MPC, then OSC
+    assert sorted(names, key=lambda n: -cost(config, n)) == ["dynamic_mpc", "kinematic_mpc", "osc"]

@@ -140,6 +140,7 @@ BAD = [
     # issue 30: an empty controller name meant "all"; a repeated key silently kept its last value
     (["{good}", "-c", ""], "--controller: an empty name in ''"),
     (["{good}", "simulation.duration_s=1", "simulation.duration_s=2"], "'simulation.duration_s' is given twice"),
+    (["{good}", "-j", "-1"], "--jobs -1: expected 0 (one per core) or more"),
 ]
 
 

@@ -1,7 +1,10 @@
 """The CI-sized simulations that the regression and the claim tests read, each run once per session.
 
 A case is a scenario file, overrides and the controllers to simulate; ``metrics(case, controller)``
-simulates on first use and caches the rollout's metrics (a payload_short dynamic MPC takes ~5 s)."""
+simulates on first use and caches the rollout's metrics (a payload_short dynamic MPC takes ~5 s).
+The cache is a process's: the tests that read a case are put in its ``xdist_group`` (``on``,
+``grouped``; pyproject's ``--dist loadgroup``), so that one pytest-xdist worker runs them all and
+simulates the case once (apart, both workers simulated the 20 s realistic case: ~40 s of CPU twice)."""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+import pytest
 import yaml
 
 from hmpc_cli.metrics import compute_metrics
@@ -51,6 +55,16 @@ CASES = {
 }
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
+
+
+def grouped(case: str):
+    """The mark that sends a test reading ``case`` to the worker that simulates it."""
+    return pytest.mark.xdist_group(case)
+
+
+def on(case: str, *values):
+    """A parameter set of a test that reads ``case`` (``pytest.param`` in the case's group)."""
+    return pytest.param(case, *values, marks=grouped(case))
 
 
 XARM_SCENARIO = {

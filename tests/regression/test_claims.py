@@ -36,7 +36,7 @@ import pytest
 
 from hmpc_cli.metrics import compute_metrics
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
-from tests.regression.cases import ALL, CASES, metrics, rollout
+from tests.regression.cases import ALL, CASES, grouped, metrics, on, rollout
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
 
@@ -44,7 +44,7 @@ CHATTER = 0.005
 
 
 @pytest.mark.parametrize(
-    "case, controller", [(case, c) for case, (_, _, controllers) in CASES.items() for c in controllers]
+    "case, controller", [on(case, c) for case, (_, _, controllers) in CASES.items() for c in controllers]
 )
 def test_no_controller_chatters_faults_or_fails(case, controller):
     m = metrics(case, controller)
@@ -60,6 +60,7 @@ def _errors(case, controller):
     return m["accumulated_position_error_m"], m["accumulated_orientation_error_rad"]
 
 
+@grouped("payload_short")
 def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
     mpc, osc = metrics("payload_short", "dynamic_mpc"), metrics("payload_short", "osc")
     (pos, ori), (pos_osc, ori_osc) = _errors("payload_short", "dynamic_mpc"), _errors("payload_short", "osc")
@@ -69,6 +70,7 @@ def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
     assert mpc["solver_failures"] == 0 and mpc["max_torque_ratio"] <= 1.0 + 1e-12
 
 
+@grouped("payload_short")
 @pytest.mark.parametrize("controller", ALL)
 def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(controller):
     """The reference is C2 (quintic moves by default: issue 28), so no waypoint asks any controller for a
@@ -78,14 +80,31 @@ def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(contro
 
 
 @pytest.mark.parametrize(
-    "case", ["payload_short", "easy_short", "easy_slow", "xarm6", "ur5", "panda", "kinova", "iiwa", "baxter", "tiago"]
+    "case",
+    [
+        on(c)
+        for c in [
+            "payload_short",
+            "easy_short",
+            "easy_slow",
+            "xarm6",
+            "ur5",
+            "panda",
+            "kinova",
+            "iiwa",
+            "baxter",
+            "tiago",
+        ]
+    ],
 )
 def test_kinematic_mpc_is_as_good_as_its_nominal(case):
     (pos, ori), (pos_ik, ori_ik) = _errors(case, "kinematic_mpc"), _errors(case, "hierarchical_ik")
     assert pos <= 2.0 * pos_ik and ori <= 2.0 * ori_ik
 
 
-@pytest.mark.parametrize("case", ["easy_short", "xarm6", "ur5", "panda", "kinova", "iiwa", "baxter", "tiago"])
+@pytest.mark.parametrize(
+    "case", [on(c) for c in ["easy_short", "xarm6", "ur5", "panda", "kinova", "iiwa", "baxter", "tiago"]]
+)
 def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
     assert metrics(case, "osc")["saturated_steps"] == 0
     (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")
@@ -100,7 +119,7 @@ def test_dynamic_mpc_is_at_least_as_good_as_osc_where_nothing_saturates(case):
 REDUNDANT = ["panda", "iiwa", "baxter", "tiago"]
 
 
-@pytest.mark.parametrize("case, controller", [(case, c) for case in REDUNDANT for c in ALL])
+@pytest.mark.parametrize("case, controller", [on(case, c) for case in REDUNDANT for c in ALL])
 def test_a_redundant_arms_null_space_comes_to_rest(case, controller):
     """The hand rests at the end (Panda: 0.3 s; iiwa: 0.5 s, back at its start pose): the joints must
     too (with no null-space damping they drift on at ~0.1 rad/s), and the iiwa's where they started (the
@@ -112,7 +131,7 @@ def test_a_redundant_arms_null_space_comes_to_rest(case, controller):
         assert np.abs(r.q[-1] - r.q[0]).max() < 0.005
 
 
-@pytest.mark.parametrize("case", REDUNDANT)
+@pytest.mark.parametrize("case", [on(c) for c in REDUNDANT])
 def test_the_posture_task_costs_osc_at_most_five_percent(case):
     from hmpc_cli.runner import simulate
     from hmpc_cli.scenario import load_scenario
@@ -133,6 +152,7 @@ def test_the_posture_task_costs_osc_at_most_five_percent(case):
     )
 
 
+@grouped("singularity")
 def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
     assert metrics("singularity", "hierarchical_ik")["velocity_fault"]
     assert not metrics("singularity", "kinematic_mpc")["velocity_fault"]
@@ -145,6 +165,7 @@ def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
         assert e_mpc <= 2.0 * e_ik, f"{quantity}: {e_mpc:.4g} against the IK's {e_ik:.4g} away from the pass"
 
 
+@grouped("singularity")
 def test_kinematic_mpc_keeps_its_acceleration_limits_through_the_singularity():
     assert metrics("singularity", "hierarchical_ik")["max_acceleration_ratio"] > 10.0  # the paper's baseline
     assert metrics("singularity", "kinematic_mpc")["max_acceleration_ratio"] <= 1.5
@@ -191,6 +212,7 @@ def _loop_bounds(mpc: dict, osc: dict) -> list[str]:
     return failed
 
 
+@grouped("realistic")
 def test_a_real_loop_does_not_set_the_dynamic_mpc_ringing():
     mpc, osc = metrics("realistic", "dynamic_mpc"), metrics("realistic", "osc")
     assert not _loop_bounds(mpc, osc), _loop_bounds(mpc, osc)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.regression.cases import CASES, REFERENCE_CASES, metrics
+from tests.regression.cases import CASES, REFERENCE_CASES, metrics, on
 
 REFERENCES = Path(__file__).with_name("references.json")
 TOLERANCE_FILE = Path(__file__).with_name("tolerances.json")
@@ -83,7 +83,7 @@ def violations(case: str, measured: dict[str, dict]) -> list[str]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", sorted(REFERENCE_CASES))
+@pytest.mark.parametrize("case", [on(c) for c in sorted(REFERENCE_CASES)])
 def test_tracking_numbers_match_the_references(case, request):
     measured = compute_case(case)
     if request.config.getoption("--regen-references"):

@@ -130,13 +130,13 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
     clarabel = "controllers.dynamic_mpc.solver=clarabel"
     config = load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     assert config.controllers["dynamic_mpc"].solver_settings == {"iterative_refinement_enable": True}
-    # solver: auto (riccati for this horizon's stage-wise form, daqp for a short one's condensed form)
-    # checks the settings against the solver it picks
+    # solver: auto (riccati for the stage-wise form auto picks, daqp for the condensed form) checks the
+    # settings against the solver it picks
     with pytest.raises(ConfigError, match="riccati has no setting iterative_refinement_enable"):
         load_scenario(path, ["controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
-    short = "controllers.dynamic_mpc.horizon=10"
+    condensed = "controllers.dynamic_mpc.formulation=condensed"
     with pytest.raises(ConfigError, match="daqp rejects these settings"):
-        load_scenario(path, [short, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
+        load_scenario(path, [condensed, "controllers.dynamic_mpc.solver_settings.iterative_refinement_enable=true"])
     with pytest.raises(ConfigError) as err:
         load_scenario(path, [clarabel, "controllers.dynamic_mpc.solver_settings.refinement=true"])
     msg = str(err.value)
@@ -154,21 +154,26 @@ def test_wrong_solver_settings_name_the_file_key_and_setting():
 
 
 def test_solver_auto_picks_by_formulation_and_records_the_choice():
+    """auto: the stage-wise form with riccati at every horizon (issue 33: the fastest from N = 1, hmpc
+    bench); a dense solver named alone takes its dense form."""
     path = CONFIGS / "payload.yaml"
-    config = load_scenario(path, ["controllers.dynamic_mpc.horizon=10"])
-    assert config.controllers["dynamic_mpc"].formulation == "condensed"
+    for horizon in (1, 10, 40):
+        config = load_scenario(path, [f"controllers.dynamic_mpc.horizon={horizon}"])
+        for name in ("dynamic_mpc", "kinematic_mpc"):
+            assert (config.controllers[name].formulation, config.controllers[name].solver) == ("stagewise", "riccati")
+    config = load_scenario(path, ["controllers.dynamic_mpc.formulation=condensed"])
     assert config.controllers["dynamic_mpc"].solver == "daqp"
-    assert config.controllers["kinematic_mpc"].solver == "daqp"
-    shipped = load_scenario(path).controllers["dynamic_mpc"]  # 40 steps: the stage-wise form with riccati
-    assert (shipped.formulation, shipped.solver) == ("stagewise", "riccati")
+    named = load_scenario(path, ["controllers.dynamic_mpc.solver=daqp", "controllers.kinematic_mpc.solver=daqp"])
+    assert named.controllers["dynamic_mpc"].formulation == "condensed"
+    assert named.controllers["kinematic_mpc"].formulation == "sparse"
     sparse = load_scenario(
         path, ["controllers.dynamic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=auto"]
     )
     assert sparse.controllers["dynamic_mpc"].solver == "clarabel"
-    assert sparse.controllers["kinematic_mpc"].solver == "daqp"
+    assert sparse.controllers["kinematic_mpc"].solver == "riccati"
     chosen = load_scenario(path, ["controllers.dynamic_mpc.solver=clarabel"])
     assert chosen.controllers["dynamic_mpc"].solver == "clarabel"
-    assert to_plain(config)["controllers"]["dynamic_mpc"]["solver"] == "daqp"  # what config.yaml records
+    assert to_plain(named)["controllers"]["dynamic_mpc"]["formulation"] == "condensed"  # what config.yaml records
 
 
 def test_one_table_says_which_forms_each_mpc_has_and_which_solvers_take_them():
@@ -194,5 +199,7 @@ def test_one_table_says_which_forms_each_mpc_has_and_which_solvers_take_them():
                 else:
                     with pytest.raises(ValueError):
                         cls(formulation=formulation, solver=solver)
-        short, long = cls(horizon=AUTO[kind].stagewise_from - 1), cls(horizon=AUTO[kind].stagewise_from)
-        assert (short.formulation, long.formulation) == (AUTO[kind].dense, "stagewise")
+        assert cls(horizon=AUTO[kind].stagewise_from).formulation == "stagewise"
+        if AUTO[kind].stagewise_from > 1:
+            assert cls(horizon=AUTO[kind].stagewise_from - 1).formulation == AUTO[kind].dense
+        assert cls(solver=FORMULATIONS[kind][AUTO[kind].dense].auto).formulation == AUTO[kind].dense

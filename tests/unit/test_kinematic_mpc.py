@@ -10,8 +10,15 @@ from hmpc_cli.qp import QpSolver, available_solvers
 from tests.conftest import CONFIGS, build_from_scenario
 
 
+SPARSE = ("controllers.kinematic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=daqp")
+
+
 def make_mpc(name="kinematic_mpc", overrides=()):
-    built = build_from_scenario(CONFIGS / "singularity.yaml", name, overrides)
+    """The singularity scenario's kinematic MPC, in the sparse form solved by daqp (whose QP these tests
+    read) unless ``overrides`` choose a form or solver (``auto`` picks the stage-wise form at every horizon)."""
+    chosen = any(o.split("=")[0].endswith((".formulation", ".solver")) for o in overrides)
+    pinned = () if chosen or name != "kinematic_mpc" else SPARSE
+    built = build_from_scenario(CONFIGS / "singularity.yaml", name, [*pinned, *overrides])
     return built.controller, built.state, built.setup, built.end_index
 
 
@@ -242,7 +249,9 @@ def test_without_acceleration_limits_there_are_no_acceleration_rows():
     n, N = limited.n, limited.N
     assert limited.qp.m == 2 * N * n and off.qp.m == N * n and off.a_max is None
     # a URDF gives no acceleration limits: none in the QP either (xArm6 from pybullet_data)
-    xarm = build_from_scenario(scenario_path("xarm6"), "kinematic_mpc", []).controller
+    xarm = build_from_scenario(
+        scenario_path("xarm6"), "kinematic_mpc", ["controllers.kinematic_mpc.solver=daqp"]
+    ).controller
     assert xarm.a_max is None and xarm.qp.m == xarm.N * xarm.n
     staged, _, _, _ = make_mpc(
         overrides=["controllers.kinematic_mpc.solver=riccati", "controllers.kinematic_mpc.acceleration_limits=false"]
