@@ -47,6 +47,24 @@ def simulate_unit(config_path: str, overrides: list[str], name: str, sweep_dir: 
     return key
 
 
+def _tcp_refused(address: str, timeout_s: float) -> str | None:
+    """Why a TCP connection to ``address`` (``[tcp://]host:port``) is refused outright, or None where it
+    connects, times out or is not a TCP address (left to Dask's client to judge)."""
+    import socket
+
+    scheme, _, rest = address.rpartition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("", "tcp") or not host or not port.isdigit():
+        return None
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except ConnectionRefusedError:
+        return "connection refused"
+    except OSError:
+        return None
+    return None
+
+
 def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
     """A Dask scheduler answers at ``address`` (before the sweep creates anything)."""
     try:
@@ -55,6 +73,9 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
         raise ConfigError(
             "--backend dask needs Dask distributed: pip install -c constraints.txt -e '.[distributed]'"
         ) from None
+    refused = _tcp_refused(address, timeout_s)
+    if refused:  # nothing listens there: said at once (Dask's client retries until its timeout)
+        raise ConfigError(f"--scheduler {address}: no Dask scheduler there ({refused})")
     try:
         Client(address, timeout=f"{timeout_s}s").close()
     except (OSError, TimeoutError, ValueError) as exc:

@@ -374,6 +374,25 @@ def test_sigterm_and_sighup_clean_up_like_ctrl_c(scenario, tmp_path, signum):
     assert not list((tmp_path / "res").rglob(".partial-*"))
 
 
+@pytest.mark.slow
+def test_a_run_in_worker_processes_stops_them_and_cleans_up_on_sigterm(write_scenario, tmp_path):
+    """Two controllers, 40 s of simulation in all: each in a worker process (``hmpc run -j``'s default);
+    SIGTERM ends the workers with the run, and nothing is left."""
+    path = write_scenario(small_scenario())
+    process = _hmpc(
+        "run", path, "simulation.duration_s=20", "--no-plots", "--results-dir", tmp_path / "res", "-q", cwd=tmp_path
+    )
+    _wait_for(lambda: list((tmp_path / "res").glob("small/.partial-*/config.yaml")))
+    _wait_for(lambda: len(_children(process.pid)) >= 2)  # the workers (and multiprocessing's tracker)
+    workers = _children(process.pid)
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal.SIGTERM, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not list((tmp_path / "res").rglob(".partial-*"))
+    _wait_for(lambda: not any(Path(f"/proc/{pid}").exists() for pid in workers), timeout_s=10)
+
+
 def test_a_killed_runs_partial_folder_is_removed_by_the_next_run(scenario, tmp_path):
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
