@@ -66,9 +66,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
 
-    from hmpc_cli import api, calibration, jobs
+    from hmpc_cli import api, calibration, jobs, results
     from hmpc_cli import plots as run_plots
-    from hmpc_cli import results
     from hmpc_cli.metrics import compute_metrics
     from hmpc_cli.plant import Plant
     from hmpc_cli.runner import simulate

@@ -9,7 +9,6 @@ from hmpc_cli.controllers import RobotState
 from hmpc_cli.qp import QpSolver, available_solvers
 from tests.conftest import CONFIGS, build_from_scenario
 
-
 SPARSE = ("controllers.kinematic_mpc.formulation=sparse", "controllers.kinematic_mpc.solver=daqp")
 
 
