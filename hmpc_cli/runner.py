@@ -269,7 +269,7 @@ def _loop(parts: LoopParts) -> Rollout:
         controller.reset(state)
         for k in range(K):
             t = k * dt
-            if not (np.all(np.isfinite(q)) and np.all(np.abs(dq) < DIVERGED_VELOCITY_RAD_S)):
+            if not (np.isfinite(q).all() and (np.abs(dq) < DIVERGED_VELOCITY_RAD_S).all()):  # methods: no wrapper
                 r = r.truncated(k)
                 r.diverged_at_s = t
                 break
@@ -306,7 +306,7 @@ def _loop(parts: LoopParts) -> Rollout:
             r.orientation_error[k] = orientation_error(reference.rotation[k], R)
             r.q[k], r.dq[k] = q, dq
             r.tau_demanded[k] = tau
-            if not np.all(np.isfinite(tau)):
+            if not np.isfinite(tau).all():
                 r = r.truncated(k + 1)
                 r.diverged_at_s = t
                 break

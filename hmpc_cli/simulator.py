@@ -137,7 +137,7 @@ class Simulator:
         """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (viscous joint
         friction, say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
         applied = np.clip(tau, -self.torque_limits, self.torque_limits)
-        if not np.all(np.isfinite(applied)):
+        if not np.isfinite(applied).all():
             raise SimulationError(f"non-finite torque demanded: {tau}")
         total = applied if external is None else applied + external
         self._p.setJointMotorControlArray(
