@@ -129,6 +129,9 @@ def write_run(
         rows.append(compute_metrics(rollout))
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
+    # the rows again once the simulations are done: a machine that changed speed mid-run shows here
+    simulated_here = [name for name in names if name not in done]
+    machine_end = measure_machine() if simulated_here else None
     if plots:
         run_plots.write_plots(directory, rollouts, machine["median_ms"])
         try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
@@ -163,6 +166,9 @@ def write_run(
             "median": round(machine["mix_median_ms"], 4),
             "p99": round(machine["mix_p99_ms"], 4),
         },
+        calibration_end_ms=None
+        if machine_end is None
+        else {"median": round(machine_end["median_ms"], 4), "mix_median": round(machine_end["mix_median_ms"], 4)},
         **meta,
     )
     return rows, rollouts, machine

@@ -66,6 +66,7 @@ def test_a_short_run_writes_the_whole_result_set(tmp_path, write_scenario):
     assert meta["simulated_s"] == pytest.approx(0.6) and meta["wall_s"] > 0 and meta["real_time_factor"] > 0
     assert set(meta["simulation_wall_s"]) == {"osc", "hierarchical_ik"} and meta["calibration_ms"]["median"] > 0
     assert meta["calibration_mix_ms"]["median"] > 0  # the step mix's row beside the BLAS one (issue 33)
+    assert meta["calibration_end_ms"]["median"] > 0 and meta["calibration_end_ms"]["mix_median"] > 0  # and after
     # config.yaml records the limits the run used (the file left them to the URDF), and reproduces it
     resolved = yaml.safe_load((run_dir / "config.yaml").read_text())
     for key in ("torque_limits_nm", "velocity_limits_rad_s", "position_limits_rad", "initial_q_rad"):
