@@ -67,6 +67,29 @@ def prepare(config: ScenarioConfig, config_path: Path | str) -> tuple:
     return setup, models
 
 
+def simulate_each(
+    config: ScenarioConfig,
+    names: list[str],
+    setup,
+    models,
+    progress: ProgressFactory | None = None,
+    workers: int = 1,
+) -> dict[str, tuple[Rollout, float]]:
+    """Each controller of ``names`` simulated: name -> (rollout, its wall seconds). ``workers`` more
+    than one: side by side in as many processes (``hmpc_cli.workers``; the same rollouts, bit for bit),
+    else one after the other here on ``setup`` and ``models`` (``prepare``'s)."""
+    if workers > 1 and len(names) > 1:
+        from hmpc_cli.workers import simulate_in_workers
+
+        return simulate_in_workers(config, names, min(workers, len(names)), progress)
+    done = {}
+    for name in names:
+        t0 = time.perf_counter()
+        rollout = simulate(config, name, progress(name) if progress else None, setup=setup, models=models)
+        done[name] = (rollout, round(time.perf_counter() - t0, 3))
+    return done
+
+
 def simulate_all(
     config: ScenarioConfig,
     names: list[str],
@@ -74,14 +97,10 @@ def simulate_all(
     progress: ProgressFactory | None = None,
     workers: int = 1,
 ) -> list[Rollout]:
-    """Every controller of ``names`` simulated, in memory (nothing written); ``workers`` as ``write_run``'s."""
+    """Every controller of ``names`` simulated, in memory (nothing written); ``workers`` as ``simulate_each``'s."""
     setup, models = prepare(config, config_path)
-    if workers > 1 and len(names) > 1:
-        from hmpc_cli.workers import simulate_in_workers
-
-        done = simulate_in_workers(config, names, min(workers, len(names)), progress)
-        return [done[name][0] for name in names]
-    return [simulate(config, name, progress(name) if progress else None, setup=setup, models=models) for name in names]
+    done = simulate_each(config, names, setup, models, progress, workers)
+    return [done[name][0] for name in names]
 
 
 def write_run(
@@ -100,9 +119,8 @@ def write_run(
     ``directory``; returns the metrics rows, the rollouts and the machine's calibration
     (``measure_machine``). ``done``: rollouts already simulated (a sweep's reused runs), name ->
     (rollout, its wall seconds); those are written, not simulated again. ``plots``: False skips the
-    PNGs and snapshots (``--no-plots``; the data files are the same). ``workers``: more than one
-    simulates the controllers side by side in as many processes (``hmpc_cli.workers``; the same
-    rollouts, bit for bit)."""
+    PNGs and snapshots (``--no-plots``; the data files are the same). ``workers``: as
+    ``simulate_each``'s."""
     setup, models = prepare(config, config_path)
     done = done or {}
     started = dt.datetime.now()
@@ -110,28 +128,16 @@ def write_run(
     results.write_config(directory / "config.yaml", resolved_plain(config, setup))
     machine = measure_machine()  # how fast this machine was: step times elsewhere are only comparable with it
     pending = [name for name in names if name not in done]
-    side_by_side = {}
-    if workers > 1 and len(pending) > 1:
-        from hmpc_cli.workers import simulate_in_workers
-
-        side_by_side = simulate_in_workers(config, pending, min(workers, len(pending)), progress)
+    fresh = simulate_each(config, pending, setup, models, progress, workers)
     rollouts, rows, wall = [], [], {}
     for name in names:
-        if name in done:
-            rollout, wall[name] = done[name]
-        elif name in side_by_side:
-            rollout, wall[name] = side_by_side[name]
-        else:
-            t0 = time.perf_counter()
-            rollout = simulate(config, name, progress(name) if progress else None, setup=setup, models=models)
-            wall[name] = round(time.perf_counter() - t0, 3)
+        rollout, wall[name] = done[name] if name in done else fresh[name]
         rollouts.append(rollout)
         rows.append(compute_metrics(rollout))
         results.write_timeseries(directory / f"timeseries_{name}.parquet", rollout)
     results.write_metrics(directory / "metrics.csv", rows)
     # the rows again once the simulations are done: a machine that changed speed mid-run shows here
-    simulated_here = [name for name in names if name not in done]
-    machine_end = measure_machine() if simulated_here else None
+    machine_end = measure_machine() if pending else None
     if plots:
         run_plots.write_plots(directory, rollouts, machine["median_ms"])
         try:  # a picture: a renderer that cannot draw this robot costs the picture, never the run
@@ -160,7 +166,7 @@ def write_run(
         wall_s=round(total, 3),
         real_time_factor=round(simulated / total, 3) if total > 0 else None,
         simulation_wall_s=wall,
-        simulation_workers=min(workers, len(pending)) if len(pending) > 1 else 1,
+        simulation_workers=max(1, min(workers, len(pending))),
         calibration_ms={"median": round(machine["median_ms"], 4), "p99": round(machine["p99_ms"], 4)},
         calibration_mix_ms={
             "median": round(machine["mix_median_ms"], 4),
