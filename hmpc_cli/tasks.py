@@ -1,4 +1,5 @@
-"""Task errors, truncated-SVD pseudo-inverses and the hierarchical resolutions (pure numpy).
+"""Task errors, truncated-SVD pseudo-inverses and the hierarchical resolutions (numpy; the resolutions
+compiled, ``task_kernels``).
 
 Conventions: the world-aligned frame for every task quantity; the orientation error is the SO(3)
 log map e = log(R_d Rᵀ) (a world-frame rotation vector, so it pairs with the angular rows of the
@@ -12,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
+
+from hmpc_cli import task_kernels
 
 _gesdd = lapack.dgesdd  # the LAPACK routine np.linalg.svd calls, without numpy's dispatch around it
 _syevd = lapack.dsyevd  # the one np.linalg.eigh calls, likewise (at 3×3 the dispatch is most of the cost)
@@ -173,20 +176,14 @@ def hierarchical_velocity(
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """Hierarchical inverse kinematics, eq. (8): the joint velocity realising ``targets`` (task
     velocities, highest priority first), plus ``null_velocity`` projected into what the tasks leave
-    free (a posture task, the lowest priority). Returns it and the projected Jacobians J^(j|pre)."""
-    n = jacobians[0].shape[1]
-    dq = np.zeros(n)
-    P_null = None  # the identity before the first task
-    projected = []
-    for J, v in zip(jacobians, targets):
-        J_pre = J if P_null is None else J @ P_null
-        J_pre_pinv = truncated_pinv(J_pre, threshold)
-        dq += J_pre_pinv @ (v - J @ dq)
-        P_null = np.eye(n) - J_pre_pinv @ J_pre if P_null is None else P_null - J_pre_pinv @ J_pre
-        projected.append(J_pre)
-    if null_velocity is not None:
-        dq += null_velocity if P_null is None else P_null @ null_velocity
-    return dq, projected
+    free (a posture task, the lowest priority). Returns it and the projected Jacobians J^(j|pre).
+
+    Task by task: J_pre = J P_null, dq += J_pre† (v − J dq), P_null −= J_pre† J_pre (P_null = I before
+    the first task), J_pre† by the truncated SVD. Computed by ``Hierarchy`` (compiled); this form
+    takes lists and allocates, for tests and one-off calls."""
+    hierarchy = Hierarchy([len(v) for v in targets], jacobians[0].shape[1])
+    dq, _ = hierarchy.velocity(np.vstack(jacobians), np.concatenate(targets), threshold, null_velocity)
+    return dq.copy(), [J.copy() for J in hierarchy.projected_list]
 
 
 def hierarchical_acceleration(
@@ -202,22 +199,74 @@ def hierarchical_acceleration(
     decomposition). ``targets`` are the desired task accelerations minus the drift J̇q̇. The torque
     is then M ddq + b: each lower task acts only through P_null^(j−1)ᵀ, inside the higher tasks' dynamic
     null space. Returns ddq and the final null-space projector P_null (joint space; None with
-    ``null_space=False``, which skips it); the projected Jacobians J^(j|pre) = J^(j) P_null^(j−1) are
-    appended to ``projected`` when it is given."""
-    n = M_inv.shape[0]
-    ddq = None  # zero before the first task
-    P_null = None  # the identity before the first task
-    last = len(jacobians) - 1
-    for j, (J, a) in enumerate(zip(jacobians, targets)):
-        J_pre = J if P_null is None else J @ P_null
-        if projected is not None:
-            projected.append(J_pre)
-        X = M_inv @ J_pre.T
-        J_bar = X @ truncated_inv_psd(J_pre @ X, threshold)
-        if ddq is None:
-            ddq = J_bar @ a
-        else:
-            ddq += J_bar @ (a - J @ ddq)
-        if j < last or null_space:
-            P_null = np.eye(n) - J_bar @ J_pre if P_null is None else P_null - J_bar @ J_pre
-    return (np.zeros(n) if ddq is None else ddq), (P_null if null_space else None)
+    ``null_space=False``); the projected Jacobians J^(j|pre) = J^(j) P_null^(j−1) are appended to
+    ``projected`` when it is given.
+
+    Task by task: J_pre = J P_null, J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)†, ddq += J̄ (a − J ddq), P_null −=
+    J̄ J_pre. Computed by ``Hierarchy`` (compiled); this form takes lists and allocates."""
+    hierarchy = Hierarchy([len(a) for a in targets], M_inv.shape[0])
+    ddq, P_null = hierarchy.acceleration(np.vstack(jacobians), np.concatenate(targets), M_inv, threshold)
+    if projected is not None:
+        projected.extend(J.copy() for J in hierarchy.projected_list)
+    return ddq.copy(), (P_null.copy() if null_space else None)
+
+
+class Hierarchy:
+    """The hierarchical resolutions of one task stack (its tasks' row counts ``dims``, ``n`` joints) on
+    its stacked Jacobian and targets, into arrays kept from call to call (a controller resolves its
+    stack every tick: no allocation, the compiled kernels of ``task_kernels``). After a call,
+    ``projected`` holds the tasks' J^(j|pre) stacked (``projected_list``: each task's rows, views) and
+    ``P_null`` the final null-space projector; both are overwritten by the next call."""
+
+    def __init__(self, dims: list[int], n: int) -> None:
+        if task_kernels.njit is None:  # pragma: no cover - numba is a core dependency
+            raise ImportError("hmpc_cli.tasks needs numba")
+        warm_up()
+        self.ends = np.cumsum(np.asarray(dims, dtype=np.int64)).astype(np.int64)
+        m = int(self.ends[-1]) if len(dims) else 0
+        self.result = np.zeros(n)
+        self.P_null = np.eye(n)
+        self.projected = np.zeros((m, n))
+        starts = [0, *self.ends[:-1].tolist()]
+        self.projected_list = [self.projected[s:e] for s, e in zip(starts, self.ends.tolist())]
+        self._no_null = np.zeros(n)
+
+    def velocity(
+        self, J: np.ndarray, targets: np.ndarray, threshold: float, null_velocity: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(dq, P_null) of ``hierarchical_velocity`` for the stacked J (m × n) and targets (m)."""
+        use_null = null_velocity is not None
+        task_kernels.hierarchical_velocity(
+            J, self.ends, targets, float(threshold), null_velocity if use_null else self._no_null, use_null,
+            self.result, self.P_null, self.projected,
+        )  # fmt: skip
+        return self.result, self.P_null
+
+    def acceleration(
+        self, J: np.ndarray, targets: np.ndarray, M_inv: np.ndarray, threshold: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(ddq, P_null) of ``hierarchical_acceleration`` for the stacked J (m × n) and targets (m)."""
+        task_kernels.hierarchical_acceleration(
+            J, self.ends, targets, M_inv, float(threshold), self.result, self.P_null, self.projected
+        )
+        return self.result, self.P_null
+
+
+_WARM = False
+
+
+def warm_up() -> None:
+    """Compile the kernels (or load them from numba's cache) once per process, one process at a time
+    (as ``riccati.warm_up``), on a two-task problem: before any timed step."""
+    global _WARM
+    if _WARM:
+        return
+    from hmpc_cli.qp.riccati import compile_lock
+
+    with compile_lock(task_kernels):
+        J = np.vstack([np.eye(2, 3), np.ones((1, 3))])
+        ends, targets = np.array([2, 3], dtype=np.int64), np.ones(3)
+        out, P, projected = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
+        task_kernels.hierarchical_velocity(J, ends, targets, 1e-6, np.ones(3), True, out, P, projected)
+        task_kernels.hierarchical_acceleration(J, ends, targets, np.eye(3), 1e-6, out, P, projected)
+    _WARM = True

@@ -20,7 +20,7 @@ import numpy as np
 from hmpc_cli.config import HierarchicalIkConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack, null_space_setting
 from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.tasks import hierarchical_velocity
+from hmpc_cli.tasks import Hierarchy
 from hmpc_cli.trajectories import Reference
 
 
@@ -43,6 +43,7 @@ class HierarchicalIk:
         self.posture = np.zeros(model.n) if posture is None else np.asarray(posture, float)
         self.stack = TaskStack(tasks, model, reference, self.posture)
         self.null_space_gain = null_space_setting(config.null_space_gain, 10.0, model, self.stack)
+        self.hierarchy = Hierarchy([t.dim for t in self.stack.tasks], model.n)
         self.dt = dt_s
         self.q_ref = np.zeros(model.n)
         self.dq_prev = np.zeros(model.n)
@@ -53,15 +54,17 @@ class HierarchicalIk:
         self.dq_prev = state.dq.copy()
         self.last_stats = StepStats()
 
-    def velocity_command(self, k: int, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    def velocity_command(self, k: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The hierarchical IK joint velocity at reference index k from joint position q, and the
-        projected Jacobians J^(j|pre) (for the MPC's linearisation)."""
+        projected Jacobians J^(j|pre), stacked (for the MPC's linearisation; overwritten by the next
+        call)."""
         self.model.update_kinematics(q)
         stack = self.stack
         stack.evaluate(k)
-        targets = [stack.desired_velocity[j] + stack.kp[j] * stack.errors[j] for j in range(len(stack.tasks))]
+        targets = stack.velocity + stack.stacked_kp * stack.error
         posture = self.null_space_gain * (self.posture - q) if self.null_space_gain else None
-        return hierarchical_velocity(stack.jacobians, targets, self.config.svd_threshold, posture)
+        dq, _ = self.hierarchy.velocity(stack.J, targets, self.config.svd_threshold, posture)
+        return dq.copy(), self.hierarchy.projected
 
     def compute(self, t: float, state: RobotState) -> Command:
         t0 = time.perf_counter()

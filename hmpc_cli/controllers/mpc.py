@@ -37,14 +37,10 @@ def box_about(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, tolerance, sca
     np.minimum(hi, (centre + tolerance) * scale, out=hi)
 
 
-def fill_task_jacobians(out: np.ndarray, stack, projected: list[np.ndarray], full: bool) -> None:
+def fill_task_jacobians(out: np.ndarray, stack, projected: np.ndarray, full: bool) -> None:
     """A nominal stage's stacked task Jacobians into ``out``: each task's own (``task_jacobians:
-    full``) or the nominal's projected J^(j|pre) (``projected``, the paper's)."""
-    if full:
-        out[:] = stack.J
-    else:
-        for rows, J_pre in zip(stack.slices, projected):
-            out[rows] = J_pre
+    full``) or the nominal's projected J^(j|pre) (``projected``, stacked as the tasks: the paper's)."""
+    out[:] = stack.J if full else projected
 
 
 class PlanBuffer:

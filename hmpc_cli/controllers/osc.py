@@ -2,7 +2,7 @@
 
 Position task above orientation task, each a PD law on the reference with feed-forward
 acceleration, resolved with dynamically consistent inverses through the truncated SVD
-(``tasks.hierarchical_acceleration``), plus gravity/Coriolis compensation from the model:
+(``tasks.hierarchical_acceleration``, compiled: ``tasks.Hierarchy``), plus gravity/Coriolis compensation from the model:
 tau = M ddq_cmd + b + Nᵀ M (k_p (posture − q) − k_d q̇) (in the remaining null space, a posture task:
 a deceleration at rate k_d = ``null_space_damping`` and, on a redundant arm by default, a stiffness
 k_p = ``null_space_stiffness`` towards ``robot.posture_rad``, so the null space comes to rest where it
@@ -20,7 +20,7 @@ import numpy as np
 from hmpc_cli.config import OscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack, null_space_setting
 from hmpc_cli.robots.model import RobotModel
-from hmpc_cli.tasks import hierarchical_acceleration
+from hmpc_cli.tasks import Hierarchy
 from hmpc_cli.trajectories import Reference
 
 
@@ -47,7 +47,8 @@ class Osc:
         self.null_space_stiffness = kp
         self.null_space_damping = float(kd) if kd is not None else (2.0 * np.sqrt(kp) if redundant else 10.0)
         self.last_stats = StepStats()
-        self.projected: list[np.ndarray] = []  # J^(j|pre) of the last compute_torque (MPC linearisation)
+        self.hierarchy = Hierarchy([t.dim for t in self.stack.tasks], model.n)
+        self.projected = self.hierarchy.projected  # J^(j|pre) of the last compute_torque, stacked (MPC linearisation)
 
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -70,17 +71,9 @@ class Osc:
             + stack.stacked_kp * stack.error
             - stack.drift
         )
-        self.projected = []
         kd, kp = self.null_space_damping, self.null_space_stiffness
         posture = kd > 0 or kp > 0
-        ddq, P_null = hierarchical_acceleration(
-            stack.jacobians,
-            [targets[s] for s in stack.slices],
-            model.inverse_mass_matrix(q),
-            self.config.svd_threshold,
-            self.projected,
-            null_space=posture,
-        )
+        ddq, P_null = self.hierarchy.acceleration(J, targets, model.inverse_mass_matrix(q), self.config.svd_threshold)
         tau = model.M @ ddq + model.b
         if posture:  # the posture task's joint acceleration, as torque through the inertia, in the null space
             ddq_null = -kd * dq

@@ -122,7 +122,7 @@ def warm_up() -> None:
     global _WARM
     if njit is None or _WARM:
         return
-    with _compile_lock():
+    with compile_lock():
         _WARM = True  # before the tiny solve: its own solver must not come back here
         try:
             _solve_tiny()
@@ -131,22 +131,23 @@ def warm_up() -> None:
             raise
 
 
-def _compile_lock():
-    """An exclusive lock on a file in the temporary folder, named after the kernels' source (POSIX;
-    elsewhere none: each process then compiles for itself)."""
+def compile_lock(kernels=None):
+    """An exclusive lock on a file in the temporary folder, named after a kernels module's source
+    (``kernels``; default riccati's; POSIX; elsewhere none: each process then compiles for itself)."""
     import contextlib
     import hashlib
     import os
     import tempfile
 
-    from hmpc_cli.qp import riccati_kernels
+    if kernels is None:
+        from hmpc_cli.qp import riccati_kernels as kernels
 
     try:
         import fcntl
     except ImportError:  # pragma: no cover - not POSIX
         return contextlib.nullcontext()
-    tag = hashlib.sha256(os.path.abspath(riccati_kernels.__file__).encode()).hexdigest()[:12]
-    path = os.path.join(tempfile.gettempdir(), f"hmpc-riccati-{tag}.lock")
+    tag = hashlib.sha256(os.path.abspath(kernels.__file__).encode()).hexdigest()[:12]
+    path = os.path.join(tempfile.gettempdir(), f"hmpc-{kernels.__name__.rsplit('.', 1)[-1]}-{tag}.lock")
 
     @contextlib.contextmanager
     def locked():

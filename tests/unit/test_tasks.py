@@ -187,3 +187,75 @@ def test_bad_tasks_are_one_line_naming_the_task(write_scenario, change, message)
     with pytest.raises(ConfigError) as info:
         load_scenario(write_scenario(data))
     assert message in str(info.value), str(info.value)
+
+
+def _reference_velocity(jacobians, targets, threshold, null_velocity):
+    """The resolution written in numpy, step by step as the docstring says (what the kernel replaced)."""
+    n = jacobians[0].shape[1]
+    dq, P_null, projected = np.zeros(n), np.eye(n), []
+    for J, v in zip(jacobians, targets):
+        J_pre = J @ P_null
+        J_pre_pinv = truncated_pinv(J_pre, threshold)
+        dq += J_pre_pinv @ (v - J @ dq)
+        P_null = P_null - J_pre_pinv @ J_pre
+        projected.append(J_pre)
+    return dq + P_null @ null_velocity, projected
+
+
+def _reference_acceleration(jacobians, targets, M_inv, threshold):
+    n = M_inv.shape[0]
+    ddq, P_null, projected = np.zeros(n), np.eye(n), []
+    for J, a in zip(jacobians, targets):
+        J_pre = J @ P_null
+        X = M_inv @ J_pre.T
+        J_bar = X @ truncated_inv_psd(J_pre @ X, threshold)
+        ddq += J_bar @ (a - J @ ddq)
+        P_null = P_null - J_bar @ J_pre
+        projected.append(J_pre)
+    return ddq, P_null, projected
+
+
+@pytest.mark.parametrize("dims", [(3, 3), (3, 3, 6), (1, 3), (6,)])
+def test_the_compiled_resolutions_are_the_numpy_ones_on_random_and_rank_deficient_stacks(dims):
+    rng = np.random.default_rng(sum(dims))
+    n = 6
+    for trial in range(200):
+        jacobians = [rng.normal(size=(d, n)) for d in dims]
+        if trial % 2 and len(dims) > 1:  # a lower task repeating a row of the first: singular once projected
+            jacobians[1][0] = jacobians[0][0]
+        if trial % 5 == 0:  # the first task itself rank-deficient
+            jacobians[0][-1] = 0.5 * jacobians[0][0]
+        targets = [rng.normal(size=d) for d in dims]
+        A = rng.normal(size=(n, n))
+        M_inv = A @ A.T + 0.05 * np.eye(n)
+        threshold = (1e-4, 1e-2, 0.3)[trial % 3]
+        null = rng.normal(size=n)
+        dq, projected = hierarchical_velocity(jacobians, targets, threshold, null)
+        dq_ref, projected_ref = _reference_velocity(jacobians, targets, threshold, null)
+        np.testing.assert_allclose(dq, dq_ref, rtol=1e-9, atol=1e-9)
+        for P, P_ref in zip(projected, projected_ref):
+            np.testing.assert_allclose(P, P_ref, atol=1e-10)
+        ddq, P_null = hierarchical_acceleration(jacobians, targets, M_inv, threshold)
+        ddq_ref, P_null_ref, _ = _reference_acceleration(jacobians, targets, M_inv, threshold)
+        np.testing.assert_allclose(ddq, ddq_ref, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(ddq_ref).max()))
+        np.testing.assert_allclose(P_null, P_null_ref, atol=1e-9)
+
+
+def test_a_hierarchy_reuses_its_arrays_and_the_ik_command_is_not_overwritten_by_the_next():
+    from hmpc_cli.controllers import RobotState
+    from hmpc_cli.tasks import Hierarchy
+    from tests.conftest import CONFIGS, build_from_scenario
+
+    rng = np.random.default_rng(3)
+    J, targets = rng.normal(size=(6, 6)), rng.normal(size=6)
+    hierarchy = Hierarchy([3, 3], 6)
+    first, _ = hierarchy.velocity(J, targets, 1e-4)
+    again, _ = hierarchy.velocity(J, 2 * targets, 1e-4)
+    assert first is again  # the same array, overwritten: a caller that keeps it copies it
+    # the IK keeps its last velocity (its acceleration command is the difference): a copy, not the array
+    built = build_from_scenario(CONFIGS / "singularity.yaml", "hierarchical_ik")
+    ik, state = built.controller, built.state
+    ik.reset(state)
+    commands = [ik.compute(t, RobotState(state.q, state.dq)) for t in (0.5, 0.501, 0.502)]
+    assert np.abs(commands[2].ddq_ref).max() > 0.0
+    np.testing.assert_allclose(commands[2].ddq_ref, (commands[2].dq_ref - commands[1].dq_ref) / 1e-3)

@@ -1,0 +1,189 @@
+"""The compiled kernels of ``hmpc_cli.tasks`` (numba, ``cache=True``): the hierarchical resolutions at the
+velocity level (truncated SVD) and at the acceleration level (truncated eigen-decomposition), on the
+tasks' stacked Jacobian. Every controller resolves its stack once a tick, and an MPC's nominal once
+more per stage: at these sizes (3 × 6) numpy's dispatch was most of the cost (~90 µs a resolution of
+two tasks against ~5 µs here). In a module of their own: numba's cache is invalidated whenever the
+source file changes (see ``tasks`` for the maths and the conventions).
+
+A task's rows are ``J[start:end]``, the tasks' ends in ``ends`` (priority order). A non-finite input
+gives NaN out (the callers' finiteness checks catch it), not an exception, as the numpy versions did.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # numba is a core dependency
+    from numba import njit
+except ImportError:  # pragma: no cover - exercised only on an incomplete install
+    njit = None
+
+if njit is not None:
+
+    @njit(cache=True, error_model="numpy")
+    def _finite(a) -> bool:
+        for v in a.flat:
+            if not np.isfinite(v):
+                return False
+        return True
+
+    @njit(cache=True, error_model="numpy")
+    def _truncated_pinv(A, threshold, out) -> bool:
+        """out = A⁺ (A: d × n), singular values at or below ``threshold`` dropped; False (out NaN) for a
+        non-finite A."""
+        if not _finite(A):
+            out[:] = np.nan
+            return False
+        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+        d, n = A.shape
+        out[:] = 0.0
+        for k in range(s.size):
+            if s[k] > threshold:
+                inv = 1.0 / s[k]
+                for i in range(n):
+                    vi = Vt[k, i] * inv
+                    for j in range(d):
+                        out[i, j] += vi * U[j, k]
+        return True
+
+    @njit(cache=True, error_model="numpy")
+    def _truncated_inv_psd(S, threshold, out) -> bool:
+        """out = S⁻¹ of a symmetric positive semidefinite S (its lower triangle read), eigenvalues at or
+        below ``threshold`` dropped; False (out NaN) for a non-finite S."""
+        if not _finite(S):
+            out[:] = np.nan
+            return False
+        d = S.shape[0]
+        lower = np.empty((d, d))
+        for i in range(d):
+            for j in range(i + 1):
+                lower[i, j] = S[i, j]
+                lower[j, i] = S[i, j]
+        w, V = np.linalg.eigh(lower)
+        out[:] = 0.0
+        for k in range(d):
+            if w[k] > threshold:
+                inv = 1.0 / w[k]
+                for i in range(d):
+                    vi = V[i, k] * inv
+                    for j in range(d):
+                        out[i, j] += vi * V[j, k]
+        return True
+
+    @njit(cache=True, error_model="numpy")
+    def _project(J, r0, r1, P, first, out) -> None:
+        """out[r0:r1] = J[r0:r1] P (J itself for the first task: P is the identity)."""
+        n = J.shape[1]
+        for i in range(r0, r1):
+            if first:
+                for j in range(n):
+                    out[i, j] = J[i, j]
+            else:
+                for j in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += J[i, k] * P[k, j]
+                    out[i, j] = acc
+
+    @njit(cache=True, error_model="numpy")
+    def _null_update(P, X, J_pre, first) -> None:
+        """P ← P − X J_pre (the identity for P when ``first``); X: n × d, J_pre: d × n."""
+        n, d = X.shape
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for k in range(d):
+                    acc += X[i, k] * J_pre[k, j]
+                base = (1.0 if i == j else 0.0) if first else P[i, j]
+                P[i, j] = base - acc
+
+    @njit(cache=True, error_model="numpy")
+    def _apply_task(J, r0, r1, target, X, out) -> None:
+        """out += X (target − J[r0:r1] out): a task's correction of the resolution so far."""
+        n, d = X.shape
+        residual = np.empty(d)
+        for a in range(d):
+            acc = 0.0
+            for k in range(n):
+                acc += J[r0 + a, k] * out[k]
+            residual[a] = target[r0 + a] - acc
+        for i in range(n):
+            acc = 0.0
+            for a in range(d):
+                acc += X[i, a] * residual[a]
+            out[i] += acc
+
+    @njit(cache=True, error_model="numpy")
+    def hierarchical_velocity(J, ends, targets, threshold, null_velocity, use_null, dq, P, projected) -> None:
+        """dq = the hierarchical IK velocity (``tasks.hierarchical_velocity``), plus ``null_velocity``
+        projected into what the tasks leave free when ``use_null``; the final projector in P and
+        each task's J^(j|pre) in its rows of ``projected``."""
+        n = J.shape[1]
+        dq[:] = 0.0
+        start = 0
+        for t in range(ends.size):
+            end = ends[t]
+            d = end - start
+            first = t == 0
+            _project(J, start, end, P, first, projected)
+            J_pre = projected[start:end]
+            pinv = np.empty((n, d))
+            _truncated_pinv(J_pre, threshold, pinv)
+            _apply_task(J, start, end, targets, pinv, dq)
+            _null_update(P, pinv, J_pre, first)
+            start = end
+        if ends.size == 0:
+            P[:] = 0.0
+            for i in range(n):
+                P[i, i] = 1.0
+        if use_null:
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += P[i, k] * null_velocity[k]
+                dq[i] += acc
+
+    @njit(cache=True, error_model="numpy")
+    def hierarchical_acceleration(J, ends, targets, M_inv, threshold, ddq, P, projected) -> None:
+        """ddq = the hierarchical operational-space acceleration (``tasks.hierarchical_acceleration``)
+        with dynamically consistent inverses; the final projector in P and each task's J^(j|pre) in
+        its rows of ``projected``."""
+        n = J.shape[1]
+        ddq[:] = 0.0
+        start = 0
+        for t in range(ends.size):
+            end = ends[t]
+            d = end - start
+            first = t == 0
+            _project(J, start, end, P, first, projected)
+            J_pre = projected[start:end]
+            X = np.empty((n, d))  # M⁻¹ J_preᵀ
+            for i in range(n):
+                for a in range(d):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += M_inv[i, k] * J_pre[a, k]
+                    X[i, a] = acc
+            S = np.empty((d, d))  # J_pre M⁻¹ J_preᵀ
+            for a in range(d):
+                for b in range(d):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += J_pre[a, k] * X[k, b]
+                    S[a, b] = acc
+            S_inv = np.empty((d, d))
+            _truncated_inv_psd(S, threshold, S_inv)
+            J_bar = np.empty((n, d))
+            for i in range(n):
+                for b in range(d):
+                    acc = 0.0
+                    for a in range(d):
+                        acc += X[i, a] * S_inv[a, b]
+                    J_bar[i, b] = acc
+            _apply_task(J, start, end, targets, J_bar, ddq)
+            _null_update(P, J_bar, J_pre, first)
+            start = end
+        if ends.size == 0:
+            P[:] = 0.0
+            for i in range(n):
+                P[i, i] = 1.0
