@@ -22,7 +22,7 @@ if njit is not None:
 
     @njit(cache=True, error_model="numpy")
     def _finite(a) -> bool:
-        for v in a.flat:
+        for v in a.flat:  # noqa: SIM110 - no generators in nopython mode
             if not np.isfinite(v):
                 return False
         return True
