@@ -252,21 +252,17 @@ class Hierarchy:
         return self.result, self.P_null
 
 
-_WARM = False
-
-
 def warm_up() -> None:
-    """Compile the kernels (or load them from numba's cache) once per process, one process at a time
-    (as ``riccati.warm_up``), on a two-task problem: before any timed step."""
-    global _WARM
-    if _WARM:
-        return
-    from hmpc_cli.qp.riccati import compile_lock
+    """Compile the kernels (or load them from numba's cache) before any timed step
+    (``kernels.warm_up``: once per process, one process at a time), on a two-task problem."""
+    from hmpc_cli import kernels
 
-    with compile_lock(task_kernels):
-        J = np.vstack([np.eye(2, 3), np.ones((1, 3))])
-        ends, targets = np.array([2, 3], dtype=np.int64), np.ones(3)
-        out, P, projected = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
-        task_kernels.hierarchical_velocity(J, ends, targets, 1e-6, np.ones(3), True, out, P, projected)
-        task_kernels.hierarchical_acceleration(J, ends, targets, np.eye(3), 1e-6, out, P, projected)
-    _WARM = True
+    kernels.warm_up(task_kernels, _resolve_tiny)
+
+
+def _resolve_tiny() -> None:
+    J = np.vstack([np.eye(2, 3), np.ones((1, 3))])
+    ends, targets = np.array([2, 3], dtype=np.int64), np.ones(3)
+    out, P, projected = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3))
+    task_kernels.hierarchical_velocity(J, ends, targets, 1e-6, np.ones(3), True, out, P, projected)
+    task_kernels.hierarchical_acceleration(J, ends, targets, np.eye(3), 1e-6, out, P, projected)

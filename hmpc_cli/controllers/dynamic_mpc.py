@@ -56,6 +56,7 @@ from hmpc_cli.controllers.dynamic_qp import FORMS
 from hmpc_cli.controllers.estimation import DelayPredictor, StateObserver
 from hmpc_cli.controllers.mpc import RecedingHorizon, box_about, fill_task_jacobians
 from hmpc_cli.controllers.osc import Osc
+from hmpc_cli.controllers.stage_kernels import linear_stage, task_cost
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
@@ -125,9 +126,7 @@ class DynamicMpc(RecedingHorizon):
         self.x_hi = np.concatenate(
             [np.clip(limits.upper_rad, -INFINITY, INFINITY), config.velocity_limit_margin * limits.velocity_rad_s]
         )
-        self._A_const = np.eye(2 * n)
-        self._A_const[:n, n:] += dt_s * np.eye(n)
-        self._dt_eye = dt_s * np.eye(n)
+        warm_up()
         self.x_lo_all = np.tile(self.x_lo, (N, 1))
         self.x_hi_all = np.tile(self.x_hi, (N, 1))
         # the QP, in the formulation asked for: from the cost model, the linearisation and the bounds
@@ -156,25 +155,11 @@ class DynamicMpc(RecedingHorizon):
         self._stage_task_terms(s)
         t0 = time.perf_counter()
         ddq_dq, ddq_dv, M_inv = self.model.forward_dynamics_derivatives(q, dq, u)
-        ddq = self.model.data.ddq
-        A = lin.A[s]
-        A[:] = self._A_const  # I + dt [[0, I], [0, 0]]
-        A[n:, :n] = dt * ddq_dq
-        A[n:, n:] += dt * ddq_dv
-        B = lin.B[s]
-        B[n:] = dt * M_inv
-        x_next = x.copy()
-        x_next[n:] += dt * ddq
-        if self.semi_implicit:  # q_{k+1} = q_k + dt q̇_{k+1}: the position rows are dt × the velocity rows
-            A[:n] += dt * A[n:]
-            A[:n, n:] -= self._dt_eye  # [I + dt² ∂q̈/∂q, dt I + dt² ∂q̈/∂q̇]
-            B[:n] = dt * B[n:]
-            x_next[:n] += dt * x_next[n:]
-            lin.r[s] = x_next - A @ x - B @ u
-        else:  # the upper half of B stays zero
-            x_next[:n] += dt * dq
-            lin.r[s] = x_next - A @ x
-            lin.r[s, n:] -= B[n:] @ u
+        x_next = np.empty(2 * n)
+        # A = I + dt [[0, I], [∂q̈/∂q, ∂q̈/∂q̇]], B = dt [0; M⁻¹]; semi-implicit (q_{k+1} = q_k + dt q̇_{k+1}):
+        # the position rows are dt × the velocity rows plus [I, 0]; r = x_next − A x − B u
+        linear_stage(ddq_dq, ddq_dv, M_inv, self.model.data.ddq, x, u, dt, self.semi_implicit, lin.A[s], lin.B[s],
+                     lin.r[s], x_next)  # fmt: skip
         self._linearisation_s += time.perf_counter() - t0
         return x_next
 
@@ -197,17 +182,8 @@ class DynamicMpc(RecedingHorizon):
         """Stage s's q-block of P (2 ĴᵀWĴ) and the q part of the linear term, kept with the nominal
         (they depend on it alone, so a shifted nominal computes them for its new stage only)."""
         lin, cost = self.lin, self.cost
-        J = lin.J[s]
-        WJ = J * cost.w[:, None]
-        lin.P_q[s] = 2.0 * (J.T @ WJ)
-        q_hat = lin.x[s, : self.n]
-        target = J @ q_hat
-        if cost.keep_residual:
-            target = target + lin.residual[s]
-        lin.lin_q[s] = -2.0 * (WJ.T @ target)
-        if cost.posture_weighted:  # (q_s − q̂_s)ᵀ Q_p (q_s − q̂_s)
-            lin.P_q[s].flat[:: self.n + 1] += 2.0 * cost.Q_p  # its diagonal
-            lin.lin_q[s] -= 2.0 * cost.Q_p * q_hat
+        task_cost(lin.J[s], cost.w, lin.x[s, : self.n], lin.residual[s], cost.keep_residual, cost.Q_p, lin.P_q[s],
+                  lin.lin_q[s])  # fmt: skip
 
     def damping_target(self) -> np.ndarray | None:
         """The velocities Q_d damps stages 1..N towards: the nominal's (``damping_reference: nominal``),
@@ -332,3 +308,19 @@ class DynamicMpc(RecedingHorizon):
 
     def _nominal_first(self) -> tuple[np.ndarray, ...]:
         return self.lin.x[1].copy(), np.clip(self.lin.u[0], -self.u_max, self.u_max)
+
+
+def warm_up() -> None:
+    """The stage kernels compiled (or loaded from numba's cache) before any timed step."""
+    from hmpc_cli import kernels
+    from hmpc_cli.controllers import stage_kernels
+
+    def exercise() -> None:
+        n = 2
+        eye = np.eye(n)
+        A, B, r, x_next, P, lin = np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(4), np.zeros(4), eye.copy(), np.zeros(n)
+        for semi_implicit in (False, True):
+            linear_stage(eye, eye, eye, np.ones(n), np.ones(4), np.ones(n), 1e-3, semi_implicit, A, B, r, x_next)
+        task_cost(eye, np.ones(n), np.ones(n), np.ones(n), True, np.zeros(n), P, lin)
+
+    kernels.warm_up(stage_kernels, exercise)

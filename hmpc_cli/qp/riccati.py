@@ -111,58 +111,16 @@ class RiccatiSolver:
         return STATUS[status], solved, int(iterations)
 
 
-_WARM = False  # this process has compiled (or loaded) the kernels
-
-
 def warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) on a two-stage problem, so that no
-    timed step pays for it: the solver's, the data check's and the recentring's. Once per process,
-    and one process at a time (a file lock): with a cold cache the first compiles and writes it, the
-    others wait and load it, instead of each compiling (a sweep's or a test run's workers)."""
-    global _WARM
-    if njit is None or _WARM:
+    timed step pays for it: the solver's, the data check's and the recentring's (``kernels.warm_up``:
+    once per process, one process at a time)."""
+    if njit is None:
         return
-    with compile_lock():
-        _WARM = True  # before the tiny solve: its own solver must not come back here
-        try:
-            _solve_tiny()
-        except BaseException:
-            _WARM = False
-            raise
+    from hmpc_cli import kernels
+    from hmpc_cli.qp import riccati_kernels
 
-
-def compile_lock(kernels=None):
-    """An exclusive lock on a file in the temporary folder, named after a kernels module's source
-    (``kernels``; default riccati's; POSIX; elsewhere none: each process then compiles for itself)."""
-    import contextlib
-    import hashlib
-    import os
-    import tempfile
-
-    if kernels is None:
-        from hmpc_cli.qp import riccati_kernels as kernels
-
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - not POSIX
-        return contextlib.nullcontext()
-    tag = hashlib.sha256(os.path.abspath(kernels.__file__).encode()).hexdigest()[:12]
-    path = os.path.join(tempfile.gettempdir(), f"hmpc-{kernels.__name__.rsplit('.', 1)[-1]}-{tag}.lock")
-
-    @contextlib.contextmanager
-    def locked():
-        try:
-            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
-        except OSError:  # an unwritable temp folder: compile without the lock
-            yield
-            return
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            yield
-        finally:
-            os.close(fd)
-
-    return locked()
+    kernels.warm_up(riccati_kernels, _solve_tiny)
 
 
 def _solve_tiny() -> None:
