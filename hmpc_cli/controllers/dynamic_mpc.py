@@ -126,7 +126,6 @@ class DynamicMpc(RecedingHorizon):
         self.x_hi = np.concatenate(
             [np.clip(limits.upper_rad, -INFINITY, INFINITY), config.velocity_limit_margin * limits.velocity_rad_s]
         )
-        warm_up()
         self.x_lo_all = np.tile(self.x_lo, (N, 1))
         self.x_hi_all = np.tile(self.x_hi, (N, 1))
         # the QP, in the formulation asked for: from the cost model, the linearisation and the bounds
@@ -308,19 +307,3 @@ class DynamicMpc(RecedingHorizon):
 
     def _nominal_first(self) -> tuple[np.ndarray, ...]:
         return self.lin.x[1].copy(), np.clip(self.lin.u[0], -self.u_max, self.u_max)
-
-
-def warm_up() -> None:
-    """The stage kernels compiled (or loaded from numba's cache) before any timed step."""
-    from hmpc_cli import kernels
-    from hmpc_cli.controllers import stage_kernels
-
-    def exercise() -> None:
-        n = 2
-        eye = np.eye(n)
-        A, B, r, x_next, P, lin = np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(4), np.zeros(4), eye.copy(), np.zeros(n)
-        for semi_implicit in (False, True):
-            linear_stage(eye, eye, eye, np.ones(n), np.ones(4), np.ones(n), 1e-3, semi_implicit, A, B, r, x_next)
-        task_cost(eye, np.ones(n), np.ones(n), np.ones(n), True, np.zeros(n), P, lin)
-
-    kernels.warm_up(stage_kernels, exercise)

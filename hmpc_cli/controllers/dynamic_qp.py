@@ -190,6 +190,9 @@ class StagewiseForm(Form):
         nw = n if cost.rate_weighted else 0
         self.nz = N * (3 * n + nw)
         qp = self.qp = StageQp(N, 2 * n + nw, n, nw)  # A and B: the [q; q̇] rows; w_{k+1} = u_k
+        # A_k and B_k are the nominal's stages 0..N−1 as they are (views: the nominal shifts in place,
+        # and nothing downstream writes them), not copied every tick
+        qp.A, qp.B = self.lin.A[:N], self.lin.B[:N]
         qp.R[:] = np.diag(2.0 * (cost.Q_u + cost.Q_n + cost.Q_r) * c)
         qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * cost.Q_d * c)
         if nw:
@@ -203,8 +206,6 @@ class StagewiseForm(Form):
         as the other formulations' δ)."""
         cost = self.cost
         n, N, lin, qp, c = self.n, self.N, self.lin, self.qp, cost.cost_scale
-        qp.A[:] = lin.A[:N]
-        qp.B[:] = lin.B[:N]
         qp.b[:] = 0.0
         qp.b[:, : 2 * n] = lin.r[:N]
         P_q, lin_q = self.task_terms()

@@ -19,6 +19,7 @@ import numpy as np
 from scipy import sparse
 
 from hmpc_cli.controllers.mpc import box_about
+from hmpc_cli.controllers.stage_kernels import kinematic_stagewise
 from hmpc_cli.qp import INFINITY, QpData, StageQp
 
 
@@ -270,57 +271,31 @@ class StagewiseForm(KinematicForm):
         qp.B[:, n:] = eye
         qp.R[:] = np.diag(2.0 * self.Q_a / dt**2)  # Q_a ‖u_k / dt‖²
         qp.Q[1:, n:, n:] = np.diag(2.0 * self.Q_d)  # Q_d ‖v_k‖², v_k the v-part of z_{k+1}
-        if self.a_max is not None:
-            self._u_max = self.a_max * dt
+        self._terminal_P = np.zeros((0, 0)) if self.terminal_P is None else np.asarray(self.terminal_P, float)
+        self._a_max = np.zeros(0) if self.a_max is None else np.asarray(self.a_max, float)
         self._stage_centre = np.zeros((N + 1, 2 * n))
         self._stage_u_centre = np.zeros((N, n))
 
     def build(self, q: np.ndarray, dq: np.ndarray, terminal: bool) -> StageQp:
         """The stage-wise QP of tick i, recentred on the nominal (its positions and their finite
-        differences), as the dynamic MPC's."""
-        n, N, dt, qp = self.n, self.N, self.dt, self.qp
-        H, lin = self._task_terms()
-        qp.Q[1:, :n, :n] = H
-        qp.q[:] = 0.0
-        qp.q[1:, :n] = lin
-        if self.terminal_P is not None:  # ½ (z_N − ẑ_N)ᵀ (P ⊗ H_N) (z_N − ẑ_N); recentring leaves no linear term
-            (p11, p12), (_, p22) = self.terminal_P
-            H_N = H[-1]
-            qp.Q[N, :n, :n] += p11 * H_N
-            qp.Q[N, :n, n:] = p12 * H_N
-            qp.Q[N, n:, :n] = p12 * H_N
-            qp.Q[N, n:, n:] = np.diag(2.0 * self.Q_d) + p22 * H_N
-            Hq, Hv = H_N @ self.q_nom[N], H_N @ ((self.q_nom[N] - self.q_nom[N - 1]) / dt)
-            qp.q[N, :n] -= p11 * Hq + p12 * Hv
-            qp.q[N, n:] -= p12 * Hq + p22 * Hv
-        v_nom = np.diff(self.q_nom, axis=0) / dt  # (N, n): the nominal's v_0..v_{N−1}
-        qp.r[:] = 0.0
-        qp.b[:] = 0.0
-        qp.x0[:n], qp.x0[n:] = q, dq
-        qp.lx[1:, :n], qp.ux[1:, :n] = self.lower, self.upper
-        qp.lx[1:, n:], qp.ux[1:, n:] = -self.v_max, self.v_max
-        if self.a_max is not None:
-            v_lo, v_hi = self.viable_velocity(q)
-            np.maximum(qp.lx[1, n:], v_lo, out=qp.lx[1, n:])
-            np.minimum(qp.ux[1, n:], v_hi, out=qp.ux[1, n:])
-        if terminal:  # terminal box: x_N and its velocity v_{N−1}
-            eq, ev = self.bounds.position_tolerance_rad, self.bounds.velocity_tolerance_rad_s
-            box_about(qp.lx[N, :n], qp.ux[N, :n], self.q_nom[N], eq)
-            box_about(qp.lx[N, n:], qp.ux[N, n:], v_nom[N - 1], ev)
-        if self.a_max is not None:
-            qp.lu[:], qp.uu[:] = -self._u_max, self._u_max
-            # a present velocity beyond its limit: the first increment may exceed the acceleration
-            # limit, just enough to get back within the velocity limit (as the sparse form's first row)
-            np.minimum(qp.lu[0], qp.ux[1, n:] - dq, out=qp.lu[0])
-            np.maximum(qp.uu[0], qp.lx[1, n:] - dq, out=qp.uu[0])
-        centre = self._stage_centre
-        centre[0, :n], centre[0, n:] = q, dq
-        centre[1:, :n] = self.q_nom[1:]
-        centre[1:, n:] = v_nom
-        u_centre = self._stage_u_centre
-        u_centre[0] = v_nom[0] - dq
-        u_centre[1:] = np.diff(v_nom, axis=0)
-        qp.recentre(centre, self._stage_u_centre)
+        differences), as the dynamic MPC's. Compiled (``stage_kernels.kinematic_stagewise``); each term:
+
+        - stages 1..N: the task cost 2ĴᵀWĴ and its linear term (``_task_terms``) on q_s, Q_d on v_{s−1};
+        - the terminal cost-to-go ½ (z_N − ẑ_N)ᵀ (P ⊗ H_N) (z_N − ẑ_N) on z_N = (q_N, v_{N−1}), H_N the last
+          stage's task Hessian (its linear part cancels once recentred);
+        - bounds: positions and velocities; with acceleration limits the first step's viable velocity
+          (``viable_velocity``) and the increments' |u_k| ≤ a_max dt, the first one widened just enough
+          to bring a present velocity beyond its limit back within it (as the sparse form's first row);
+        - the terminal box about the nominal's x_N and v_{N−1};
+        - the centre: the nominal's positions, their differences v̂ and the differences' increments."""
+        dt, qp, cost, bounds = self.dt, self.qp, self.cost, self.bounds
+        kinematic_stagewise(
+            self.J_nom, self.q_nom, self.residual_nom, self.w, self.Q_p, cost.keep_residual, self._terminal_P,
+            self.Q_d, self.lower, self.upper, self.v_max, self._a_max, self.VIABLE_BRAKING, terminal,
+            bounds.position_tolerance_rad, bounds.velocity_tolerance_rad_s, q, dq, dt,
+            qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, self._stage_centre, self._stage_u_centre,
+        )  # fmt: skip
+        qp.recentre(self._stage_centre, self._stage_u_centre)
         return qp
 
     def positions(self, x: np.ndarray) -> np.ndarray:

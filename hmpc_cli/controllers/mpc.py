@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from hmpc_cli.controllers.base import StepStats
-from hmpc_cli.qp import QpResult
+from hmpc_cli.qp import QpResult, StageQp
 
 
 def per_joint(value: float | list[float], n: int) -> np.ndarray:
@@ -83,6 +83,7 @@ class RecedingHorizon:
     _linearisation_s: float | None = None
 
     def _setup_horizon(self, name: str, config, n: int, dt_s: float, end_index: int, *plan_shapes) -> None:
+        warm_up()
         self.name = name
         self.config = config
         self.dt = dt_s
@@ -159,3 +160,28 @@ class RecedingHorizon:
     def _nominal_first(self) -> tuple[np.ndarray, ...]:
         """The first stage of the nominal, as the plan's (the fallback when no solved plan is left)."""
         raise NotImplementedError
+
+
+def warm_up() -> None:
+    """The MPCs' stage kernels compiled (or loaded from numba's cache) before any timed step."""
+    from hmpc_cli import kernels
+    from hmpc_cli.controllers import stage_kernels as sk
+
+    def exercise() -> None:
+        n, N = 2, 2
+        eye = np.eye(n)
+        A, B, r, x_next, P, lin = np.zeros((4, 4)), np.zeros((4, 2)), np.zeros(4), np.zeros(4), eye.copy(), np.zeros(n)
+        for semi_implicit in (False, True):
+            sk.linear_stage(eye, eye, eye, np.ones(n), np.ones(4), np.ones(n), 1e-3, semi_implicit, A, B, r, x_next)
+        sk.task_cost(eye, np.ones(n), np.ones(n), np.ones(n), True, np.zeros(n), P, lin)
+        qp = StageQp(N, 2 * n, n)
+        J, q_nom, residual = np.ones((N + 1, n, n)), np.ones((N + 1, n)), np.zeros((N + 1, n))
+        centre, u_centre = np.zeros((N + 1, 2 * n)), np.zeros((N, n))
+        for P_N, a_max in ((np.zeros((0, 0)), np.zeros(0)), (np.eye(2), np.ones(n))):
+            sk.kinematic_stagewise(
+                J, q_nom, residual, np.ones(n), np.zeros(n), True, P_N, np.ones(n), -np.ones(n), np.ones(n),
+                np.ones(n), a_max, 0.9, True, 0.1, 0.1, np.zeros(n), np.zeros(n), 1e-3,
+                qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, centre, u_centre,
+            )  # fmt: skip
+
+    kernels.warm_up(sk, exercise)

@@ -80,3 +80,85 @@ if njit is not None:
             lin[i] = -2.0 * acc
             P[i, i] += 2.0 * Q_p[i]
             lin[i] -= 2.0 * Q_p[i] * q_hat[i]
+
+    @njit(cache=True, error_model="numpy")
+    def kinematic_stagewise(
+        J_nom, q_nom, residual_nom, w, Q_p, keep_residual, terminal_P, Q_d, lower, upper, v_max, a_max,
+        braking, terminal, eq, ev, q, dq, dt, Q, qv, r, b, x0, lx, ux, lu, uu, centre, u_centre,
+    ):  # fmt: skip
+        """The kinematic MPC's stage-wise QP of a tick before recentring (``StagewiseForm.build`` of
+        ``kinematic_qp``, which documents each term): the task costs of stages 1..N, the terminal
+        cost-to-go (``terminal_P`` 2 × 2, or empty: none), the bounds (``a_max`` empty: no acceleration
+        limits, else the first step's viable velocity and the increments' bounds), the terminal box
+        (``terminal``), and the nominal's centre (x̄, ū) to recentre on."""
+        N, n = q_nom.shape[0] - 1, q_nom.shape[1]
+        for s in range(1, N + 1):
+            task_cost(J_nom[s], w, q_nom[s], residual_nom[s], keep_residual, Q_p, Q[s, :n, :n], qv[s, :n])
+            for i in range(n):
+                qv[s, n + i] = 0.0
+        qv[0, :] = 0.0
+        v_nom = np.empty((N, n))
+        for s in range(N):
+            for i in range(n):
+                v_nom[s, i] = (q_nom[s + 1, i] - q_nom[s, i]) / dt
+        if terminal_P.size:  # ½ (z_N − ẑ_N)ᵀ (P ⊗ H_N) (z_N − ẑ_N); recentring leaves no linear term
+            p11, p12, p22 = terminal_P[0, 0], terminal_P[0, 1], terminal_P[1, 1]
+            H = Q[N, :n, :n].copy()
+            for i in range(n):
+                hq = 0.0
+                hv = 0.0
+                for j in range(n):
+                    Q[N, i, j] += p11 * H[i, j]
+                    Q[N, i, n + j] = p12 * H[i, j]
+                    Q[N, n + i, j] = p12 * H[i, j]
+                    Q[N, n + i, n + j] = p22 * H[i, j]
+                    hq += H[i, j] * q_nom[N, j]
+                    hv += H[i, j] * v_nom[N - 1, j]
+                Q[N, n + i, n + i] += 2.0 * Q_d[i]
+                qv[N, i] -= p11 * hq + p12 * hv
+                qv[N, n + i] -= p12 * hq + p22 * hv
+        r[:] = 0.0
+        b[:] = 0.0
+        for i in range(n):
+            x0[i] = q[i]
+            x0[n + i] = dq[i]
+        for s in range(1, N + 1):
+            for i in range(n):
+                lx[s, i] = lower[i]
+                ux[s, i] = upper[i]
+                lx[s, n + i] = -v_max[i]
+                ux[s, n + i] = v_max[i]
+        limited = a_max.size > 0
+        if limited:  # the first step's velocity from which each joint can still stop before its limits
+            for i in range(n):
+                a = braking * a_max[i]
+                half = 0.5 * a * dt
+                up = np.sqrt(half**2 + 2.0 * a * max(upper[i] - q[i], 0.0)) - half
+                down = np.sqrt(half**2 + 2.0 * a * max(q[i] - lower[i], 0.0)) - half
+                lx[1, n + i] = max(lx[1, n + i], -down)
+                ux[1, n + i] = min(ux[1, n + i], up)
+        if terminal:  # terminal box: x_N and its velocity v_{N−1}
+            for i in range(n):
+                lx[N, i] = max(lx[N, i], q_nom[N, i] - eq)
+                ux[N, i] = min(ux[N, i], q_nom[N, i] + eq)
+                lx[N, n + i] = max(lx[N, n + i], v_nom[N - 1, i] - ev)
+                ux[N, n + i] = min(ux[N, n + i], v_nom[N - 1, i] + ev)
+        if limited:  # the first increment may exceed the acceleration limit to get back within the velocity's
+            for s in range(N):
+                for i in range(n):
+                    lu[s, i] = -a_max[i] * dt
+                    uu[s, i] = a_max[i] * dt
+            for i in range(n):
+                lu[0, i] = min(lu[0, i], ux[1, n + i] - dq[i])
+                uu[0, i] = max(uu[0, i], lx[1, n + i] - dq[i])
+        for i in range(n):
+            centre[0, i] = q[i]
+            centre[0, n + i] = dq[i]
+            u_centre[0, i] = v_nom[0, i] - dq[i]
+        for s in range(1, N + 1):
+            for i in range(n):
+                centre[s, i] = q_nom[s, i]
+                centre[s, n + i] = v_nom[s - 1, i]
+        for s in range(1, N):
+            for i in range(n):
+                u_centre[s, i] = v_nom[s, i] - v_nom[s - 1, i]

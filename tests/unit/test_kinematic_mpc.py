@@ -278,3 +278,77 @@ def test_a_joint_running_into_its_position_limit_brakes_in_time():
         if not v.any():
             break
     assert not v.any()
+
+
+def _numpy_stagewise_build(form, q, dq, terminal):
+    """The stage-wise QP of a tick written in numpy as ``StagewiseForm.build``'s docstring lists it (the
+    code the compiled kernel replaced), on a copy of the form's QP."""
+    import copy
+
+    n, N, dt = form.n, form.N, form.dt
+    qp = copy.deepcopy(form.qp)
+    H, lin = form._task_terms()
+    qp.Q[1:, :n, :n] = H
+    qp.q[:] = 0.0
+    qp.q[1:, :n] = lin
+    if form.terminal_P is not None:
+        (p11, p12), (_, p22) = form.terminal_P
+        H_N = H[-1]
+        qp.Q[N, :n, :n] += p11 * H_N
+        qp.Q[N, :n, n:] = p12 * H_N
+        qp.Q[N, n:, :n] = p12 * H_N
+        qp.Q[N, n:, n:] = np.diag(2.0 * form.Q_d) + p22 * H_N
+        Hq, Hv = H_N @ form.q_nom[N], H_N @ ((form.q_nom[N] - form.q_nom[N - 1]) / dt)
+        qp.q[N, :n] -= p11 * Hq + p12 * Hv
+        qp.q[N, n:] -= p12 * Hq + p22 * Hv
+    v_nom = np.diff(form.q_nom, axis=0) / dt
+    qp.r[:], qp.b[:] = 0.0, 0.0
+    qp.x0[:n], qp.x0[n:] = q, dq
+    qp.lx[1:, :n], qp.ux[1:, :n] = form.lower, form.upper
+    qp.lx[1:, n:], qp.ux[1:, n:] = -form.v_max, form.v_max
+    if form.a_max is not None:
+        v_lo, v_hi = form.viable_velocity(q)
+        qp.lx[1, n:] = np.maximum(qp.lx[1, n:], v_lo)
+        qp.ux[1, n:] = np.minimum(qp.ux[1, n:], v_hi)
+    if terminal:
+        eq, ev = form.bounds.position_tolerance_rad, form.bounds.velocity_tolerance_rad_s
+        qp.lx[N, :n] = np.maximum(qp.lx[N, :n], form.q_nom[N] - eq)
+        qp.ux[N, :n] = np.minimum(qp.ux[N, :n], form.q_nom[N] + eq)
+        qp.lx[N, n:] = np.maximum(qp.lx[N, n:], v_nom[N - 1] - ev)
+        qp.ux[N, n:] = np.minimum(qp.ux[N, n:], v_nom[N - 1] + ev)
+    if form.a_max is not None:
+        qp.lu[:], qp.uu[:] = -form.a_max * dt, form.a_max * dt
+        qp.lu[0] = np.minimum(qp.lu[0], qp.ux[1, n:] - dq)
+        qp.uu[0] = np.maximum(qp.uu[0], qp.lx[1, n:] - dq)
+    centre = np.vstack([np.concatenate([q, dq]), np.hstack([form.q_nom[1:], v_nom])])
+    u_centre = np.vstack([v_nom[0] - dq, np.diff(v_nom, axis=0)])
+    qp.recentre(centre, u_centre)
+    return qp
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["controllers.kinematic_mpc.acceleration_limits=false", "controllers.kinematic_mpc.terminal_bandwidth_rad_s=0"],
+        ["controllers.kinematic_mpc.horizon=1", "controllers.kinematic_mpc.nominal_position_weight=1e-3"],
+        ["controllers.kinematic_mpc.keep_residual=true", "controllers.kinematic_mpc.terminal_bandwidth_rad_s=20"],
+    ],
+    ids=["shipped", "no-limits-no-terminal-cost", "horizon-1-posture", "residual-terminal-cost"],
+)
+def test_the_compiled_stagewise_build_writes_the_numpy_qp(overrides):
+    """Every array of the stage-wise QP the kernel writes equals the numpy build's, terminal box on and
+    off, on a moving nominal near the wrist singularity and a state off it (velocity bounds binding)."""
+    mpc, state, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.formulation=stagewise", *overrides])
+    tick = 2450
+    state = drive_to(mpc, state, tick)
+    mpc.rollout_fresh(tick, state.q)
+    form = mpc.form
+    dq = state.dq + 0.5 * mpc.v_max  # beyond some joints' limits: the first increment's widening acts
+    for terminal in (False, True):
+        expected = _numpy_stagewise_build(form, state.q, dq, terminal)
+        got = form.build(state.q, dq, terminal)
+        for name, a, b in zip(
+            ["A", "B", "b", "Q", "S", "R", "q", "r", "x0", "lx", "ux", "lu", "uu"], got.arrays, expected.arrays
+        ):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=name)
