@@ -22,6 +22,7 @@ from scipy import sparse
 
 from hmpc_cli.controllers.dynamic_cost import DynamicCost, TickTerms
 from hmpc_cli.controllers.sliding_window import SlidingWindow
+from hmpc_cli.controllers.stage_kernels import dynamic_stagewise
 from hmpc_cli.qp import QpData, StageQp
 
 
@@ -199,39 +200,28 @@ class StagewiseForm(Form):
             qp.S[:, :, 2 * n :] = np.diag(-2.0 * cost.Q_r * c)
             qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * cost.Q_r * c)  # x_N has no next torque
         self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
+        self._Q_d = np.broadcast_to(np.asarray(cost.Q_d, float), (n,)).copy()
+        self._Q_n = np.broadcast_to(np.asarray(cost.Q_n, float), (n,)).copy()
+        self._none = np.zeros((0, 0))  # an absent damping target or rate reference
 
     def build(self, x0: np.ndarray, tick: TickTerms) -> None:
         """The QP in x and u, then recentred on the nominal (``StageQp.recentre``: its unknowns are
         the deviations from the nominal's states, torques and, for the rate term, previous torques,
         as the other formulations' δ)."""
-        cost = self.cost
-        n, N, lin, qp, c = self.n, self.N, self.lin, self.qp, cost.cost_scale
-        qp.b[:] = 0.0
-        qp.b[:, : 2 * n] = lin.r[:N]
-        P_q, lin_q = self.task_terms()
-        np.multiply(P_q, c, out=qp.Q[1:, :n, :n])
-        qp.q[:] = 0.0
-        np.multiply(lin_q, c, out=qp.q[1:, :n])
+        cost, N, lin, qp = self.cost, self.N, self.lin, self.qp
+        # compiled (``stage_kernels.dynamic_stagewise``), term by term: b_k = r_k (the w rows: 0); the
+        # task blocks c P_q and c lin_q on stages 1..N; −2 c Q_d v̂ (damping to the nominal's velocity);
+        # r_k = −2 c Q_n û_k; −c ρ_k on u_k and +c ρ_k on w_k (the rate term); x̄ = the nominal's states
+        # (w̄: the torques before them, w̄_0 = u_{−1}); the state bounds and |u_k| ≤ u_max
         target = tick.damping_target
-        if target is not None:
-            np.multiply(target, -2.0 * cost.Q_d * c, out=qp.q[1:, n : 2 * n])
-        np.multiply(lin.u[:N], -2.0 * cost.Q_n * c, out=qp.r)
         rho = tick.rate_reference
-        if rho is not None:  # −ρ_kᵀ (u_k − w_k)
-            qp.r -= c * rho
-            qp.q[:N, 2 * n :] += c * rho
+        dynamic_stagewise(
+            lin.P_q, lin.lin_q, lin.x, lin.u, lin.r, cost.cost_scale, self._Q_d, self._Q_n,
+            self._none if target is None else np.ascontiguousarray(target), self._none if rho is None else rho,
+            x0, tick.tau_prev, tick.state_lo, tick.state_hi, self.u_max,
+            qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, self._stage_centre,
+        )  # fmt: skip
         x_bar = self._stage_centre
-        x_bar[:, : 2 * n] = lin.x
-        qp.x0[: 2 * n] = x0
-        if qp.nx > 2 * n:
-            qp.x0[2 * n :] = tick.tau_prev
-            x_bar[0, 2 * n :] = tick.tau_prev
-            x_bar[1:, 2 * n :] = lin.u[:N]
-        lo_x, hi_x = tick.state_lo, tick.state_hi
-        qp.lx[1:, : 2 * n] = lo_x
-        qp.ux[1:, : 2 * n] = hi_x
-        qp.lu[:] = -self.u_max
-        qp.uu[:] = self.u_max
         qp.recentre(x_bar, lin.u[:N])
         self.z_bar = None
 

@@ -183,5 +183,14 @@ def warm_up() -> None:
                 np.ones(n), a_max, 0.9, True, 0.1, 0.1, np.zeros(n), np.zeros(n), 1e-3,
                 qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, centre, u_centre,
             )  # fmt: skip
+        x, u, none = np.zeros((N + 1, 2 * n)), np.zeros((N + 1, n)), np.zeros((0, 0))
+        for nx in (2 * n, 3 * n):
+            qp = StageQp(N, nx, n, nx - 2 * n)
+            for target, rho in ((none, none), (np.zeros((N, n)), np.zeros((N, n)))):
+                sk.dynamic_stagewise(
+                    np.zeros((N + 1, n, n)), u, x, u, x, 1.0, np.ones(n), np.ones(n), target, rho, np.zeros(2 * n),
+                    np.zeros(n), x[1:], x[1:], np.ones(n), qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu,
+                    np.zeros((N + 1, nx)),
+                )  # fmt: skip
 
     kernels.warm_up(sk, exercise)

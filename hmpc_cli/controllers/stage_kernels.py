@@ -162,3 +162,61 @@ if njit is not None:
         for s in range(1, N):
             for i in range(n):
                 u_centre[s, i] = v_nom[s, i] - v_nom[s - 1, i]
+
+    @njit(cache=True, error_model="numpy")
+    def dynamic_stagewise(
+        P_q, lin_q, x_nom, u_nom, r_nom, c, Q_d, Q_n, damping_target, rho, x0_now, tau_prev, state_lo, state_hi,
+        u_max, Q, qv, r, b, x0, lx, ux, lu, uu, x_bar,
+    ):  # fmt: skip
+        """The dynamic MPC's stage-wise QP of a tick before recentring (``StagewiseForm.build`` of
+        ``dynamic_qp``, which documents each term), its A_k and B_k the nominal's own: the scaled task
+        costs and their linear terms, the damping towards ``damping_target`` (empty: rest), the pull to
+        the nominal torque (Q_n), the correction-rate term's linear part (``rho``, empty: none), the
+        state (with w = u_{k−1} when the state is wider than 2n) and input bounds, and the centre x̄."""
+        N, n = r.shape[0], u_max.shape[0]
+        nx = Q.shape[1]
+        for k in range(N):
+            for i in range(2 * n):
+                b[k, i] = r_nom[k, i]
+            for i in range(2 * n, nx):
+                b[k, i] = 0.0
+        for i in range(nx):
+            qv[0, i] = 0.0
+        for s in range(1, N + 1):
+            for i in range(n):
+                for j in range(n):
+                    Q[s, i, j] = P_q[s, i, j] * c
+                qv[s, i] = lin_q[s, i] * c
+            for i in range(n, nx):
+                qv[s, i] = 0.0
+            if damping_target.size:
+                for i in range(n):
+                    qv[s, n + i] = damping_target[s - 1, i] * (-2.0 * Q_d[i] * c)
+        for k in range(N):
+            for i in range(n):
+                r[k, i] = u_nom[k, i] * (-2.0 * Q_n[i] * c)
+        if rho.size:  # −ρ_kᵀ (u_k − w_k)
+            for k in range(N):
+                for i in range(n):
+                    r[k, i] -= c * rho[k, i]
+                    qv[k, 2 * n + i] += c * rho[k, i]
+        for s in range(N + 1):
+            for i in range(2 * n):
+                x_bar[s, i] = x_nom[s, i]
+        for i in range(2 * n):
+            x0[i] = x0_now[i]
+        if nx > 2 * n:
+            for i in range(n):
+                x0[2 * n + i] = tau_prev[i]
+                x_bar[0, 2 * n + i] = tau_prev[i]
+            for s in range(1, N + 1):
+                for i in range(n):
+                    x_bar[s, 2 * n + i] = u_nom[s - 1, i]
+        for s in range(1, N + 1):
+            for i in range(2 * n):
+                lx[s, i] = state_lo[s - 1, i]
+                ux[s, i] = state_hi[s - 1, i]
+        for k in range(N):
+            for i in range(n):
+                lu[k, i] = -u_max[i]
+                uu[k, i] = u_max[i]

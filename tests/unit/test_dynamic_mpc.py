@@ -350,3 +350,67 @@ def test_the_stagewise_qp_solved_by_riccati_gives_the_sparse_plan(overrides):
         assert np.isclose(np.abs(u_ref), sparse_mpc.u_max, rtol=1e-6).any()
     np.testing.assert_allclose(u_st[0], u_ref[0], atol=1e-2)
     np.testing.assert_allclose(x_st, x_ref, atol=1e-5)
+
+
+def _numpy_stagewise_build(form, x0, tick):
+    """The stage-wise QP of a tick written in numpy as ``StagewiseForm.build`` lists its terms (the code
+    the compiled kernel replaced), on a copy of the form's QP."""
+    import copy
+
+    cost, n, N, lin, c = form.cost, form.n, form.N, form.lin, form.cost.cost_scale
+    qp = copy.deepcopy(form.qp)
+    qp.b[:] = 0.0
+    qp.b[:, : 2 * n] = lin.r[:N]
+    P_q, lin_q = form.task_terms()
+    qp.Q[1:, :n, :n] = P_q * c
+    qp.q[:] = 0.0
+    qp.q[1:, :n] = lin_q * c
+    if tick.damping_target is not None:
+        qp.q[1:, n : 2 * n] = tick.damping_target * (-2.0 * cost.Q_d * c)
+    qp.r[:] = lin.u[:N] * (-2.0 * cost.Q_n * c)
+    if tick.rate_reference is not None:
+        qp.r -= c * tick.rate_reference
+        qp.q[:N, 2 * n :] += c * tick.rate_reference
+    x_bar = np.zeros((N + 1, qp.nx))
+    x_bar[:, : 2 * n] = lin.x
+    qp.x0[: 2 * n] = x0
+    if qp.nx > 2 * n:
+        qp.x0[2 * n :] = tick.tau_prev
+        x_bar[0, 2 * n :] = tick.tau_prev
+        x_bar[1:, 2 * n :] = lin.u[:N]
+    qp.lx[1:, : 2 * n], qp.ux[1:, : 2 * n] = tick.state_lo, tick.state_hi
+    qp.lu[:], qp.uu[:] = -form.u_max, form.u_max
+    qp.recentre(x_bar, lin.u[:N])
+    return qp
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["controllers.dynamic_mpc.correction_rate_weight=1e-8", "controllers.dynamic_mpc.torque_rate_weight=1e-6"],
+        ["controllers.dynamic_mpc.damping_reference=rest", "controllers.dynamic_mpc.nominal_torque_weight=1e-6"],
+        ["controllers.dynamic_mpc.horizon=1"],
+    ],
+    ids=["shipped", "rate-terms", "damping-to-rest-torque-pull", "horizon-1"],
+)
+def test_the_compiled_stagewise_build_writes_the_numpy_qp(overrides):
+    """Every array of the stage-wise QP the kernel writes equals the numpy build's, on a moving nominal,
+    the terminal box on and off."""
+    from hmpc_cli.controllers.dynamic_cost import TickTerms
+
+    mpc, _, _ = make_mpc(
+        [*overrides, "controllers.dynamic_mpc.solver=riccati", "controllers.dynamic_mpc.formulation=stagewise"]
+    )
+    state = moving_state(mpc, 300)
+    x0 = np.concatenate([state.q, state.dq]) + 1e-3
+    same_rate_terms(mpc, mpc)
+    lo, hi = mpc.x_lo_all.copy(), mpc.x_hi_all.copy()
+    lo[-1] = np.maximum(lo[-1], mpc.lin.x[mpc.N] - 0.01)  # a terminal box
+    for bounds in ((mpc.x_lo_all, mpc.x_hi_all), (lo, hi)):
+        tick = TickTerms(mpc.tau_prev + 1.0, *bounds, mpc.damping_target(), mpc.rate_reference())
+        expected = _numpy_stagewise_build(mpc.form, x0, tick)
+        mpc.form.build(x0, tick)
+        names = ["A", "B", "b", "Q", "S", "R", "q", "r", "x0", "lx", "ux", "lu", "uu"]
+        for name, a, b in zip(names, mpc.qp.arrays, expected.arrays):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=name)
