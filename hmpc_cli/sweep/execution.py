@@ -212,7 +212,16 @@ class Schedule:
             cache_file(self.sweep_dir, key).unlink(missing_ok=True)
 
     def pending_units(self) -> list[str]:
-        return [key for key in self.units if not cache_file(self.sweep_dir, key).is_file()]
+        """The simulations not cached yet, in the order to run them: those several points share first
+        (every point waits for them), then the costliest first (the sweep's last minutes then run the
+        short ones side by side instead of one long one beside an idle core)."""
+        pending = [key for key in self.units if not cache_file(self.sweep_dir, key).is_file()]
+
+        def order(key: str) -> tuple[bool, float]:
+            job, name = self.units[key]
+            return len(self.consumers[key]) == 1, -job.costs.get(name, 0.0)
+
+        return sorted(pending, key=order)
 
     def consumed(self, job: Job) -> None:
         """``job`` is written: drop the cached simulations no other point still needs."""

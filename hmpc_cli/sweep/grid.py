@@ -183,6 +183,7 @@ class Job:
     overrides: list[str]
     units: dict[str, str] = field(default_factory=dict)  # controller -> the key of its simulation
     plots: bool = True
+    costs: dict[str, float] = field(default_factory=dict)  # controller -> its simulation's rough cost (order)
 
 
 def unit_key(config, name: str, robot_text: str = "") -> str:
@@ -204,6 +205,7 @@ def unit_key(config, name: str, robot_text: str = "") -> str:
 def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
     """Validate the sweep (every point's config loads) and list its jobs."""
     from hmpc_cli.scenario import load_scenario, select_controllers
+    from hmpc_cli.workers import cost
 
     base = load_scenario(definition.config, definition.overrides)
     names = select_controllers(base, definition.controllers, definition.config)
@@ -220,7 +222,8 @@ def plan_jobs(definition: SweepDefinition) -> tuple[Any, list[str], list[Job]]:
             robot_texts[robot_key] = _robot_text(config)
         robot_text = robot_texts[robot_key]
         units = {name: unit_key(config, name, robot_text) for name in names}
-        jobs.append(Job(run_name(point), point, overrides, units, definition.plots))
+        costs = {name: cost(config, name) for name in names}
+        jobs.append(Job(run_name(point), point, overrides, units, definition.plots, costs))
     if len({j.name for j in jobs}) != len(jobs):
         raise ConfigError("the sweep has repeated points")
     return base, names, jobs

@@ -222,3 +222,23 @@ def test_a_resumed_sweep_reuses_the_cached_simulation_and_names_where_it_came_fr
     meta = json.loads((sweep_dir / "horizon-3" / "meta.json").read_text())
     assert meta["reused_runs"] == {"osc": "horizon-2"}  # simulated for horizon-2 before the interruption
     assert not (sweep_dir / sw.CACHE).exists()
+
+
+def test_a_sweep_simulates_the_shared_runs_first_then_the_costliest(write_scenario, tmp_path):
+    """The order of a horizon sweep's simulations: OSC (every point waits for it) first, then by
+    their rough cost (``workers.cost``), the longest first: the dynamic MPC's longest horizon first,
+    the kinematic MPC's shortest last."""
+    data = small_scenario()
+    data["controllers"] = {"kinematic_mpc": {"horizon": 3}, "osc": {}, "dynamic_mpc": {"horizon": 3}}
+    data["joint_impedance"] = {"kp": [1.0] * 6, "kd": [0.1] * 6}
+    definition = sw.SweepDefinition(str(write_scenario(data)), [], {"horizon": [2, 8, 4]}, False, [], plots=False)
+    _, names, jobs = sw.plan_jobs(definition)
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    schedule = sw.Schedule(jobs, sweep_dir, names)
+    pending = schedule.pending_units()
+    order = [(schedule.units[key][1], schedule.units[key][0].point["horizon"]) for key in pending]
+    assert order[0][0] == "osc" and len(order) == 1 + 2 * 3, order
+    costs = [schedule.units[key][0].costs[schedule.units[key][1]] for key in pending[1:]]
+    assert costs == sorted(costs, reverse=True), order
+    assert order[1] == ("dynamic_mpc", 8) and order[-1] == ("kinematic_mpc", 2), order
