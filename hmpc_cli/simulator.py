@@ -136,7 +136,7 @@ class Simulator:
     def step(self, tau: np.ndarray, external: np.ndarray | None = None) -> np.ndarray:
         """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (viscous joint
         friction, say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
-        applied = np.clip(tau, -self.torque_limits, self.torque_limits)
+        applied = np.asarray(tau, float).clip(-self.torque_limits, self.torque_limits)  # (np.clip: 3 µs more)
         if not np.isfinite(applied).all():
             raise SimulationError(f"non-finite torque demanded: {tau}")
         total = applied if external is None else applied + external

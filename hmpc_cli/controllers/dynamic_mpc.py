@@ -276,7 +276,7 @@ class DynamicMpc(RecedingHorizon):
             x0 = measured
         (x1, u0), stats = self._receding_step(i, x0)
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
-        tau = np.clip(tau, -self.tau_max, self.tau_max)
+        tau = tau.clip(-self.tau_max, self.tau_max)  # (the method: np.clip's wrapper costs 3 µs a call)
         self.tau_prev = tau
         u_hat = self.lin.u[0]  # a blown-up nominal's is no reference for the next tick's correction
         self._u_hat_prev = u_hat.copy() if np.isfinite(u_hat).all() else tau.copy()

@@ -63,7 +63,7 @@ class RobotModel:
         self.position = np.zeros(3)
         self.rotation = np.eye(3)
         self.M = np.zeros((self.n, self.n))
-        self._lower = np.tril_indices(self.n, -1)  # crba fills the upper triangle only
+        self._lower = np.tril(np.ones((self.n, self.n), bool), -1)  # crba fills the upper triangle only
         self.b = np.zeros(self.n)
         # the URDF's viscous joint damping (τ_damping = −d q̇), as the plant applies it; zero without
         self.damping = np.array(self.model.damping, dtype=float)
@@ -106,8 +106,7 @@ class RobotModel:
         else:
             pin.forwardKinematics(model, data, q, dq, self._zero)
         pin.computeJointJacobians(model, data)  # on the forward kinematics just computed
-        pin.updateFramePlacement(model, data, self.frame_id)
-        oMf = data.oMf[self.frame_id]
+        oMf = pin.updateFramePlacement(model, data, self.frame_id)  # data.oMf[frame_id], returned
         self.position[:] = oMf.translation
         self.rotation[:] = oMf.rotation
         self.J[:] = pin.getFrameJacobian(model, data, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -120,28 +119,28 @@ class RobotModel:
         """Kinematics plus M(q) and b(q, dq) (joint damping d q̇ included)."""
         self.update_kinematics(q, dq)
         self.M[:] = pin.crba(self.model, self.data, q)  # upper triangle
-        self.M[self._lower] = self.M.T[self._lower]
+        np.copyto(self.M, self.M.T, where=self._lower)  # (a mask: ~5 x cheaper than index arrays)
         self.b[:] = pin.nonLinearEffects(self.model, self.data, q, dq)
         if self.damped:
             self.b += self.damping * dq
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position, rotation matrix) of the task frame at q; copies."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        oMf = self.data.oMf[self.frame_id]
+        pin.forwardKinematics(self.model, self.data, q)
+        oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)  # this frame's alone
         return oMf.translation.copy(), oMf.rotation.copy()
 
     # -- dynamics ---------------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         M = pin.crba(self.model, self.data, q).copy()
-        M[self._lower] = M.T[self._lower]
+        np.copyto(M, M.T, where=self._lower)
         return M
 
     def inverse_mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q)⁻¹ (Pinocchio's ABA-based inverse, symmetrised; in Pinocchio's data, overwritten by the
         next call)."""
         M_inv = pin.computeMinverse(self.model, self.data, q)  # upper triangle
-        M_inv[self._lower] = M_inv.T[self._lower]
+        np.copyto(M_inv, M_inv.T, where=self._lower)
         return M_inv
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
