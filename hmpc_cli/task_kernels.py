@@ -187,3 +187,42 @@ if njit is not None:
             P[:] = 0.0
             for i in range(n):
                 P[i, i] = 1.0
+
+    @njit(cache=True, error_model="numpy")
+    def osc_torque(
+        J, ends, acceleration, velocity, error, drift, kp, kd, q, dq, M, b, M_inv, threshold, null_kp, null_kd,
+        posture, ddq, P, projected, tau,
+    ):  # fmt: skip
+        """The OSC torque (``controllers.osc``): each task's PD law on the reference with feed-forward
+        minus the drift, a = ẍ_d + k_d (ẋ_d − J q̇) + k_p e − J̇q̇, resolved hierarchically (ddq, the
+        final projector P, the projected Jacobians), τ = M ddq + b, plus the posture task's
+        acceleration −k_d q̇ + k_p (posture − q) through M in the null space (Pᵀ M ·) when either gain
+        is positive."""
+        m, n = J.shape
+        a = np.empty(m)
+        for r in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += J[r, k] * dq[k]
+            a[r] = acceleration[r] + kd[r] * (velocity[r] - acc) + kp[r] * error[r] - drift[r]
+        hierarchical_acceleration(J, ends, a, M_inv, threshold, ddq, P, projected)
+        for i in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += M[i, k] * ddq[k]
+            tau[i] = acc + b[i]
+        if null_kd > 0.0 or null_kp > 0.0:
+            ddq_null = np.empty(n)
+            for i in range(n):
+                ddq_null[i] = -null_kd * dq[i] + (null_kp * (posture[i] - q[i]) if null_kp != 0.0 else 0.0)
+            force = np.empty(n)
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += M[i, k] * ddq_null[k]
+                force[i] = acc
+            for i in range(n):
+                acc = 0.0
+                for k in range(n):
+                    acc += P[k, i] * force[k]
+                tau[i] += acc

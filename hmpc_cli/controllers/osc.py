@@ -20,6 +20,7 @@ import numpy as np
 from hmpc_cli.config import OscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats, TaskStack, null_space_setting
 from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.task_kernels import osc_torque
 from hmpc_cli.tasks import Hierarchy
 from hmpc_cli.trajectories import Reference
 
@@ -63,22 +64,15 @@ class Osc:
         model.update(q, dq)
         stack.evaluate(k)
         stack.update_drift()
-        J = stack.J  # the tasks' Jacobians, stacked in priority order
-        # each task's PD law on the reference with feed-forward, minus the drift J̇q̇ (all tasks at once)
-        targets = (
-            stack.acceleration
-            + stack.stacked_kd * (stack.velocity - J @ dq)
-            + stack.stacked_kp * stack.error
-            - stack.drift
-        )
-        kd, kp = self.null_space_damping, self.null_space_stiffness
-        posture = kd > 0 or kp > 0
-        ddq, P_null = self.hierarchy.acceleration(J, targets, model.inverse_mass_matrix(q), self.config.svd_threshold)
-        tau = model.M @ ddq + model.b
-        if posture:  # the posture task's joint acceleration, as torque through the inertia, in the null space
-            ddq_null = -kd * dq
-            if kp:
-                ddq_null += kp * (self.posture - q)
-            tau += P_null.T @ (model.M @ ddq_null)
+        # each task's PD law on the reference with feed-forward, minus the drift J̇q̇, resolved hierarchically;
+        # τ = M q̈ + b and the posture task's acceleration through M in the null space: compiled
+        # (``task_kernels.osc_torque``, which spells it out)
+        h = self.hierarchy
+        tau = np.empty(model.n)
+        osc_torque(
+            stack.J, h.ends, stack.acceleration, stack.velocity, stack.error, stack.drift, stack.stacked_kp,
+            stack.stacked_kd, q, dq, model.M, model.b, model.inverse_mass_matrix(q), float(self.config.svd_threshold),
+            self.null_space_stiffness, self.null_space_damping, self.posture, h.result, h.P_null, h.projected, tau,
+        )  # fmt: skip
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau
