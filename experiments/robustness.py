@@ -19,7 +19,8 @@ Writes ``<results>/robustness/<scenario>/<stamp>/``: ``metrics.csv`` (one row pe
 every metric of ``hmpc run``, and the point's overrides, so any run can be repeated with ``hmpc run
 SCENARIO`` and them), ``robustness.png`` (per effect: Σ‖e_pos‖, Σ‖e_ori‖ and
 the mean torque step over the limits, one line per controller; a cross marks a run that diverged) and
-``table.md``. The folder appears only when everything is done (an interrupted study leaves nothing).
+``table.md``, and ``timing.json`` (its wall time, the calibration rows before and after, the time scaled to a
+0.12 ms row). The folder appears only when everything is done (an interrupted study leaves nothing).
 
     python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...]
     python experiments/robustness.py --replot RESULTS_DIR   (redraw a finished study's plot and table)
@@ -28,6 +29,7 @@ the mean torque step over the limits, one line per controller; a cross marks a r
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from pathlib import Path
@@ -241,6 +243,9 @@ def main() -> None:
     if args.only:
         grid = [p for p in grid if p[0] in ("ideal", *args.only)]
     common = [] if args.duration is None else [f"simulation.duration_s={args.duration:g}"]
+    from hmpc_cli import calibration
+
+    row_start = calibration.measure()["median_ms"]  # the machine's speed, for a scaled wall time (issue 33)
     started = time.perf_counter()
     names, copy = compensated_copy(source)
     common += copy
@@ -260,7 +265,21 @@ def main() -> None:
         pd.DataFrame(rows).to_csv(run.tmp / "metrics.csv", index=False)
         (run.tmp / "table.md").write_text(table(rows))
         plot(run.tmp / "robustness.png", rows)
-    print(f"{run.final} ({time.perf_counter() - started:.0f} s)")
+        wall = time.perf_counter() - started
+        row_end = calibration.measure()["median_ms"]
+        factor = calibration.scale_factor(row_start)
+        timing = {
+            "wall_s": round(wall, 1),
+            "workers": args.jobs,
+            "calibration_ms": round(row_start, 4),
+            "calibration_end_ms": round(row_end, 4),
+            "scaled_wall_s": round(wall * factor, 1) if factor else None,
+        }
+        (run.tmp / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
+    print(
+        f"{run.final} ({wall:.0f} s on {args.jobs} workers; calibration row {row_start:.3f} / {row_end:.3f} ms at "
+        f"start / end: {timing['scaled_wall_s']} s scaled to a 0.12 ms row by the start's)"
+    )
 
 
 def _interrupted(signum, frame):
