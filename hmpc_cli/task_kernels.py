@@ -28,6 +28,19 @@ if njit is not None:
         return True
 
     @njit(cache=True, error_model="numpy")
+    def _kept_sum(left, values, right, threshold, out) -> None:
+        """out = Σ_k left[:, k] right[:, k]ᵀ / values[k] over the values above ``threshold`` (a truncated
+        decomposition's inverse: the dropped directions contribute nothing)."""
+        out[:] = 0.0
+        for k in range(values.size):
+            if values[k] > threshold:
+                inv = 1.0 / values[k]
+                for i in range(left.shape[0]):
+                    li = left[i, k] * inv
+                    for j in range(right.shape[0]):
+                        out[i, j] += li * right[j, k]
+
+    @njit(cache=True, error_model="numpy")
     def _truncated_pinv(A, threshold, out) -> bool:
         """out = A⁺ (A: d × n), singular values at or below ``threshold`` dropped; False (out NaN) for a
         non-finite A."""
@@ -35,15 +48,7 @@ if njit is not None:
             out[:] = np.nan
             return False
         U, s, Vt = np.linalg.svd(A, full_matrices=False)
-        d, n = A.shape
-        out[:] = 0.0
-        for k in range(s.size):
-            if s[k] > threshold:
-                inv = 1.0 / s[k]
-                for i in range(n):
-                    vi = Vt[k, i] * inv
-                    for j in range(d):
-                        out[i, j] += vi * U[j, k]
+        _kept_sum(Vt.T, s, U, threshold, out)  # A⁺ = Σ v_k u_kᵀ / σ_k
         return True
 
     @njit(cache=True, error_model="numpy")
@@ -60,14 +65,7 @@ if njit is not None:
                 lower[i, j] = S[i, j]
                 lower[j, i] = S[i, j]
         w, V = np.linalg.eigh(lower)
-        out[:] = 0.0
-        for k in range(d):
-            if w[k] > threshold:
-                inv = 1.0 / w[k]
-                for i in range(d):
-                    vi = V[i, k] * inv
-                    for j in range(d):
-                        out[i, j] += vi * V[j, k]
+        _kept_sum(V, w, V, threshold, out)  # S⁻¹ = Σ v_k v_kᵀ / λ_k
         return True
 
     @njit(cache=True, error_model="numpy")
@@ -114,28 +112,65 @@ if njit is not None:
             out[i] += acc
 
     @njit(cache=True, error_model="numpy")
-    def hierarchical_velocity(J, ends, targets, threshold, null_velocity, use_null, dq, P, projected) -> None:
-        """dq = the hierarchical IK velocity (``tasks.hierarchical_velocity``), plus ``null_velocity``
-        projected into what the tasks leave free when ``use_null``; the final projector in P and
-        each task's J^(j|pre) in its rows of ``projected``."""
+    def _task_inverse(J_pre, threshold, M_inv, dynamic, out) -> None:
+        """out = a task's inverse: J_pre⁺ (truncated SVD), or with ``dynamic`` the dynamically consistent
+        J̄ = M⁻¹ J_preᵀ (J_pre M⁻¹ J_preᵀ)⁺ (truncated eigen-decomposition)."""
+        if not dynamic:
+            _truncated_pinv(J_pre, threshold, out)
+            return
+        d, n = J_pre.shape
+        X = np.empty((n, d))  # M⁻¹ J_preᵀ
+        for i in range(n):
+            for a in range(d):
+                acc = 0.0
+                for k in range(n):
+                    acc += M_inv[i, k] * J_pre[a, k]
+                X[i, a] = acc
+        S = np.empty((d, d))  # J_pre M⁻¹ J_preᵀ
+        for a in range(d):
+            for b in range(d):
+                acc = 0.0
+                for k in range(n):
+                    acc += J_pre[a, k] * X[k, b]
+                S[a, b] = acc
+        S_inv = np.empty((d, d))
+        _truncated_inv_psd(S, threshold, S_inv)
+        for i in range(n):
+            for b in range(d):
+                acc = 0.0
+                for a in range(d):
+                    acc += X[i, a] * S_inv[a, b]
+                out[i, b] = acc
+
+    @njit(cache=True, error_model="numpy")
+    def _resolve(J, ends, targets, threshold, M_inv, dynamic, out, P, projected) -> None:
+        """The hierarchy, task by task: J_pre = J P, its inverse X (``_task_inverse``), out += X (target −
+        J out), P −= X J_pre (P = I before the first task; the identity without tasks)."""
         n = J.shape[1]
-        dq[:] = 0.0
+        out[:] = 0.0
         start = 0
         for t in range(ends.size):
             end = ends[t]
-            d = end - start
             first = t == 0
             _project(J, start, end, P, first, projected)
             J_pre = projected[start:end]
-            pinv = np.empty((n, d))
-            _truncated_pinv(J_pre, threshold, pinv)
-            _apply_task(J, start, end, targets, pinv, dq)
-            _null_update(P, pinv, J_pre, first)
+            X = np.empty((n, end - start))
+            _task_inverse(J_pre, threshold, M_inv, dynamic, X)
+            _apply_task(J, start, end, targets, X, out)
+            _null_update(P, X, J_pre, first)
             start = end
         if ends.size == 0:
             P[:] = 0.0
             for i in range(n):
                 P[i, i] = 1.0
+
+    @njit(cache=True, error_model="numpy")
+    def hierarchical_velocity(J, ends, targets, threshold, null_velocity, use_null, dq, P, projected) -> None:
+        """dq = the hierarchical IK velocity (``tasks.hierarchical_velocity``), plus ``null_velocity``
+        projected into what the tasks leave free when ``use_null``; the final projector in P and
+        each task's J^(j|pre) in its rows of ``projected``."""
+        n = J.shape[1]
+        _resolve(J, ends, targets, threshold, np.empty((0, 0)), False, dq, P, projected)
         if use_null:
             for i in range(n):
                 acc = 0.0
@@ -148,45 +183,7 @@ if njit is not None:
         """ddq = the hierarchical operational-space acceleration (``tasks.hierarchical_acceleration``)
         with dynamically consistent inverses; the final projector in P and each task's J^(j|pre) in
         its rows of ``projected``."""
-        n = J.shape[1]
-        ddq[:] = 0.0
-        start = 0
-        for t in range(ends.size):
-            end = ends[t]
-            d = end - start
-            first = t == 0
-            _project(J, start, end, P, first, projected)
-            J_pre = projected[start:end]
-            X = np.empty((n, d))  # M⁻¹ J_preᵀ
-            for i in range(n):
-                for a in range(d):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += M_inv[i, k] * J_pre[a, k]
-                    X[i, a] = acc
-            S = np.empty((d, d))  # J_pre M⁻¹ J_preᵀ
-            for a in range(d):
-                for b in range(d):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += J_pre[a, k] * X[k, b]
-                    S[a, b] = acc
-            S_inv = np.empty((d, d))
-            _truncated_inv_psd(S, threshold, S_inv)
-            J_bar = np.empty((n, d))
-            for i in range(n):
-                for b in range(d):
-                    acc = 0.0
-                    for a in range(d):
-                        acc += X[i, a] * S_inv[a, b]
-                    J_bar[i, b] = acc
-            _apply_task(J, start, end, targets, J_bar, ddq)
-            _null_update(P, J_bar, J_pre, first)
-            start = end
-        if ends.size == 0:
-            P[:] = 0.0
-            for i in range(n):
-                P[i, i] = 1.0
+        _resolve(J, ends, targets, threshold, M_inv, True, ddq, P, projected)
 
     @njit(cache=True, error_model="numpy")
     def osc_torque(
