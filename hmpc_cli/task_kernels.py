@@ -27,6 +27,14 @@ if njit is not None:
                 return False
         return True
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _row_dot(A, i, x) -> float:
+        """Σ_k A[i, k] x[k], in order (fixed rounding)."""
+        acc = 0.0
+        for k in range(x.size):
+            acc += A[i, k] * x[k]
+        return acc
+
     @njit(cache=True, error_model="numpy")
     def _kept_sum(left, values, right, threshold, out) -> None:
         """out = Σ_k left[:, k] right[:, k]ᵀ / values[k] over the values above ``threshold`` (a truncated
@@ -101,15 +109,9 @@ if njit is not None:
         n, d = X.shape
         residual = np.empty(d)
         for a in range(d):
-            acc = 0.0
-            for k in range(n):
-                acc += J[r0 + a, k] * out[k]
-            residual[a] = target[r0 + a] - acc
+            residual[a] = target[r0 + a] - _row_dot(J, r0 + a, out)
         for i in range(n):
-            acc = 0.0
-            for a in range(d):
-                acc += X[i, a] * residual[a]
-            out[i] += acc
+            out[i] += _row_dot(X, i, residual)
 
     @njit(cache=True, error_model="numpy")
     def _task_inverse(J_pre, threshold, M_inv, dynamic, out) -> None:
@@ -173,10 +175,7 @@ if njit is not None:
         _resolve(J, ends, targets, threshold, np.empty((0, 0)), False, dq, P, projected)
         if use_null:
             for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += P[i, k] * null_velocity[k]
-                dq[i] += acc
+                dq[i] += _row_dot(P, i, null_velocity)
 
     @njit(cache=True, error_model="numpy")
     def hierarchical_acceleration(J, ends, targets, M_inv, threshold, ddq, P, projected) -> None:
@@ -198,28 +197,17 @@ if njit is not None:
         m, n = J.shape
         a = np.empty(m)
         for r in range(m):
-            acc = 0.0
-            for k in range(n):
-                acc += J[r, k] * dq[k]
-            a[r] = acceleration[r] + kd[r] * (velocity[r] - acc) + kp[r] * error[r] - drift[r]
+            a[r] = acceleration[r] + kd[r] * (velocity[r] - _row_dot(J, r, dq)) + kp[r] * error[r] - drift[r]
         hierarchical_acceleration(J, ends, a, M_inv, threshold, ddq, P, projected)
         for i in range(n):
-            acc = 0.0
-            for k in range(n):
-                acc += M[i, k] * ddq[k]
-            tau[i] = acc + b[i]
+            tau[i] = _row_dot(M, i, ddq) + b[i]
         if null_kd > 0.0 or null_kp > 0.0:
             ddq_null = np.empty(n)
             for i in range(n):
                 ddq_null[i] = -null_kd * dq[i] + (null_kp * (posture[i] - q[i]) if null_kp != 0.0 else 0.0)
             force = np.empty(n)
             for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += M[i, k] * ddq_null[k]
-                force[i] = acc
+                force[i] = _row_dot(M, i, ddq_null)
+            P_T = P.T
             for i in range(n):
-                acc = 0.0
-                for k in range(n):
-                    acc += P[k, i] * force[k]
-                tau[i] += acc
+                tau[i] += _row_dot(P_T, i, force)
