@@ -1,10 +1,16 @@
 """A run's plots (``write_plots``: tracking, accumulated errors, joints, torques, compute time) and
 the one matplotlib set-up every plot of the project uses (``pyplot``: Agg, imported when first needed).
 Whole-run lines are drawn through each bucket's minimum and maximum (``thinned``), so every spike and
-tick-to-tick flip stays visible at plot resolution."""
+tick-to-tick flip stays visible at plot resolution.
+
+A process that writes many runs' plots (a sweep's worker, the test suite) draws each into the figure
+it drew the last one of its layout into, emptied (``_figure``): the axes and their ticks, most of a
+figure's cost, are made once (a sweep point's five plots 4.5 → ~2.5 s), and the PNG is the one a fresh
+figure gives, pixel for pixel (tests/unit/test_plots.py)."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +27,66 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+_KEPT = threading.local()  # a thread's figures: never one figure drawn by two threads at once
+
+
+def kept_figures() -> dict[str, tuple[tuple, object, object]]:
+    """This thread's figures by plot name: (layout, figure, axes) of the last plot of that name drawn."""
+    if not hasattr(_KEPT, "figures"):
+        _KEPT.figures = {}
+    return _KEPT.figures
+
+
+def _figure(name: str, layout: tuple, **subplots):
+    """A figure of ``subplots`` (``Figure.subplots``' arguments with ``figsize``) for the plot ``name``:
+    the one this process drew its last ``name`` plot into if its ``layout`` was the same, emptied of
+    every line, text, legend and limit drawn (as a fresh one draws), else a new one (not pyplot's: it
+    lives as long as the thread keeps it, one per plot name)."""
+    kept = kept_figures()
+    cached = kept.get(name)
+    if cached is not None and cached[0] == layout:
+        _, fig, axes = cached
+        _empty(fig)
+        return fig, axes
+    from matplotlib.figure import Figure
+
+    figsize = subplots.pop("figsize")
+    fig = Figure(figsize=figsize)
+    axes = fig.subplots(**subplots)
+    kept[name] = (layout, fig, axes)
+    return fig, axes
+
+
+def _empty(fig) -> None:
+    """``fig`` as its axes were made: no artist, legend, title or label drawn, the colour cycle at its
+    start, linear scales and both axes' limits autoscaled from the next data."""
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.texts, *ax.collections, *ax.patches, *ax.images]:
+            artist.remove()
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+        ax.set_prop_cycle(None)
+        ax.set_xscale("linear")  # a scale set after the lines were drawn autoscales as it did the first time
+        ax.set_yscale("linear")
+        for loc in ("left", "center", "right"):
+            ax.set_title("", loc=loc)
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.relim()
+        ax.set_autoscale_on(True)
+
+
+PNG_COMPRESSION = 3  # zlib's level: half the encoding time of its default 6, for files ~13 % larger
+
+
+def save_png(fig, path: Path) -> Path:
+    """``fig`` as the PNG every plot of a run is (110 dpi, ``PNG_COMPRESSION``)."""
+    fig.savefig(path, dpi=110, pil_kwargs={"compress_level": PNG_COMPRESSION})
+    return path
 
 
 def write_plots(directory: Path, rollouts: list[Rollout], calibration_ms: float | None = None) -> list[Path]:
@@ -91,7 +157,7 @@ def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 3: the end-effector position against the reference (dashed, drawn on top), the
     position error, and the orientation error (the rotation vector log(R_d Rᵀ), world frame, in rad)
     of every controller, the first drawn widest so that coinciding lines stay visible."""
-    fig, axes = plt.subplots(3, 3, figsize=(15, 9.5), sharex=True)
+    fig, axes = _figure("tracking", (), nrows=3, ncols=3, figsize=(15, 9.5), sharex=True)
     ref = rollouts[0]
     colors = controller_colors(plt)
     widths = line_widths(len(rollouts))
@@ -120,13 +186,12 @@ def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
     )
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.06, right=0.985, top=1 - 1.15 / height, bottom=0.6 / height, hspace=0.3, wspace=0.22)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path)
 
 
 def _plot_accumulated(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 4a: accumulated task error norms over time."""
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, axes = _figure("accumulated", (), nrows=1, ncols=2, figsize=(12, 4.5))
     for r in rollouts:
         pos, ori = accumulated_errors(r)
         axes[0].plot(*thinned(r.t, pos), label=r.controller)
@@ -138,8 +203,7 @@ def _plot_accumulated(plt, path: Path, rollouts: list[Rollout]) -> Path:
         a.legend(fontsize=8)
         a.grid(alpha=0.3)
     fig.subplots_adjust(left=0.07, right=0.98, top=0.92, bottom=0.12, wspace=0.2)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path)
 
 
 def _show_limits(ax, lo: float, hi: float, data_min: float, data_max: float) -> None:
@@ -167,7 +231,7 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
     position-controlled ones command: dashed, same colour, drawn over every measured line (which are
     wide and pale under them), so a command shows wherever it is, on its own measurement or not."""
     n = rollouts[0].q.shape[1]
-    fig, axes = plt.subplots(2, n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
+    fig, axes = _figure("joints", (n,), nrows=2, ncols=n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
     lim = rollouts[0].limits
     colors = controller_colors(plt)
     widths = line_widths(len(rollouts), widest=3.0, narrowest=1.6)
@@ -209,8 +273,7 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
         y=1 - 0.1 / fig.get_figheight(),
     )
     fig.subplots_adjust(left=0.05, right=0.99, top=0.84, bottom=0.08, hspace=0.25, wspace=0.3)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path)
 
 
 ZOOM_S = 0.1  # the torques plot's zoom window
@@ -249,7 +312,9 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     n = rollouts[0].q.shape[1]
     limit = rollouts[0].limits["torque_nm"]
     t0, t1 = zoom_window(rollouts)
-    fig, axes = plt.subplots(n, 2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]})
+    fig, axes = _figure(
+        "torques", (n,), nrows=n, ncols=2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]}
+    )
     axes = np.atleast_2d(axes)
     colors = controller_colors(plt)
     widths = line_widths(len(rollouts), widest=2.2, narrowest=0.7)  # the first widest: none hides another
@@ -284,8 +349,7 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     _figure_legend(fig, axes[0, 0])
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.07, right=0.99, top=1 - 1.0 / height, bottom=0.5 / height, hspace=0.3)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path)
 
 
 def _plot_compute_time(plt, path: Path, rollouts: list[Rollout], calibration_ms: float | None = None) -> Path:
@@ -295,7 +359,7 @@ def _plot_compute_time(plt, path: Path, rollouts: list[Rollout], calibration_ms:
     from hmpc_cli.calibration import REFERENCE_MS, scale_factor
 
     factor = scale_factor(calibration_ms)
-    fig, ax = plt.subplots(figsize=(11, 4.4))
+    fig, ax = _figure("compute_time", (), figsize=(11, 4.4))
     colors = controller_colors(plt)
     for c, r in enumerate(rollouts):
         ms = r.compute_time_s * 1e3
@@ -322,5 +386,4 @@ def _plot_compute_time(plt, path: Path, rollouts: list[Rollout], calibration_ms:
     rows = -(-(len(rollouts) + 1) // per_row)
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.07, right=0.98, top=1 - (0.55 + 0.22 * rows) / height, bottom=0.5 / height)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_png(fig, path)

@@ -367,7 +367,7 @@ def write_snapshots(
     picture the reference path (black dashed, over) and the controller's (its colour, under it), both
     hidden where the arm is in front of them; red arrows: the tool's z axis along the path (thin) and
     now (bold); the dot: the end effector now."""
-    from hmpc_cli.plots import controller_colors, pyplot
+    from hmpc_cli.plots import controller_colors, pyplot, save_png
 
     plt = pyplot()
     instants = pick_instants(rollouts, count)
@@ -413,7 +413,7 @@ def write_snapshots(
             fontsize=9,
         )
         fig.subplots_adjust(left=0.04, right=0.995, top=1 - 0.5 / fig.get_figheight(), bottom=0.01, wspace=0.03)
-        fig.savefig(path, dpi=110)
+        save_png(fig, path)
         plt.close(fig)
     finally:
         renderer.close()
