@@ -4,7 +4,7 @@ Whole-run lines are drawn through each bucket's minimum and maximum (``thinned``
 tick-to-tick flip stays visible at plot resolution.
 
 A process that writes many runs' plots (a sweep's worker, the test suite) draws each into the figure
-it drew the last one of its layout into, emptied (``_figure``): the axes and their ticks, most of a
+it drew the last one of its layout into, emptied (``kept_figure``): the axes and their ticks, most of a
 figure's cost, are made once (a sweep point's five plots 4.5 → ~2.5 s), and the PNG is the one a fresh
 figure gives, pixel for pixel (tests/unit/test_plots.py)."""
 
@@ -39,7 +39,7 @@ def kept_figures() -> dict[str, tuple[tuple, object, object]]:
     return _KEPT.figures
 
 
-def _figure(name: str, layout: tuple, **subplots):
+def kept_figure(name: str, layout: tuple, **subplots):
     """A figure of ``subplots`` (``Figure.subplots``' arguments with ``figsize``) for the plot ``name``:
     the one this process drew its last ``name`` plot into if its ``layout`` was the same, emptied of
     every line, text, legend and limit drawn (as a fresh one draws), else a new one (not pyplot's: it
@@ -157,7 +157,7 @@ def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 3: the end-effector position against the reference (dashed, drawn on top), the
     position error, and the orientation error (the rotation vector log(R_d Rᵀ), world frame, in rad)
     of every controller, the first drawn widest so that coinciding lines stay visible."""
-    fig, axes = _figure("tracking", (), nrows=3, ncols=3, figsize=(15, 9.5), sharex=True)
+    fig, axes = kept_figure("tracking", (), nrows=3, ncols=3, figsize=(15, 9.5), sharex=True)
     ref = rollouts[0]
     colors = controller_colors(plt)
     widths = line_widths(len(rollouts))
@@ -191,7 +191,7 @@ def _plot_tracking(plt, path: Path, rollouts: list[Rollout]) -> Path:
 
 def _plot_accumulated(plt, path: Path, rollouts: list[Rollout]) -> Path:
     """Paper Fig. 4a: accumulated task error norms over time."""
-    fig, axes = _figure("accumulated", (), nrows=1, ncols=2, figsize=(12, 4.5))
+    fig, axes = kept_figure("accumulated", (), nrows=1, ncols=2, figsize=(12, 4.5))
     for r in rollouts:
         pos, ori = accumulated_errors(r)
         axes[0].plot(*thinned(r.t, pos), label=r.controller)
@@ -231,7 +231,7 @@ def _plot_joints(plt, path: Path, rollouts: list[Rollout]) -> Path:
     position-controlled ones command: dashed, same colour, drawn over every measured line (which are
     wide and pale under them), so a command shows wherever it is, on its own measurement or not."""
     n = rollouts[0].q.shape[1]
-    fig, axes = _figure("joints", (n,), nrows=2, ncols=n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
+    fig, axes = kept_figure("joints", (n,), nrows=2, ncols=n, figsize=(3.2 * n, 6.5), sharex=True, squeeze=False)
     lim = rollouts[0].limits
     colors = controller_colors(plt)
     widths = line_widths(len(rollouts), widest=3.0, narrowest=1.6)
@@ -312,7 +312,7 @@ def _plot_torques(plt, path: Path, rollouts: list[Rollout]) -> Path:
     n = rollouts[0].q.shape[1]
     limit = rollouts[0].limits["torque_nm"]
     t0, t1 = zoom_window(rollouts)
-    fig, axes = _figure(
+    fig, axes = kept_figure(
         "torques", (n,), nrows=n, ncols=2, figsize=(15, 1.9 * n + 1), sharex="col", gridspec_kw={"width_ratios": [3, 1]}
     )
     axes = np.atleast_2d(axes)
@@ -359,7 +359,7 @@ def _plot_compute_time(plt, path: Path, rollouts: list[Rollout], calibration_ms:
     from hmpc_cli.calibration import REFERENCE_MS, scale_factor
 
     factor = scale_factor(calibration_ms)
-    fig, ax = _figure("compute_time", (), figsize=(11, 4.4))
+    fig, ax = kept_figure("compute_time", (), figsize=(11, 4.4))
     colors = controller_colors(plt)
     for c, r in enumerate(rollouts):
         ms = r.compute_time_s * 1e3

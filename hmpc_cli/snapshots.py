@@ -367,7 +367,7 @@ def write_snapshots(
     picture the reference path (black dashed, over) and the controller's (its colour, under it), both
     hidden where the arm is in front of them; red arrows: the tool's z axis along the path (thin) and
     now (bold); the dot: the end effector now."""
-    from hmpc_cli.plots import controller_colors, pyplot, save_png
+    from hmpc_cli.plots import controller_colors, kept_figure, pyplot, save_png
 
     plt = pyplot()
     instants = pick_instants(rollouts, count)
@@ -375,7 +375,9 @@ def write_snapshots(
     try:
         w, h = IMAGE_SIZE
         rows, cols = len(rollouts), len(instants)
-        fig, axes = plt.subplots(rows, cols, figsize=(2.4 * cols, 2.1 * rows + 0.6), squeeze=False)
+        fig, axes = kept_figure(
+            "snapshots", (rows, cols), nrows=rows, ncols=cols, figsize=(2.4 * cols, 2.1 * rows + 0.6), squeeze=False
+        )
         colors = controller_colors(plt)
         arrow_m = 0.07 * scene_extent(rollouts)
         ref = rollouts[0]
@@ -414,7 +416,6 @@ def write_snapshots(
         )
         fig.subplots_adjust(left=0.04, right=0.995, top=1 - 0.5 / fig.get_figheight(), bottom=0.01, wspace=0.03)
         save_png(fig, path)
-        plt.close(fig)
     finally:
         renderer.close()
     return path

@@ -106,3 +106,22 @@ def test_each_thread_draws_into_its_own_figures(no_kept_figures):
     thread.start()
     thread.join()
     assert seen == [{}]
+
+
+def test_a_reused_snapshot_figure_draws_the_png_a_fresh_one_draws(tmp_path, no_kept_figures):
+    from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.scenario import load_scenario
+    from hmpc_cli.snapshots import write_snapshots
+    from tests.conftest import CONFIGS
+
+    setup = build_robot_setup(load_scenario(CONFIGS / "payload.yaml"))
+    write_snapshots(tmp_path / "before.png", [_rollout("a", 900, 6, 1), _rollout("b", 900, 6, 2)], setup, count=3)
+    kept = plots.kept_figures()["snapshots"][1]
+    run = [_rollout("c", 700, 6, 3, scale=0.5), _rollout("d", 700, 6, 4)]
+    write_snapshots(tmp_path / "reused.png", run, setup, count=3)
+    assert plots.kept_figures()["snapshots"][1] is kept
+    plots.kept_figures().clear()
+    write_snapshots(tmp_path / "fresh.png", run, setup, count=3)
+    reused, fresh, before = (np.asarray(Image.open(tmp_path / f"{n}.png")) for n in ("reused", "fresh", "before"))
+    assert np.array_equal(reused, fresh)
+    assert not np.array_equal(before, fresh)
