@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,6 +35,13 @@ from hmpc_cli.trajectories import PosePath, Reference, rpy_to_matrix
 log = logging.getLogger("hmpc")
 
 DIVERGED_VELOCITY_RAD_S = 1e3
+
+
+def _plausible(q: np.ndarray, dq: np.ndarray) -> bool:
+    """Whether the state is finite and every joint slower than ``DIVERGED_VELOCITY_RAD_S`` (one BLAS dot
+    product and a Python max: ~2 µs a tick, numpy's isfinite / abs / all ~9; a position past 1e154 rad
+    counts as non-finite)."""
+    return math.isfinite(q.dot(q) + dq.dot(dq)) and max(map(abs, dq.tolist())) < DIVERGED_VELOCITY_RAD_S
 
 
 def check_reach(config: ScenarioConfig, model: RobotModel, limits) -> None:
@@ -269,7 +277,7 @@ def _loop(parts: LoopParts) -> Rollout:
         controller.reset(state)
         for k in range(K):
             t = k * dt
-            if not (np.isfinite(q).all() and (np.abs(dq) < DIVERGED_VELOCITY_RAD_S).all()):  # methods: no wrapper
+            if not _plausible(q, dq):
                 r = r.truncated(k)
                 r.diverged_at_s = t
                 break
@@ -306,7 +314,7 @@ def _loop(parts: LoopParts) -> Rollout:
             r.orientation_error[k] = orientation_error(reference.rotation[k], R)
             r.q[k], r.dq[k] = q, dq
             r.tau_demanded[k] = tau
-            if not np.isfinite(tau).all():
+            if not math.isfinite(tau.dot(tau)):  # (a torque past 1e154 N·m counts as non-finite too)
                 r = r.truncated(k + 1)
                 r.diverged_at_s = t
                 break

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import math
 import os
 import sys
 import tempfile
@@ -137,7 +138,7 @@ class Simulator:
         """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (viscous joint
         friction, say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
         applied = np.asarray(tau, float).clip(-self.torque_limits, self.torque_limits)  # (np.clip: 3 µs more)
-        if not np.isfinite(applied).all():
+        if not math.isfinite(applied.dot(applied)):  # clipped: finite unless NaN (a dot product: ~3 µs less)
             raise SimulationError(f"non-finite torque demanded: {tau}")
         total = applied if external is None else applied + external
         self._p.setJointMotorControlArray(
