@@ -168,9 +168,11 @@ def test_every_solver_gives_the_same_plan_on_the_same_qp(formulation, solver):
 
     if solver not in available_solvers():
         pytest.skip(f"{solver} not installed")
-    mpc, state, _ = make_mpc([f"controllers.dynamic_mpc.formulation={formulation}"])
+    mpc, _, _ = make_mpc([f"controllers.dynamic_mpc.formulation={formulation}"])
+    driven, _, _ = make_mpc()  # driven into the move on the sparse form (the condensed one: ~6 x slower per tick)
     tick = 300
-    state = moving_state(mpc, tick)
+    state = moving_state(driven, tick)
+    same_rate_terms(mpc, driven)
     x0 = np.concatenate([state.q, state.dq])
     mpc.rollout_fresh(tick, x0)
     mpc.build_qp(x0)

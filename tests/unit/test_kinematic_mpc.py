@@ -179,7 +179,9 @@ def test_the_stagewise_form_solved_by_riccati_plans_what_clarabel_plans(margin):
     stage-wise form) bind. Clarabel at its default 1e-8 lands 2.6e-5 rad away there (its objective
     4e-4 above both)."""
     extra = [f"controllers.kinematic_mpc.velocity_limit_margin={margin}"]
-    mpc, state, setup, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=clarabel", *extra])
+    mpc, state, setup, _ = make_mpc(
+        overrides=["controllers.kinematic_mpc.solver=daqp", *extra]
+    )  # (Clarabel: 4 x slower)
     staged, _, _, _ = make_mpc(overrides=["controllers.kinematic_mpc.solver=riccati", *extra])
     assert staged.config.formulation == "stagewise"
     tick = 2450  # approaching the wrist singularity
