@@ -232,7 +232,7 @@ def main() -> None:
 
     import pandas as pd
 
-    from hmpc_cli import api
+    from hmpc_cli import api, workers
     from hmpc_cli.results import RunDirectory
     from hmpc_cli.robots.robot import build_robot_setup
 
@@ -261,7 +261,9 @@ def main() -> None:
                 tasks.append((effect, label, level, name, [*common, *overrides, *extra]))
         print(f"{len(tasks)} simulations on {args.jobs} workers")
         specs = [api.RunSpec(source, [t[3]], t[4]) for t in tasks]
-        rows = collect(tasks, api.run_many(specs, args.jobs), copy)  # nothing more starts on an error
+        planned = api.load(source, copy)  # the controllers with the compensated copy: each run's rough cost
+        costs = [workers.cost(planned, t[3]) for t in tasks]
+        rows = collect(tasks, api.run_many(specs, args.jobs, costs), copy)  # nothing more starts on an error
         pd.DataFrame(rows).to_csv(run.tmp / "metrics.csv", index=False)
         (run.tmp / "table.md").write_text(table(rows))
         plot(run.tmp / "robustness.png", rows)

@@ -233,19 +233,31 @@ def _metrics_of(spec: RunSpec) -> pd.DataFrame:
     return run(spec.config, spec.controllers, spec.overrides).metrics
 
 
-def run_many(specs: Sequence[RunSpec], jobs: int = 0) -> Iterator[pd.DataFrame]:
+def start_order(costs: Sequence[float]) -> list[int]:
+    """The indices of ``costs`` costliest first (ties in the order given): ``run_many``'s start order."""
+    return sorted(range(len(costs)), key=lambda i: -costs[i])
+
+
+def run_many(specs: Sequence[RunSpec], jobs: int = 0, costs: Sequence[float] | None = None) -> Iterator[pd.DataFrame]:
     """Each spec run in memory in ``jobs`` worker processes (0: one per core), its metrics yielded in
     the order given as they arrive (a study's many one-off runs; a grid of one scenario is
-    ``sweep``'s). An error or an interruption starts nothing more: the pending runs are cancelled."""
+    ``sweep``'s). ``costs`` (one per spec, any scale: ``workers.cost`` of its controllers, say): the
+    runs start costliest first, so that the last to finish is a short one (no core idles at the end
+    while another finishes a long run). An error or an interruption starts nothing more: the pending
+    runs are cancelled."""
     from concurrent.futures import ProcessPoolExecutor
 
     if jobs < 0:
         raise ConfigError(f"run_many: jobs {jobs}: expected 0 (one per core) or more")
     specs = list(specs)
+    if costs is not None and len(costs) != len(specs):
+        raise ConfigError(f"run_many: {len(costs)} costs for {len(specs)} runs: expected one per run")
+    order = start_order(costs) if costs is not None else range(len(specs))
     workers = max(1, min(jobs or (os.cpu_count() or 1), len(specs) or 1))
     pool = ProcessPoolExecutor(max_workers=workers)
     try:
-        futures = [pool.submit(_metrics_of, spec) for spec in specs]
+        submitted = {i: pool.submit(_metrics_of, specs[i]) for i in order}  # (the pool starts them in this order)
+        futures = [submitted[i] for i in range(len(specs))]
         for future in futures:
             yield future.result()
     except BaseException:

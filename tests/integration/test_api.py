@@ -105,6 +105,12 @@ def test_run_many_gives_each_runs_metrics_in_the_order_given(write_scenario):
     alone = [api.run(s.config, s.controllers, s.overrides).metrics for s in specs]
     for got, want in zip(frames, alone):
         pd.testing.assert_frame_equal(_deterministic(got), _deterministic(want))
+    # started costliest first, still given back in the order given
+    assert api.start_order([1.0, 3.0, 2.0, 3.0]) == [1, 3, 2, 0]
+    for got, want in zip(api.run_many(specs, jobs=1, costs=[1.0, 2.0]), alone):
+        pd.testing.assert_frame_equal(_deterministic(got), _deterministic(want))
+    with pytest.raises(ConfigError, match="1 costs for 2 runs"):
+        list(api.run_many(specs, jobs=1, costs=[1.0]))
     with pytest.raises(ConfigError, match="payload.mass_kg"):
         list(api.run_many([api.RunSpec(path, ["osc"], {"payload.mass_kg": -1})], jobs=1))
 
