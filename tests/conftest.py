@@ -52,6 +52,20 @@ def build_from_scenario(path: Path, name: str, overrides=(), reference_change=No
     return Built(controller, state, model, setup, end_index)
 
 
+def quiet_ticks(K: int) -> dict:
+    """A hand-made Rollout's per-tick solver record for K ticks where nothing happened: no
+    iterations, no failure, no fallback, no nominal rolled out, every status "ok"."""
+    import numpy as np
+
+    return {
+        "iterations": np.zeros(K, int),
+        "solver_failed": np.zeros(K, bool),
+        "nominal_fallback": np.zeros(K, bool),
+        "nominal_rollout": np.zeros(K, bool),
+        "status": ["ok"] * K,
+    }
+
+
 def small_scenario(**changes) -> dict:
     """An RS007N scenario without payload on a slow, short path (both baselines)."""
     data = {

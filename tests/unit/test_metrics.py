@@ -3,6 +3,7 @@ import pytest
 
 from hmpc_cli.metrics import METRIC_COLUMNS, accumulated_errors, compute_metrics
 from hmpc_cli.rollout import Rollout
+from tests.conftest import quiet_ticks
 
 
 def _rollout(K=5, mode="torque"):
@@ -29,11 +30,7 @@ def _rollout(K=5, mode="torque"):
         compute_time_s=np.full(K, 2e-4),
         timings_s={},
         q_nominal=z(n),
-        iterations=np.zeros(K, int),
-        solver_failed=np.zeros(K, bool),
-        nominal_fallback=np.zeros(K, bool),
-        nominal_rollout=np.zeros(K, bool),
-        status=["ok"] * K,
+        **quiet_ticks(K),
         limits={
             "lower_rad": -np.ones(n),
             "upper_rad": np.ones(n),

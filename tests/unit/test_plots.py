@@ -6,6 +6,7 @@ from PIL import Image
 
 from hmpc_cli import plots
 from hmpc_cli.rollout import Rollout
+from tests.conftest import quiet_ticks
 
 
 def _rollout(name: str, K: int, n: int, seed: int, mode: str = "torque", scale: float = 1.0) -> Rollout:
@@ -38,11 +39,7 @@ def _rollout(name: str, K: int, n: int, seed: int, mode: str = "torque", scale: 
         compute_time_s=compute,
         timings_s=timings,
         q_nominal=np.full((K, n), np.nan),
-        iterations=np.zeros(K, int),
-        solver_failed=np.zeros(K, bool),
-        nominal_fallback=np.zeros(K, bool),
-        nominal_rollout=np.zeros(K, bool),
-        status=["ok"] * K,
+        **quiet_ticks(K),
         limits={
             "lower_rad": -np.linspace(1.0, 3.0, n),
             "upper_rad": np.r_[np.linspace(1.0, 3.0, n - 1), 50.0],  # the last one off scale
