@@ -107,6 +107,7 @@ class Simulator:
         self.n = len(self.joints)
         self.set_joint_friction(np.zeros(self.n))
         self.torque_limits = setup.limits.torque_nm.copy()
+        self._lower_limits = -self.torque_limits  # (negated once, not every step)
         self.reset(setup.initial_q, np.zeros(self.n))
 
     def set_joint_friction(self, coulomb_nm: np.ndarray) -> None:
@@ -137,7 +138,7 @@ class Simulator:
     def step(self, tau: np.ndarray, external: np.ndarray | None = None) -> np.ndarray:
         """Apply ``tau`` clipped at the torque limits for one time step, and ``external`` (viscous joint
         friction, say: no actuator, so not clipped) on top; returns the actuators' applied torque."""
-        applied = np.asarray(tau, float).clip(-self.torque_limits, self.torque_limits)  # (np.clip: 3 µs more)
+        applied = np.asarray(tau, float).clip(self._lower_limits, self.torque_limits)  # (np.clip: 3 µs more)
         if not math.isfinite(applied.dot(applied)):  # clipped: finite unless NaN (a dot product: ~3 µs less)
             raise SimulationError(f"non-finite torque demanded: {tau}")
         total = applied if external is None else applied + external

@@ -193,8 +193,12 @@ if njit is not None:
         minus the drift, a = ẍ_d + k_d (ẋ_d − J q̇) + k_p e − J̇q̇, resolved hierarchically (ddq, the
         final projector P, the projected Jacobians), τ = M ddq + b, plus the posture task's
         acceleration −k_d q̇ + k_p (posture − q) through M in the null space (Pᵀ M ·) when either gain
-        is positive."""
+        is positive. ``M_inv``: its upper triangle is read and mirrored into the lower in place
+        (Pinocchio's computeMinverse fills the upper one alone)."""
         m, n = J.shape
+        for i in range(n):
+            for j in range(i):
+                M_inv[i, j] = M_inv[j, i]
         a = np.empty(m)
         for r in range(m):
             a[r] = acceleration[r] + kd[r] * (velocity[r] - _row_dot(J, r, dq)) + kp[r] * error[r] - drift[r]
