@@ -76,20 +76,23 @@ if njit is not None:
         _kept_sum(V, w, V, threshold, out)  # S⁻¹ = Σ v_k v_kᵀ / λ_k
         return True
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _product(A, B, out) -> None:
+        """out = A B, each entry one running sum in the order of the inner index."""
+        for i in range(A.shape[0]):
+            for j in range(B.shape[1]):
+                acc = 0.0
+                for k in range(A.shape[1]):
+                    acc += A[i, k] * B[k, j]
+                out[i, j] = acc
+
     @njit(cache=True, error_model="numpy")
     def _project(J, r0, r1, P, first, out) -> None:
         """out[r0:r1] = J[r0:r1] P (J itself for the first task: P is the identity)."""
-        n = J.shape[1]
-        for i in range(r0, r1):
-            if first:
-                for j in range(n):
-                    out[i, j] = J[i, j]
-            else:
-                for j in range(n):
-                    acc = 0.0
-                    for k in range(n):
-                        acc += J[i, k] * P[k, j]
-                    out[i, j] = acc
+        if first:
+            out[r0:r1] = J[r0:r1]
+        else:
+            _product(J[r0:r1], P, out[r0:r1])
 
     @njit(cache=True, error_model="numpy")
     def _null_update(P, X, J_pre, first) -> None:
@@ -121,28 +124,13 @@ if njit is not None:
             _truncated_pinv(J_pre, threshold, out)
             return
         d, n = J_pre.shape
-        X = np.empty((n, d))  # M⁻¹ J_preᵀ
-        for i in range(n):
-            for a in range(d):
-                acc = 0.0
-                for k in range(n):
-                    acc += M_inv[i, k] * J_pre[a, k]
-                X[i, a] = acc
-        S = np.empty((d, d))  # J_pre M⁻¹ J_preᵀ
-        for a in range(d):
-            for b in range(d):
-                acc = 0.0
-                for k in range(n):
-                    acc += J_pre[a, k] * X[k, b]
-                S[a, b] = acc
+        X = np.empty((n, d))
+        _product(M_inv, J_pre.T, X)  # M⁻¹ J_preᵀ
+        S = np.empty((d, d))
+        _product(J_pre, X, S)  # J_pre M⁻¹ J_preᵀ
         S_inv = np.empty((d, d))
         _truncated_inv_psd(S, threshold, S_inv)
-        for i in range(n):
-            for b in range(d):
-                acc = 0.0
-                for a in range(d):
-                    acc += X[i, a] * S_inv[a, b]
-                out[i, b] = acc
+        _product(X, S_inv, out)
 
     @njit(cache=True, error_model="numpy")
     def _resolve(J, ends, targets, threshold, M_inv, dynamic, out, P, projected) -> None:

@@ -136,16 +136,10 @@ class RobotModel:
         np.copyto(M, M.T, where=self._lower)
         return M
 
-    def inverse_mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q)⁻¹ (Pinocchio's ABA-based inverse, symmetrised; in Pinocchio's data, overwritten by the
-        next call)."""
-        M_inv = self.inverse_mass_matrix_upper(q)
-        np.copyto(M_inv, M_inv.T, where=self._lower)
-        return M_inv
-
     def inverse_mass_matrix_upper(self, q: np.ndarray) -> np.ndarray:
-        """M(q)⁻¹'s upper triangle as Pinocchio computes it (the rest undefined), for a compiled caller
-        that mirrors it itself (``task_kernels.osc_torque``: the numpy mirror costs ~2.7 µs a call)."""
+        """M(q)⁻¹'s upper triangle as Pinocchio's ABA-based inverse computes it (the rest undefined; in
+        Pinocchio's data, overwritten by the next call), for a compiled caller that mirrors it itself
+        (``task_kernels.osc_torque``; a numpy mirror by mask costs ~2.7 µs a call)."""
         return pin.computeMinverse(self.model, self.data, q)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
