@@ -126,7 +126,7 @@ class KinematicMpcConfig(_MpcConfig):
         description="sparse: the positions x_1..x_N as unknowns (block-banded P, velocity and acceleration rows); "
         "stagewise: state (q_k, q'_k-1), input dt q''_k (the finite-difference velocity's increment, so that velocity "
         "and acceleration limits are boxes) for solver: riccati; "
-        "auto: stagewise from horizon 20 on (with solver: auto), else sparse",
+        "auto: stagewise with riccati at every horizon (with solver: auto; the fastest from N = 1 in hmpc bench)",
     )
     nominal: Literal["shifted", "fresh"] = Field(
         "shifted",
@@ -241,10 +241,11 @@ class DynamicMpcConfig(_MpcConfig):
     )
     formulation: Literal["auto", "sparse", "condensed", "stagewise"] = Field(
         "auto",
-        description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; with daqp "
-        "the fastest up to N = 20-30); sparse: dynamics as stage-wise equalities (banded, time linear in N); "
-        "stagewise: the same problem as per-stage matrices for solver: riccati (a Riccati recursion per "
-        "iteration, time linear in N); auto: stagewise from horizon 20 on (with solver: auto), else condensed",
+        description="condensed: the paper's eq. (20)-(23), states eliminated (dense in the torques; daqp's "
+        "fastest form, riccati's stage-wise one faster still); sparse: dynamics as stage-wise equalities "
+        "(banded, time linear in N); stagewise: the same problem as per-stage matrices for solver: riccati "
+        "(a Riccati recursion per iteration, time linear in N); auto: stagewise with riccati at every horizon "
+        "(with solver: auto; the fastest from N = 1 in hmpc bench)",
     )
     nominal: Literal["shifted", "fresh"] = "shifted"
     reanchor_tolerance_rad: float = Field(

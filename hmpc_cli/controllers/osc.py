@@ -71,8 +71,9 @@ class Osc:
         tau = np.empty(model.n)
         osc_torque(
             stack.J, h.ends, stack.acceleration, stack.velocity, stack.error, stack.drift, stack.stacked_kp,
-            stack.stacked_kd, q, dq, model.M, model.b, model.inverse_mass_matrix_upper(q), float(self.config.svd_threshold),
-            self.null_space_stiffness, self.null_space_damping, self.posture, h.result, h.P_null, h.projected, tau,
+            stack.stacked_kd, q, dq, model.M, model.b, model.inverse_mass_matrix_upper(q),
+            float(self.config.svd_threshold), self.null_space_stiffness, self.null_space_damping, self.posture,
+            h.result, h.P_null, h.projected, tau,
         )  # fmt: skip
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

@@ -14,6 +14,11 @@ except ImportError:  # pragma: no cover - exercised only on an incomplete instal
     njit = None
 
 INFINITY = 1e9  # as hmpc_cli.qp.data: a bound at or beyond it is no bound
+# a warm start's multiplier starts at least here: the multipliers of bounds far from binding shrink ~200 ×
+# an iteration, and carried from tick to tick they sank through the denormals (each operation on one
+# ~100 × slower) to 0 after ~130 ticks, where the start takes 1 (a cold start) and the tick 4-6 iterations.
+# At 1e-20 they weigh nothing: the gap they add, Σ s λ, is ~1e-15 for a thousand bounds of width 100.
+LAMBDA_FLOOR = 1e-20
 
 SOLVED, MAX_ITER, NOT_CONVEX, INFEASIBLE_BOX, NON_FINITE = 0, 1, 2, 3, 4
 
@@ -315,11 +320,11 @@ if njit is not None:
             if has_lo[i]:
                 width = hi[i] - lo[i] if has_hi[i] else max(1.0, abs(lo[i]))
                 sl[i] = max(z[i] - lo[i], 1e-2 * width)
-                ll[i] = lam_start[0, i] if lam_start[0, i] > 0.0 else 1.0
+                ll[i] = max(lam_start[0, i], LAMBDA_FLOOR) if lam_start[0, i] > 0.0 else 1.0
             if has_hi[i]:
                 width = hi[i] - lo[i] if has_lo[i] else max(1.0, abs(hi[i]))
                 su[i] = max(hi[i] - z[i], 1e-2 * width)
-                lh[i] = lam_start[1, i] if lam_start[1, i] > 0.0 else 1.0
+                lh[i] = max(lam_start[1, i], LAMBDA_FLOOR) if lam_start[1, i] > 0.0 else 1.0
         # work arrays
         gx = np.zeros((N + 1, nx))
         gu = np.zeros((N, nu))

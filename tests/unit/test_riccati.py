@@ -148,6 +148,24 @@ def test_warm_and_cold_starts_reach_the_same_optimum():
     assert f_first != f_warm
 
 
+def test_warm_starts_keep_the_far_bounds_multipliers_out_of_the_denormals():
+    """A closed loop's warm starts, tick after tick, on bounds that never bind: each iteration shrinks
+    their multipliers ~200 ×, so carried on they used to sink through the denormals to 0 in ~130 ticks,
+    where the start took 1 and the tick 4-6 iterations (every ~130 ms, the dynamic MPC's p99). Floored
+    at the warm start, every tick stays at the one or two iterations of its neighbours."""
+    qp = random_qp(3, N=10, state_box=1e3, input_box=1e3)
+    solver = RiccatiSolver(qp)
+    iterations = []
+    for tick in range(300):
+        qp.x0[:] = np.sin(0.05 * tick + np.arange(qp.nx))  # a state that moves, as a closed loop's does
+        status, solved, its = solver.solve()
+        assert solved, status
+        iterations.append(its)
+        held = solver.lam[solver.lam > 0]
+        assert held.min() > 1e-300, f"tick {tick}: a multiplier sank to {held.min():.3g}"
+    assert max(iterations[10:]) <= max(iterations[10:20]) + 1, iterations
+
+
 def test_the_solution_layout_is_states_then_inputs():
     qp = random_qp(8)
     result = QpSolver(qp, "riccati").solve()
