@@ -5,6 +5,9 @@ get slacks and multipliers, and each iteration's Newton system is, after elimina
 equality-constrained LQ problem whose Hessian only gains diagonal terms (λ/s). That problem is solved
 by one backward Riccati recursion (a Cholesky factorisation of an nu×nu matrix per stage), whose
 factors serve the predictor and the corrector alike; time is linear in N (the dense forms cost N³).
+Where the corrector's right-hand side is below 1e-3 of the stopping tolerance (every bound far from
+binding: most closed-loop ticks) it is skipped and the predictor's step taken at full length; a warm
+start's multipliers are floored at 1e-20, so that those of far bounds never sink into the denormals.
 States that are the previous input (``StageQp.nw``, the torque-rate term's) are carried in closed
 form, so the recursion's matrices are those of the other states. The primal (slacks) and dual
 (multipliers) step lengths are taken apart: one common step would be held at 99.5 % by the

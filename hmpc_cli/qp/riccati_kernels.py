@@ -19,6 +19,9 @@ INFINITY = 1e9  # as hmpc_cli.qp.data: a bound at or beyond it is no bound
 # ~100 × slower) to 0 after ~130 ticks, where the start takes 1 (a cold start) and the tick 4-6 iterations.
 # At 1e-20 they weigh nothing: the gap they add, Σ s λ, is ~1e-15 for a thousand bounds of width 100.
 LAMBDA_FLOOR = 1e-20
+# Mehrotra's corrector is skipped where its right-hand side is below this share of the stopping
+# tolerance on the input gradient (``solve_stagewise``): half an iteration's LQ solves, where nothing binds
+CORRECTOR_NEGLIGIBLE = 1e-3
 
 SOLVED, MAX_ITER, NOT_CONVEX, INFEASIBLE_BOX, NON_FINITE = 0, 1, 2, 3, 4
 
@@ -483,13 +486,28 @@ if njit is not None:
                     if m == 0:
                         break
                     gap_aff = 0.0
+                    second = 0.0  # the largest |Δs Δλ| / s, and the smallest slack
+                    s_min = math.inf
                     for i in range(nz):
                         if has_lo[i]:
                             gap_aff += (sl[i] + alpha_p * dsl[i]) * (ll[i] + alpha_d * dll[i])
+                            second = max(second, abs(dsl[i] * dll[i]) / sl[i])
+                            s_min = min(s_min, sl[i])
                         if has_hi[i]:
                             gap_aff += (su[i] + alpha_p * dsu[i]) * (lh[i] + alpha_d * dlh[i])
+                            second = max(second, abs(dsu[i] * dlh[i]) / su[i])
+                            s_min = min(s_min, su[i])
                     sigma = (gap_aff / gap) ** 3
                     sigma_mu = sigma * mu
+                    # the corrector's right-hand side, (σμ − Δs Δλ) / s on each bound's gradient, is at
+                    # most σμ / s_min + second. Where every bound is far from binding (the usual closed-
+                    # loop tick) that is ~1e-20 of the gradients: the corrector would move the step by
+                    # nothing the stopping test sees, so the predictor's step is taken, at full length
+                    if sigma_mu / s_min + second <= CORRECTOR_NEGLIGIBLE * tol * scale_g:
+                        cap = 1.0 / 0.995
+                        alpha_p = _max_step(su, dsu, has_hi, _max_step(sl, dsl, has_lo, cap))
+                        alpha_d = _max_step(lh, dlh, has_hi, _max_step(ll, dll, has_lo, cap))
+                        break
             if m == 0:
                 alpha_p = alpha_d = 1.0
             else:

@@ -164,6 +164,11 @@ def test_warm_starts_keep_the_far_bounds_multipliers_out_of_the_denormals():
         held = solver.lam[solver.lam > 0]
         assert held.min() > 1e-300, f"tick {tick}: a multiplier sank to {held.min():.3g}"
     assert max(iterations[10:]) <= max(iterations[10:20]) + 1, iterations
+    # where nothing binds the corrector is skipped (its right-hand side ~1e-20 of the gradients): the
+    # predictor's full step still lands on the optimum
+    x_ref, u_ref, f_ref = reference(qp)
+    np.testing.assert_allclose(solver.u, u_ref, atol=1e-7)
+    assert abs(qp.objective(solver.x, solver.u) - f_ref) <= 1e-9 * max(1.0, abs(f_ref))
 
 
 def test_the_solution_layout_is_states_then_inputs():
