@@ -34,6 +34,7 @@ class Plant:
         self.alpha = None if f is None else 1.0 - float(np.exp(-2.0 * np.pi * f * dt_s))  # per tick
         self._lagged: np.ndarray | None = None
         self.damping = _per_joint(config.damping_nm_s_rad, n)
+        self.viscous = bool(self.damping.any())  # (once: ``any`` costs 1.4 µs a tick)
         self.coulomb = _per_joint(config.friction_nm, n)
         self.has_friction = bool(self.damping.any() or self.coulomb.any())
         self.sigma_q = _per_joint(config.sensor_noise.q_rad, n)
@@ -71,7 +72,7 @@ class Plant:
     def friction(self, dq: np.ndarray) -> np.ndarray | None:
         """The viscous joint friction torque at the true velocity dq (None without). The Coulomb part
         (``coulomb``) is the simulator's, solved implicitly with the step (``Simulator.set_joint_friction``)."""
-        if not self.damping.any():
+        if not self.viscous:
             return None
         return -self.damping * dq
 

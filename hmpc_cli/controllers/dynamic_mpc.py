@@ -61,6 +61,7 @@ from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
+from hmpc_cli.vectors import finite, max_abs_difference
 
 
 class Linearisation:
@@ -272,14 +273,14 @@ class DynamicMpc(RecedingHorizon):
         i = self.osc.stack.index(t)
         measured = np.concatenate([state.q, state.dq])
         x0 = self.anchor if self.config.anchor == "command" else measured
-        if np.abs(x0[:n] - state.q).max() > self.config.anchor_tolerance_rad:
+        if max_abs_difference(x0[:n], state.q) > self.config.anchor_tolerance_rad:
             x0 = measured
         (x1, u0), stats = self._receding_step(i, x0)
         tau = u0 + self.kp * (x0[:n] - state.q) + self.kd * (x0[n:] - state.dq)
         tau = tau.clip(-self.tau_max, self.tau_max)  # (the method: np.clip's wrapper costs 3 µs a call)
         self.tau_prev = tau
         u_hat = self.lin.u[0]  # a blown-up nominal's is no reference for the next tick's correction
-        self._u_hat_prev = u_hat.copy() if np.isfinite(u_hat).all() else tau.copy()
+        self._u_hat_prev = u_hat.copy() if finite(u_hat) else tau.copy()
         if self.delay:  # the oldest torque in flight reaches the drive now; this one joins the queue
             self._acting = self.predictor.send(tau)
         else:
@@ -290,10 +291,10 @@ class DynamicMpc(RecedingHorizon):
 
     # -- the receding-horizon hooks (``RecedingHorizon``); the anchor is x0 = [q; q̇] ---------------
     def _nominal_drift(self, x0: np.ndarray) -> float:
-        return np.abs(self.lin.x[0, : self.n] - x0[: self.n]).max()
+        return max_abs_difference(self.lin.x[0, : self.n], x0[: self.n])
 
     def _nominal_finite(self) -> bool:
-        return bool(np.isfinite(self._x_after).all())
+        return finite(self._x_after)
 
     def _roll_out(self, i: int, x0: np.ndarray) -> None:
         self.rollout_fresh(i, x0)

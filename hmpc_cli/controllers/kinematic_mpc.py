@@ -41,6 +41,7 @@ from hmpc_cli.qp import INFINITY, QpSolver
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
+from hmpc_cli.vectors import finite, max_abs_difference
 
 
 def reconvergence_value(bandwidth_rad_s: float, dt_s: float) -> np.ndarray:
@@ -182,10 +183,10 @@ class KinematicMpc(RecedingHorizon):
 
     # -- the receding-horizon hooks (``RecedingHorizon``); the anchor is (q, q̇) --------------------
     def _nominal_drift(self, anchor) -> float:
-        return np.abs(self.q_nom[0] - anchor[0]).max()
+        return max_abs_difference(self.q_nom[0], anchor[0])
 
     def _nominal_finite(self) -> bool:
-        return bool(np.isfinite(self.dq_nom_next).all())
+        return finite(self.dq_nom_next)
 
     def _roll_out(self, i: int, anchor) -> None:
         self.rollout_fresh(i, anchor[0])

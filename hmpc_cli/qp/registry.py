@@ -12,11 +12,10 @@ from __future__ import annotations
 import importlib
 import time
 
-import numpy as np
-
 from hmpc_cli.errors import SolverError
 from hmpc_cli.formulations import SOLVERS, STAGE_SOLVERS  # the one table
 from hmpc_cli.qp.data import QpData, QpResult
+from hmpc_cli.vectors import finite
 
 SOLVER_MODULES = {**{name: name for name in SOLVERS}, "riccati": "numba"}  # what each needs installed
 STAGEWISE_SOLVERS = STAGE_SOLVERS  # the solvers of a StageQp (every other takes a QpData)
@@ -55,7 +54,7 @@ class QpSolver:
             return QpResult(None, "NonFiniteData", False, 0, time.perf_counter() - t0)
         result = self._impl.solve()
         result.solve_time_s = time.perf_counter() - t0
-        if result.solved and (result.x is None or not np.isfinite(result.x).all()):
+        if result.solved and (result.x is None or not finite(result.x)):
             result.solved = False
             result.x = None
             result.status = f"{result.status}:non_finite"
