@@ -40,7 +40,7 @@ DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
 # every MPC formulation of the table (formulations.FORMULATIONS) and the paper's set-up
 FORMULATIONS = (*dict.fromkeys(f for forms in _TABLE.values() for f in forms), "paper")
 MPC_KINDS = ("kinematic_mpc", "dynamic_mpc")
-BASELINE_KINDS = ("osc", "hierarchical_ik")
+BASELINE_KINDS = ("osc", "hierarchical_ik", "qp_osc")  # one step: no horizon, no formulation
 SCALING_MIN_HORIZON = 5
 PHASES = ("nominal", "linearization", "build", "solve")
 

@@ -12,6 +12,7 @@ from typing import Annotated, Any, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
+from hmpc_cli.formulations import QP_SOLVERS
 from hmpc_cli.mpc_config import DynamicMpcConfig, KinematicMpcConfig, ObserverConfig  # noqa: F401 - re-exported
 from hmpc_cli.schema_types import Gains3, NonNegList, PerJoint, PosList, Vec3, _Strict  # noqa: F401
 
@@ -249,6 +250,58 @@ class OscConfig(_Strict):
     )
 
 
+class QpOscConfig(_Strict):
+    """The one-step QP controller (``controllers.qp_osc``): OSC's tasks, hierarchy and null-space posture,
+    solved each tick as QPs in the joint accelerations under the torque limits and one-step joint limits."""
+
+    kind: Literal["qp_osc"] = "qp_osc"
+    hierarchy: Literal["lexicographic", "weighted"] = Field(
+        "lexicographic",
+        description="lexicographic: one QP per task in priority order, each in what the tasks above leave free "
+        "(their task accelerations kept as solved: strict priority under the limits); weighted: one QP, each "
+        "task weighted weight_ratio times the one above",
+    )
+    weight_ratio: float = Field(
+        1e-3, gt=0, le=1, description="hierarchy: weighted: each level's weight over the one above"
+    )
+    svd_threshold: float = Field(
+        1e-4,
+        gt=0,
+        description="lexicographic: a task's singular directions (eigenvalues of J M⁻¹ Jᵀ) at or below are "
+        "left to the tasks below, as OSC's truncated SVD does",
+    )
+    null_space_damping: float | None = Field(None, ge=0, description="as osc's (its default likewise)")
+    null_space_stiffness: float | None = Field(None, ge=0, description="as osc's (its default likewise)")
+    torque_limit_margin: float = Field(1.0, gt=0, le=1, description="the torques stay within this share of the limits")
+    velocity_limit_margin: float = Field(
+        0.95, gt=0, le=1, description="the next tick's joint velocity within this share"
+    )
+    position_limit_horizon_s: float | None = Field(
+        None,
+        gt=0,
+        description="the joint position limits as a bound on the next tick's velocity, q + h q'_next within them: "
+        "h = dt is the one-step bound (the position one tick ahead); a longer h slows a joint down as it nears "
+        "its limit (a velocity damper); default 20 ticks",
+    )
+    acceleration_limits: bool = Field(
+        False,
+        description="also hold q'' within the robot's acceleration limits (the catalogue's, where it has them; "
+        "a torque-controlled arm's real limit is its torque's, as the dynamic MPC's)",
+    )
+    solver: Literal[("auto", *QP_SOLVERS)] = Field(
+        "auto", validate_default=True, description="QP solver; auto: daqp (small and dense; written to config.yaml)"
+    )
+    solver_tolerance: float = Field(1e-9, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance")
+    solver_settings: dict[str, bool | int | float | str] = Field(
+        default_factory=dict, description="the solver's own settings by name, as the MPCs' solver_settings"
+    )
+
+    @field_validator("solver")
+    @classmethod
+    def _auto(cls, solver: str) -> str:
+        return "daqp" if solver == "auto" else solver
+
+
 class HierarchicalIkConfig(_Strict):
     kind: Literal["hierarchical_ik"] = "hierarchical_ik"
     svd_threshold: float = Field(0.02, gt=0, description="singular values below are truncated")
@@ -305,6 +358,7 @@ CONTROLLER_MODELS = {
     "hierarchical_ik": HierarchicalIkConfig,
     "kinematic_mpc": KinematicMpcConfig,
     "dynamic_mpc": DynamicMpcConfig,
+    "qp_osc": QpOscConfig,
 }
 ControllerConfig = Annotated[Union[tuple(CONTROLLER_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007
 CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)

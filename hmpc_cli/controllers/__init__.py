@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from hmpc_cli.config import DynamicMpcConfig, HierarchicalIkConfig, KinematicMpcConfig, OscConfig, ScenarioConfig
+from hmpc_cli.config import (
+    DynamicMpcConfig,
+    HierarchicalIkConfig,
+    KinematicMpcConfig,
+    OscConfig,
+    QpOscConfig,
+    ScenarioConfig,
+)
 from hmpc_cli.controllers.base import Command, Controller, RobotState, StepStats, TaskStack
 from hmpc_cli.controllers.dynamic_mpc import DynamicMpc
 from hmpc_cli.controllers.hierarchical_ik import HierarchicalIk
 from hmpc_cli.controllers.kinematic_mpc import KinematicMpc
 from hmpc_cli.controllers.osc import Osc
+from hmpc_cli.controllers.qp_osc import QpOsc
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
@@ -35,6 +43,8 @@ def build_controller(
     posture = np.array(rest, float) if rest is not None else np.zeros(model.n)  # a redundant arm's null space's
     if isinstance(cfg, OscConfig):
         return Osc(name, cfg, tasks, model, reference, posture)
+    if isinstance(cfg, QpOscConfig):
+        return QpOsc(name, cfg, tasks, model, reference, limits, dt, posture)
     if isinstance(cfg, HierarchicalIkConfig):
         return HierarchicalIk(name, cfg, tasks, model, reference, dt, posture)
     if isinstance(cfg, KinematicMpcConfig):

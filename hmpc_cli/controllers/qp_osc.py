@@ -1,0 +1,252 @@
+"""A one-step QP controller (``kind: qp_osc``): OSC's tasks and hierarchy, solved every tick as QPs in
+the joint accelerations under the torque limits: task-space inverse dynamics (TSID-style), what a
+Pinocchio user runs instead of OSC where the limits matter, and the baseline that tells the horizon's
+worth from the torque limits' (issue 34).
+
+Each tick, at the measured state (the model's M, b, task Jacobians and drifts):
+
+- every task's acceleration target is OSC's, a_j = ẍ_d + k_d (ẋ_d − J q̇) + k_p e − J̇q̇;
+- the rigid-body dynamics τ = M q̈ + b is the QP's equality constraint, eliminated exactly: the torque is
+  the accelerations' affine image, and the torque limits (times ``torque_limit_margin``) are the QP's first
+  rows. The joint limits are one-step bounds on q̈ (the next tick's velocity within its limit times
+  ``velocity_limit_margin``; q + h q̇_next within the position limits, ``position_limit_horizon_s`` = h;
+  with ``acceleration_limits``, the robot's acceleration limits);
+- ``lexicographic`` (strict priority): one QP per task in priority order, then the null-space posture
+  task (OSC's: q̈ = k_p (posture − q) − k_d q̇ where either gain is positive). Each QP is in what the tasks
+  above leave free, so that their task accelerations stay as solved: a task that the limits cut short
+  keeps what it got and hands only its null space on. In the coordinates v = Lᵀ q̈ (M = L Lᵀ) the
+  dynamically consistent inverses are plain ones, so the free set is v ∈ v_prev + range(N), N an
+  orthogonal projector, and level j solves min ½‖A_j y − r_j‖² + ε‖y‖² with A_j = J_j L⁻ᵀ N, its
+  singular directions with σ² ≤ ``svd_threshold`` left out as OSC's truncated SVD leaves them (they go to
+  the tasks below, N ← N − V Vᵀ over the directions kept). The posture level is min ½‖Lᵀ(q̈ − q̈_post)‖²
+  in what is left: OSC's Pᵀ M q̈_post. Where no limit binds, the torque is therefore OSC's (to ε);
+- ``weighted``: one QP, Σ_j ρ^j ‖J_j q̈ − a_j‖² + ρ^T ‖Lᵀ(q̈ − q̈_post)‖², ρ = ``weight_ratio``.
+
+A QP that fails is handled, never sent: the first level is solved again without the joint-limit rows
+(the torque box alone is always feasible), a later level keeps the levels above it, and where even the
+relaxed first level fails OSC's torque clipped at the limits goes out; each is counted as a solver
+failure (``StepStats``), the last as a fallback to the nominal.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import sparse
+from scipy.linalg import solve_triangular
+
+from hmpc_cli.config import OscConfig, QpOscConfig, TaskConfig
+from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.osc import Osc
+from hmpc_cli.qp import INFINITY, QpData, QpResult, QpSolver
+from hmpc_cli.robots.model import RobotModel
+from hmpc_cli.robots.robot import JointLimits
+from hmpc_cli.trajectories import Reference
+from hmpc_cli.vectors import finite
+
+REGULARISATION = 1e-10  # ε of every level, relative to its largest σ² (a unique, minimum-norm solution)
+POSITION_HORIZON_TICKS = 20  # position_limit_horizon_s's default, in ticks
+
+
+class _Level:
+    """One QP of the hierarchy: n unknowns y (q̈ = q̈_prev + L⁻ᵀ N y), 2n dense rows (the torque's
+    increment L N y, the acceleration's L⁻ᵀ N y)."""
+
+    def __init__(self, n: int, config: QpOscConfig) -> None:
+        self.qp = QpData(sparse.csc_matrix(np.triu(np.ones((n, n)))), sparse.csc_matrix(np.ones((2 * n, n))))
+        self.H = np.zeros((n, n))
+        self.C = np.zeros((2 * n, n))
+        tolerance = config.solver_tolerance if config.solver == "clarabel" else None
+        self.solver = QpSolver(self.qp, config.solver, tolerance=tolerance, **config.solver_settings)
+
+    def solve(self, H, g, C, l, u, free=None):  # noqa: E741 - the QP's names
+        """The QP's solution; ``free``: its unconstrained minimiser where known (else computed), taken
+        without a solver call where it is feasible (then it is the QP's solution)."""
+        t0 = time.perf_counter()
+        if free is None:
+            try:
+                free = np.linalg.solve(H, -g)
+            except np.linalg.LinAlgError:
+                free = None
+        if free is not None:
+            Cy = C @ free
+            if np.all(Cy >= l) and np.all(Cy <= u) and finite(Cy):
+                return QpResult(free, "Unconstrained", True, 0, time.perf_counter() - t0)
+        qp = self.qp
+        self.H[:] = H
+        self.C[:] = C
+        qp.set_hessian_dense(self.H)
+        qp.set_constraints_dense(self.C)
+        qp.q[:] = g
+        qp.l[:] = l
+        qp.u[:] = u
+        return self.solver.solve()
+
+
+class QpOsc:
+    mode = "torque"
+
+    def __init__(
+        self,
+        name: str,
+        config: QpOscConfig,
+        tasks: list[TaskConfig],
+        model: RobotModel,
+        reference: Reference,
+        limits: JointLimits,
+        dt_s: float,
+        posture: np.ndarray | None = None,
+    ) -> None:
+        self.name = name
+        self.config = config
+        self.model = model
+        self.dt = dt_s
+        n = self.n = model.n
+        nominal = OscConfig(
+            svd_threshold=config.svd_threshold,
+            null_space_damping=config.null_space_damping,
+            null_space_stiffness=config.null_space_stiffness,
+        )
+        self.osc = Osc(f"{name}/osc", nominal, tasks, model, reference, posture)  # targets, fallback, posture
+        self.stack = self.osc.stack
+        self.lexicographic = config.hierarchy == "lexicographic"
+        self.with_posture = self.osc.null_space_stiffness > 0.0 or self.osc.null_space_damping > 0.0
+        count = len(self.stack.tasks) + int(self.with_posture) if self.lexicographic else 1
+        self.levels = [_Level(n, config) for _ in range(count)]
+        self.tau_max = limits.torque_nm.copy()
+        self.tau_box = config.torque_limit_margin * limits.torque_nm
+        self.v_max = config.velocity_limit_margin * limits.velocity_rad_s
+        self.q_lo = np.clip(limits.lower_rad, -INFINITY, INFINITY)
+        self.q_hi = np.clip(limits.upper_rad, -INFINITY, INFINITY)
+        accelerations = limits.acceleration_rad_s2 if config.acceleration_limits else None
+        self.a_max = None if accelerations is None else np.asarray(accelerations, float)
+        horizon = config.position_limit_horizon_s
+        self.h = float(horizon) if horizon is not None else POSITION_HORIZON_TICKS * dt_s
+        self.identity = np.eye(n)
+        self.last_stats = StepStats()
+        self.ddq = np.zeros(n)  # the last tick's accelerations
+
+    def reset(self, state: RobotState) -> None:
+        self.last_stats = StepStats()
+
+    def compute(self, t: float, state: RobotState) -> Command:
+        return Command(tau=self.compute_torque(self.stack.index(t), state.q, state.dq))
+
+    # -- one tick ----------------------------------------------------------------------------------
+    def _acceleration_box(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The one-step bounds on q̈: the next velocity dq + dt q̈ within ±v_max and, where the position
+        limits are finite, q + h (dq + dt q̈) within them; the acceleration limits if asked for. Where the
+        position bound alone would leave no room (a joint already past its limit) the velocity's holds."""
+        dt, h = self.dt, self.h
+        v_lo = np.maximum(-self.v_max, (self.q_lo - q) / h)
+        v_hi = np.minimum(self.v_max, (self.q_hi - q) / h)
+        crossed = v_lo > v_hi
+        v_lo = np.where(crossed, -self.v_max, v_lo)
+        v_hi = np.where(crossed, self.v_max, v_hi)
+        lo, hi = (v_lo - dq) / dt, (v_hi - dq) / dt
+        if self.a_max is not None:
+            lo, hi = np.maximum(lo, -self.a_max), np.minimum(hi, self.a_max)
+            lo = np.minimum(lo, hi)  # a velocity past its limit: brake at the acceleration limit
+        return lo, hi
+
+    def compute_torque(self, k: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        model, stack, n = self.model, self.stack, self.n
+        tau_osc = self.osc.compute_torque(k, q, dq)  # the model and every task updated at (q, dq)
+        J = stack.J
+        a = stack.acceleration + stack.stacked_kd * (stack.velocity - J @ dq) + stack.stacked_kp * stack.error
+        a -= stack.drift
+        L = np.linalg.cholesky(model.M)
+        L_inv_T = solve_triangular(L, self.identity, lower=True).T  # L⁻ᵀ
+        a_post = -self.osc.null_space_damping * dq
+        if self.osc.null_space_stiffness:
+            a_post += self.osc.null_space_stiffness * (self.osc.posture - q)
+        lo_a, hi_a = self._acceleration_box(q, dq)
+        t1 = time.perf_counter()
+        if self.lexicographic:  # OSC's torque, where it keeps every limit, is the hierarchy's optimum
+            ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
+            if np.all(np.abs(tau_osc) <= self.tau_box) and np.all(ddq_osc >= lo_a) and np.all(ddq_osc <= hi_a):
+                self.ddq = ddq_osc
+                self.last_stats = StepStats(status="Unconstrained", solve_time_s=0.0)
+                self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
+                return tau_osc
+        ddq = np.zeros(n)
+        tau = model.b.copy()  # M q̈ + b of the accelerations so far
+        N = self.identity.copy()
+        stats = StepStats()
+        solve_s = 0.0
+        for j, level in enumerate(self.levels):
+            W = L_inv_T @ N  # q̈'s increment per y
+            H, g, kept, free = self._objective(j, J, a, W, N, L, a_post, ddq)
+            C = np.vstack([L @ N, W])
+            lower = np.concatenate([-self.tau_box - tau, lo_a - ddq])
+            upper = np.concatenate([self.tau_box - tau, hi_a - ddq])
+            result = level.solve(H, g, C, lower, upper, free)
+            solve_s += result.solve_time_s
+            stats.iterations += result.iterations
+            if not result.solved and j == 0:  # the joint-limit rows off: the torque box alone is feasible
+                lower[n:], upper[n:] = -INFINITY, INFINITY
+                failed = result.status
+                result = level.solve(H, g, C, lower, upper)
+                solve_s += result.solve_time_s
+                stats.iterations += result.iterations
+                if result.solved:
+                    stats.solver_failed = True
+                    stats.status = f"fallback_relaxed:{failed}"
+            if not result.solved:
+                stats.solver_failed = True
+                if j == 0:  # nothing solved: OSC's torque, clipped as the drive would
+                    stats.nominal_fallback = True
+                    stats.status = f"fallback_nominal:{result.status}"
+                    stats.solve_time_s = solve_s
+                    stats.timings_s = {"nominal": t1 - t0, "solve": solve_s, "build": 0.0}
+                    self.last_stats = stats
+                    return tau_osc.clip(-self.tau_max, self.tau_max)
+                stats.status = f"fallback_level{j}:{result.status}"  # the levels above stand
+                break
+            y = result.x
+            ddq += W @ y
+            tau += L @ (N @ y)
+            if kept is not None:
+                N -= kept @ kept.T
+        if stats.status == "ok":
+            stats.status = result.status
+        self.ddq = ddq
+        tau = model.M @ ddq + model.b
+        stats.solve_time_s = solve_s
+        total = time.perf_counter() - t0
+        stats.timings_s = {"nominal": t1 - t0, "solve": solve_s, "build": total - (t1 - t0) - solve_s}
+        self.last_stats = stats
+        return tau.clip(-self.tau_max, self.tau_max)  # (within the box to the solver's tolerance)
+
+    def _objective(self, j, J, a, W, N, L, a_post, ddq):
+        """Level j's Hessian, gradient, (lexicographic) the directions it keeps for itself, and its
+        unconstrained minimiser where it is known in closed form (lexicographic; else None)."""
+        stack, n = self.stack, self.n
+        if not self.lexicographic:  # one QP: every task weighted, the posture last (and the regularisation)
+            H = np.zeros((n, n))
+            g = np.zeros(n)
+            rho = 1.0
+            for rows in stack.slices:
+                A = J[rows] @ W
+                H += rho * (A.T @ A)
+                g -= rho * (A.T @ a[rows])
+                rho *= self.config.weight_ratio
+            H += rho * self.identity
+            g -= rho * (L.T @ a_post)
+            return H, g, None, None
+        if j == len(stack.tasks):  # the posture task in what the tasks leave: min ½‖N y − Lᵀ(q̈_post − q̈)‖²
+            free = N @ (L.T @ (a_post - ddq))  # its minimum-norm minimiser
+            return N + REGULARISATION * self.identity, -free, None, free
+        rows = stack.slices[j]
+        A = J[rows] @ W
+        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+        keep = s * s > self.config.svd_threshold
+        U, s, V = U[:, keep], s[keep], Vt[keep].T
+        r = a[rows] - J[rows] @ ddq
+        A_kept = (U * s) @ V.T
+        scale = s[0] * s[0] if s.size else 1.0
+        H = A_kept.T @ A_kept + REGULARISATION * scale * self.identity
+        free = V @ ((U.T @ r) / s)  # the minimum-norm minimiser, A_kept⁺ r: OSC's step
+        return H, -(A_kept.T @ r), V, free
