@@ -250,6 +250,9 @@ class OscConfig(_Strict):
     )
 
 
+LEXICOGRAPHIC_SOLVERS = ("daqp", "quadprog")
+
+
 class QpOscConfig(_Strict):
     """The one-step QP controller (``controllers.qp_osc``): OSC's tasks, hierarchy and null-space posture,
     solved each tick as QPs in the joint accelerations under the torque limits and one-step joint limits."""
@@ -289,7 +292,10 @@ class QpOscConfig(_Strict):
         "a torque-controlled arm's real limit is its torque's, as the dynamic MPC's)",
     )
     solver: Literal[("auto", *QP_SOLVERS)] = Field(
-        "auto", validate_default=True, description="QP solver; auto: daqp (small and dense; written to config.yaml)"
+        "auto",
+        validate_default=True,
+        description="QP solver; auto: daqp (small and dense; written to config.yaml); lexicographic: daqp or "
+        "quadprog (active-set: the lower levels' QPs have no interior), weighted: any",
     )
     solver_tolerance: float = Field(1e-9, gt=0, lt=1, description="Clarabel's gap/feasibility tolerance")
     solver_settings: dict[str, bool | int | float | str] = Field(
@@ -300,6 +306,19 @@ class QpOscConfig(_Strict):
     @classmethod
     def _auto(cls, solver: str) -> str:
         return "daqp" if solver == "auto" else solver
+
+    @model_validator(mode="after")
+    def _active_set_for_the_hierarchy(self) -> QpOscConfig:
+        # a lower level's QP lies on the bounds the levels above bind (no interior): interior-point and
+        # ADMM solvers stall or call it infeasible there (measured: Clarabel, piqp and OSQP fail 7-25 of
+        # 30 binding ticks at level 2, daqp and quadprog none); the weighted form's one QP they all solve
+        if self.hierarchy == "lexicographic" and self.solver not in LEXICOGRAPHIC_SOLVERS:
+            raise ValueError(
+                f"hierarchy: lexicographic needs an active-set solver ({', '.join(LEXICOGRAPHIC_SOLVERS)}): its "
+                f"lower levels' QPs sit on the bounds the levels above bind, where {self.solver} stalls; or "
+                "hierarchy: weighted"
+            )
+        return self
 
 
 class HierarchicalIkConfig(_Strict):

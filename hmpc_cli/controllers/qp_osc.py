@@ -46,6 +46,7 @@ from hmpc_cli.trajectories import Reference
 from hmpc_cli.vectors import finite
 
 REGULARISATION = 1e-10  # ε of every level, relative to its largest σ² (a unique, minimum-norm solution)
+SLACK = 1e-7  # a lower level's bounds widened by this share of their range: the solution above is on them
 POSITION_HORIZON_TICKS = 20  # position_limit_horizon_s's default, in ticks
 
 
@@ -150,48 +151,74 @@ class QpOsc:
             lo = np.minimum(lo, hi)  # a velocity past its limit: brake at the acceleration limit
         return lo, hi
 
-    def compute_torque(self, k: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        model, stack, n = self.model, self.stack, self.n
+    def tick_inputs(self, k: int, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """What a tick's QPs are made of, at reference index k and state (q, dq): OSC's torque, the
+        stacked task Jacobian and acceleration targets, M = L Lᵀ's L and L⁻ᵀ, the posture's q̈, q̈'s box."""
+        stack = self.stack
         tau_osc = self.osc.compute_torque(k, q, dq)  # the model and every task updated at (q, dq)
         J = stack.J
         a = stack.acceleration + stack.stacked_kd * (stack.velocity - J @ dq) + stack.stacked_kp * stack.error
         a -= stack.drift
-        L = np.linalg.cholesky(model.M)
-        L_inv_T = solve_triangular(L, self.identity, lower=True).T  # L⁻ᵀ
+        L = np.linalg.cholesky(self.model.M)
+        L_inv_T = solve_triangular(L, self.identity, lower=True).T
         a_post = -self.osc.null_space_damping * dq
         if self.osc.null_space_stiffness:
             a_post += self.osc.null_space_stiffness * (self.osc.posture - q)
-        lo_a, hi_a = self._acceleration_box(q, dq)
+        return (tau_osc, J, a, L, L_inv_T, a_post, *self._acceleration_box(q, dq))
+
+    def compute_torque(self, k: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        model = self.model
+        inputs = self.tick_inputs(k, q, dq)
+        tau_osc, lo_a, hi_a = inputs[0], inputs[-2], inputs[-1]
         t1 = time.perf_counter()
         if self.lexicographic:  # OSC's torque, where it keeps every limit, is the hierarchy's optimum
             ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
             if np.all(np.abs(tau_osc) <= self.tau_box) and np.all(ddq_osc >= lo_a) and np.all(ddq_osc <= hi_a):
                 self.ddq = ddq_osc
-                self.last_stats = StepStats(status="Unconstrained", solve_time_s=0.0)
+                self.last_stats = StepStats(status="Unconstrained")
                 self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
                 return tau_osc
+        tau, stats = self.solve_levels(*inputs)
+        build = time.perf_counter() - t1 - stats.solve_time_s
+        stats.timings_s = {"nominal": t1 - t0, "solve": stats.solve_time_s, "build": build}
+        self.last_stats = stats
+        return tau
+
+    def solve_levels(self, tau_osc, J, a, L, L_inv_T, a_post, lo_a, hi_a) -> tuple[np.ndarray, StepStats]:
+        """The hierarchy's QPs (``compute_torque`` calls them where OSC's torque breaks a limit): the
+        torque, clipped at the limits (it is within them to the solver's tolerance), and the stats."""
+        model, n = self.model, self.n
         ddq = np.zeros(n)
         tau = model.b.copy()  # M q̈ + b of the accelerations so far
         N = self.identity.copy()
         stats = StepStats()
-        solve_s = 0.0
+        relaxed = False
         for j, level in enumerate(self.levels):
             W = L_inv_T @ N  # q̈'s increment per y
             H, g, kept, free = self._objective(j, J, a, W, N, L, a_post, ddq)
             C = np.vstack([L @ N, W])
             lower = np.concatenate([-self.tau_box - tau, lo_a - ddq])
             upper = np.concatenate([self.tau_box - tau, hi_a - ddq])
+            if j:  # the levels above sit on their bounds, to their solver's tolerance: their solution (y = 0)
+                room = SLACK * np.concatenate([self.tau_box, 1.0 + hi_a - lo_a])  # is kept feasible, with room
+                np.minimum(lower, 0.0, out=lower)
+                np.maximum(upper, 0.0, out=upper)
+                lower -= room
+                upper += room
+            if relaxed:  # the first level went without the joint-limit rows: so do the rest
+                lower[n:], upper[n:] = -INFINITY, INFINITY
             result = level.solve(H, g, C, lower, upper, free)
-            solve_s += result.solve_time_s
+            stats.solve_time_s += result.solve_time_s
             stats.iterations += result.iterations
             if not result.solved and j == 0:  # the joint-limit rows off: the torque box alone is feasible
                 lower[n:], upper[n:] = -INFINITY, INFINITY
                 failed = result.status
                 result = level.solve(H, g, C, lower, upper)
-                solve_s += result.solve_time_s
+                stats.solve_time_s += result.solve_time_s
                 stats.iterations += result.iterations
                 if result.solved:
+                    relaxed = True
                     stats.solver_failed = True
                     stats.status = f"fallback_relaxed:{failed}"
             if not result.solved:
@@ -199,10 +226,7 @@ class QpOsc:
                 if j == 0:  # nothing solved: OSC's torque, clipped as the drive would
                     stats.nominal_fallback = True
                     stats.status = f"fallback_nominal:{result.status}"
-                    stats.solve_time_s = solve_s
-                    stats.timings_s = {"nominal": t1 - t0, "solve": solve_s, "build": 0.0}
-                    self.last_stats = stats
-                    return tau_osc.clip(-self.tau_max, self.tau_max)
+                    return tau_osc.clip(-self.tau_max, self.tau_max), stats
                 stats.status = f"fallback_level{j}:{result.status}"  # the levels above stand
                 break
             y = result.x
@@ -214,11 +238,7 @@ class QpOsc:
             stats.status = result.status
         self.ddq = ddq
         tau = model.M @ ddq + model.b
-        stats.solve_time_s = solve_s
-        total = time.perf_counter() - t0
-        stats.timings_s = {"nominal": t1 - t0, "solve": solve_s, "build": total - (t1 - t0) - solve_s}
-        self.last_stats = stats
-        return tau.clip(-self.tau_max, self.tau_max)  # (within the box to the solver's tolerance)
+        return tau.clip(-self.tau_max, self.tau_max), stats
 
     def _objective(self, j, J, a, W, N, L, a_post, ddq):
         """Level j's Hessian, gradient, (lexicographic) the directions it keeps for itself, and its

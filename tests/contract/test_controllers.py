@@ -10,12 +10,22 @@ import pytest
 
 from tests.conftest import build_from_scenario, small_scenario
 
-KINDS = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc", "kinematic_mpc_riccati", "dynamic_mpc_riccati"]
+KINDS = [
+    "osc",
+    "hierarchical_ik",
+    "kinematic_mpc",
+    "dynamic_mpc",
+    "kinematic_mpc_riccati",
+    "dynamic_mpc_riccati",
+    "qp_osc",
+    "qp_osc_weighted",
+]
 # a QP solution is exact to the solver's tolerance (Clarabel's 1e-8 relative: tens of nanoradians)
 ZERO_COMMAND_ATOL = {"kinematic_mpc": (1e-7, 1e-4)}  # q_ref [rad], dq_ref [rad/s]
 # the higher task's share of the change the lower task's error makes: exact hierarchies, and the
 # MPCs' (their Q_d, Q_a and torque terms leak 2.8e-4 (dynamic) and 1e-5 (kinematic), measured)
-HIERARCHY_LEAK = {"osc": 1e-8, "hierarchical_ik": 1e-8, "kinematic_mpc": 1e-3, "dynamic_mpc": 1e-3}
+HIERARCHY_LEAK = {"osc": 1e-8, "hierarchical_ik": 1e-8, "kinematic_mpc": 1e-3, "dynamic_mpc": 1e-3, "qp_osc": 1e-8}
+HIERARCHY_LEAK["qp_osc_weighted"] = 1e-3  # each task 1e-3 of the one above (weight_ratio), the posture 1e-6
 HIERARCHY_LEAK["dynamic_mpc_riccati"] = HIERARCHY_LEAK["dynamic_mpc"]  # the same QPs, stage-wise
 HIERARCHY_LEAK["kinematic_mpc_riccati"] = HIERARCHY_LEAK["kinematic_mpc"]
 ZERO_COMMAND_ATOL["kinematic_mpc_riccati"] = ZERO_COMMAND_ATOL["kinematic_mpc"]
@@ -27,6 +37,8 @@ CONTROLLERS = {
     "dynamic_mpc": {"horizon": 5},
     "kinematic_mpc_riccati": {"kind": "kinematic_mpc", "horizon": 5, "solver": "riccati"},
     "dynamic_mpc_riccati": {"kind": "dynamic_mpc", "horizon": 5, "solver": "riccati"},
+    "qp_osc": {"kind": "qp_osc"},
+    "qp_osc_weighted": {"kind": "qp_osc", "hierarchy": "weighted"},
 }
 
 
