@@ -80,6 +80,8 @@ trajectory:
 controllers:
   osc:
     svd_threshold: 1e-4
+  qp_osc:                   # the one-step baseline (issue 34): OSC's tasks and strict hierarchy solved as QPs in q''
+    svd_threshold: 1e-4     # under the torque limits (TSID-style), tick by tick: no horizon
   dynamic_mpc:              # paper Sec. III with the paper's weights: Q_e = 10 (mpc_weight), Q_d = 1e-4
     horizon: 40             # (on the normalised-time velocity), no Q_u; impedance gains: joint_impedance.
                             # 40 steps, where the paper's laptop managed 10: the default, see below

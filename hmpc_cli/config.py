@@ -279,12 +279,13 @@ class QpOscConfig(_Strict):
     velocity_limit_margin: float = Field(
         0.95, gt=0, le=1, description="the next tick's joint velocity within this share"
     )
-    position_limit_horizon_s: float | None = Field(
+    limit_horizon_s: float | None = Field(
         None,
         gt=0,
-        description="the joint position limits as a bound on the next tick's velocity, q + h q'_next within them: "
-        "h = dt is the one-step bound (the position one tick ahead); a longer h slows a joint down as it nears "
-        "its limit (a velocity damper); default 20 ticks",
+        description="the joint limits as one-step bounds on q'' with this time constant: q'' at most what brings the "
+        "velocity to its limit in h, and the velocity at most what brings the position to its limit in h (a joint "
+        "slows as it nears a limit; h = dt: the next tick's velocity and position within them, which takes a "
+        "joint's whole acceleration away in one tick where a bound arrives); default 10 ticks",
     )
     acceleration_limits: bool = Field(
         False,

@@ -40,6 +40,8 @@ trajectory:
 controllers:
   osc:
     svd_threshold: 1e-4
+  qp_osc:                   # the one-step baseline (issue 34): OSC's tasks and strict hierarchy solved as QPs in q''
+    svd_threshold: 1e-4     # under the torque limits (TSID-style), tick by tick: no horizon
   hierarchical_ik: {}          # the RS007N as a position-controlled robot (joint loop: computed torque)
   kinematic_mpc:
     horizon: 10

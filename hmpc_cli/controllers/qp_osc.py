@@ -8,9 +8,10 @@ Each tick, at the measured state (the model's M, b, task Jacobians and drifts):
 - every task's acceleration target is OSC's, a_j = ẍ_d + k_d (ẋ_d − J q̇) + k_p e − J̇q̇;
 - the rigid-body dynamics τ = M q̈ + b is the QP's equality constraint, eliminated exactly: the torque is
   the accelerations' affine image, and the torque limits (times ``torque_limit_margin``) are the QP's first
-  rows. The joint limits are one-step bounds on q̈ (the next tick's velocity within its limit times
-  ``velocity_limit_margin``; q + h q̇_next within the position limits, ``position_limit_horizon_s`` = h;
-  with ``acceleration_limits``, the robot's acceleration limits);
+  rows. The joint limits are one-step bounds on q̈, as dampers of time constant h = ``limit_horizon_s``
+  (q̈ at most what brings the velocity to its bound in h; that bound v_max times ``velocity_limit_margin``,
+  or what brings the position to its limit in h; h = dt: the next tick's velocity and position within
+  their limits), with ``acceleration_limits`` the robot's acceleration limits;
 - ``lexicographic`` (strict priority): one QP per task in priority order, then the null-space posture
   task (OSC's: q̈ = k_p (posture − q) − k_d q̇ where either gain is positive). Each QP is in what the tasks
   above leave free, so that their task accelerations stay as solved: a task that the limits cut short
@@ -47,7 +48,10 @@ from hmpc_cli.vectors import finite
 
 REGULARISATION = 1e-10  # ε of every level, relative to its largest σ² (a unique, minimum-norm solution)
 SLACK = 1e-7  # a lower level's bounds widened by this share of their range: the solution above is on them
-POSITION_HORIZON_TICKS = 20  # position_limit_horizon_s's default, in ticks
+UNCONSTRAINED = "Unconstrained"  # the status of a level (or a tick) whose unconstrained optimum kept every bound
+# limit_horizon_s's default, in ticks: hmpc run configs/ci/payload_short.yaml with h = 1, 5, 10, 50 ms gave
+# the largest torque step 0.31, 0.063, 0.037, 0.030 of a limit and sum|e_ori| 184, 184, 186, 529 rad
+LIMIT_HORIZON_TICKS = 10
 
 
 class _Level:
@@ -73,7 +77,7 @@ class _Level:
         if free is not None:
             Cy = C @ free
             if np.all(Cy >= l) and np.all(Cy <= u) and finite(Cy):
-                return QpResult(free, "Unconstrained", True, 0, time.perf_counter() - t0)
+                return QpResult(free, UNCONSTRAINED, True, 0, time.perf_counter() - t0)
         qp = self.qp
         self.H[:] = H
         self.C[:] = C
@@ -122,8 +126,8 @@ class QpOsc:
         self.q_hi = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         accelerations = limits.acceleration_rad_s2 if config.acceleration_limits else None
         self.a_max = None if accelerations is None else np.asarray(accelerations, float)
-        horizon = config.position_limit_horizon_s
-        self.h = float(horizon) if horizon is not None else POSITION_HORIZON_TICKS * dt_s
+        horizon = config.limit_horizon_s
+        self.h = float(horizon) if horizon is not None else LIMIT_HORIZON_TICKS * dt_s
         self.identity = np.eye(n)
         self.last_stats = StepStats()
         self.ddq = np.zeros(n)  # the last tick's accelerations
@@ -136,16 +140,20 @@ class QpOsc:
 
     # -- one tick ----------------------------------------------------------------------------------
     def _acceleration_box(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The one-step bounds on q̈: the next velocity dq + dt q̈ within ±v_max and, where the position
-        limits are finite, q + h (dq + dt q̈) within them; the acceleration limits if asked for. Where the
-        position bound alone would leave no room (a joint already past its limit) the velocity's holds."""
-        dt, h = self.dt, self.h
+        """The one-step bounds on q̈, as dampers of time constant h (``limit_horizon_s``): the velocity
+        bound is v_max, or where the position limit is nearer, what reaches that limit in h, (q_max − q) / h;
+        q̈ at most what brings the velocity to its bound in h, (v_bound − q̇) / h. A bound that arrives
+        so is met smoothly: it falls at −q̈ / h a second, where with h = dt (the plain one-step bounds:
+        the next tick's velocity and position within their limits) it takes a joint's whole acceleration
+        away in one tick, a torque step. The acceleration limits if asked for. Where the position bounds
+        would cross (a joint past a limit) the velocity's hold."""
+        h = self.h
         v_lo = np.maximum(-self.v_max, (self.q_lo - q) / h)
         v_hi = np.minimum(self.v_max, (self.q_hi - q) / h)
         crossed = v_lo > v_hi
         v_lo = np.where(crossed, -self.v_max, v_lo)
         v_hi = np.where(crossed, self.v_max, v_hi)
-        lo, hi = (v_lo - dq) / dt, (v_hi - dq) / dt
+        lo, hi = (v_lo - dq) / h, (v_hi - dq) / h
         if self.a_max is not None:
             lo, hi = np.maximum(lo, -self.a_max), np.minimum(hi, self.a_max)
             lo = np.minimum(lo, hi)  # a velocity past its limit: brake at the acceleration limit
@@ -176,7 +184,7 @@ class QpOsc:
             ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
             if np.all(np.abs(tau_osc) <= self.tau_box) and np.all(ddq_osc >= lo_a) and np.all(ddq_osc <= hi_a):
                 self.ddq = ddq_osc
-                self.last_stats = StepStats(status="Unconstrained")
+                self.last_stats = StepStats(status=UNCONSTRAINED)
                 self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
                 return tau_osc
         tau, stats = self.solve_levels(*inputs)
@@ -194,6 +202,7 @@ class QpOsc:
         N = self.identity.copy()
         stats = StepStats()
         relaxed = False
+        solver_status = None
         for j, level in enumerate(self.levels):
             W = L_inv_T @ N  # q̈'s increment per y
             H, g, kept, free = self._objective(j, J, a, W, N, L, a_post, ddq)
@@ -229,13 +238,15 @@ class QpOsc:
                     return tau_osc.clip(-self.tau_max, self.tau_max), stats
                 stats.status = f"fallback_level{j}:{result.status}"  # the levels above stand
                 break
+            if result.status != UNCONSTRAINED:
+                solver_status = result.status
             y = result.x
             ddq += W @ y
             tau += L @ (N @ y)
             if kept is not None:
                 N -= kept @ kept.T
-        if stats.status == "ok":
-            stats.status = result.status
+        if stats.status == "ok":  # the last status a solver gave (a level it solved), else the shortcut's
+            stats.status = solver_status or result.status
         self.ddq = ddq
         tau = model.M @ ddq + model.b
         return tau.clip(-self.tau_max, self.tau_max), stats

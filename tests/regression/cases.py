@@ -23,12 +23,13 @@ from hmpc_cli.scenario import load_scenario
 from tests.conftest import CONFIGS
 
 ALL = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]
+BASELINES = ["qp_osc"]  # the shipped payload files' one-step QP (issue 34)
 # case name -> (scenario file, overrides, controllers)
 CASES = {
     # the 12 kg parcel's saturating cycle
-    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ALL),
+    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ALL + BASELINES),
     # the same path with a 1 kg parcel: nothing saturates, so each MPC must be as good as its nominal
-    "easy_short": (CONFIGS / "ci" / "payload_short.yaml", ["payload.mass_kg=1"], ALL),
+    "easy_short": (CONFIGS / "ci" / "payload_short.yaml", ["payload.mass_kg=1"], ALL + BASELINES),
     "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
     # a robot nobody here described: UFACTORY's xArm6 as pybullet_data ships it, on a 2.9 s path
     "xarm6": (None, [], ALL),
@@ -41,7 +42,7 @@ CASES = {
     "realistic": (
         CONFIGS / "payload_realistic.yaml",
         ["simulation.duration_s=20"],
-        ["osc", "dynamic_mpc", "kinematic_mpc"],
+        ["osc", "dynamic_mpc", "kinematic_mpc", "qp_osc"],
     ),
     # the 1 kg path slow enough for the RS007N's acceleration limits, which the kinematic MPC keeps here (issue 28)
     "easy_slow": (None, [], ["hierarchical_ik", "kinematic_mpc"]),
