@@ -6,7 +6,9 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   divergence, no velocity fault (but the IK's through the singularity);
 - 12 kg parcel (OSC saturates and loses its hierarchy): the dynamic MPC halves OSC's Σ‖e_pos‖, cuts
   its Σ‖e_ori‖ ten-fold, with torque steps ≤ 3 × OSC's on average, no failed QP, demanded torque
-  within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal;
+  within the limits; the kinematic MPC (its joint loop saturates) within 2 × of its IK nominal; the
+  one-step QP (qp_osc: the torque limits without a horizon) halves OSC's Σ‖e_pos‖ but not its
+  Σ‖e_ori‖, a hundred times the dynamic MPC's; on the 1 kg path it is OSC;
 - 1 kg parcel, and robots from other packages' URDFs (xArm6, UR5 with its meshes, Kinova's j2s6s200
   read with its transmissions, the redundant Panda with its fingers locked: the kinematic MPC only, see
   docs/measured.md; KUKA's LBR iiwa from pybullet_data; nothing saturates): the dynamic MPC
@@ -16,7 +18,7 @@ at the sampling rate, or an MPC worse than its own nominal where nothing binds, 
   (``torque_hf_ratio``, over the run and over its worst second) within 2 × OSC's or 2 % of the limit
   (``HF_FLOOR``: on the C2 reference OSC's fell to 0.2 % of it), at a limit on at most
   0.5 % of ticks more than OSC, with half OSC's Σ‖e_pos‖ and a tenth of its Σ‖e_ori‖; the kinematic
-  MPC's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
+  MPC's and the one-step QP's within 2 × OSC's too; and the settings before issue 27 do limit-cycle there, and these bounds
   say so;
 - redundant arms (Panda, iiwa): every controller's null space at rest when the hand rests, the iiwa's
   back where it started (the posture task of issue 29), at a cost to OSC of at most 5 % on either error;
@@ -36,7 +38,7 @@ import pytest
 
 from hmpc_cli.metrics import compute_metrics
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
-from tests.regression.cases import ALL, CASES, grouped, metrics, on, rollout
+from tests.regression.cases import ALL, BASELINES, CASES, grouped, metrics, on, rollout
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
 
@@ -71,7 +73,33 @@ def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
 
 
 @grouped("payload_short")
-@pytest.mark.parametrize("controller", ALL)
+def test_the_one_step_qp_keeps_the_position_task_and_only_the_horizon_holds_the_hierarchy():
+    """Issue 34: is it the horizon or only the torque limits in a QP? qp_osc solves OSC's tasks with strict
+    priority under the torque limits, one tick at a time: the higher task keeps what the limits allow, so
+    it cuts OSC's position error (measured 0.36 x), but the orientation it loses like OSC (0.95 x): the
+    dynamic MPC, seeing the saturation coming 40 ticks ahead, keeps both (measured 1/2800 of the one-step
+    QP's orientation error, 0.37 x its position error)."""
+    osc, qp, mpc = (metrics("payload_short", c) for c in ("osc", "qp_osc", "dynamic_mpc"))
+    (pos, ori), (pos_osc, ori_osc) = _errors("payload_short", "qp_osc"), _errors("payload_short", "osc")
+    pos_mpc, ori_mpc = _errors("payload_short", "dynamic_mpc")
+    assert pos <= 0.5 * pos_osc, f"{pos:.4g} against OSC's {pos_osc:.4g}"
+    assert ori >= 0.5 * ori_osc, f"{ori:.4g} against OSC's {ori_osc:.4g}: the one-step QP holds the orientation?"
+    assert ori_mpc <= 0.01 * ori and pos_mpc <= 0.5 * pos
+    assert qp["max_torque_ratio"] <= 1.0 + 1e-9 and qp["saturated_steps"] == 0  # it never asks beyond them
+    assert qp["torque_step_max_ratio"] <= 3.0 * osc["torque_step_max_ratio"]
+    assert mpc["solver_failures"] == qp["solver_failures"] == 0
+
+
+@grouped("easy_short")
+def test_where_nothing_binds_the_one_step_qp_is_osc():
+    """Nothing binds on the 1 kg path: qp_osc's torque is OSC's every tick (its QPs' optimum where OSC's
+    torque keeps every limit), so are its errors."""
+    assert metrics("easy_short", "osc")["saturated_steps"] == 0
+    assert _errors("easy_short", "qp_osc") == pytest.approx(_errors("easy_short", "osc"), rel=1e-12)
+
+
+@grouped("payload_short")
+@pytest.mark.parametrize("controller", ALL + BASELINES)
 def test_no_controller_steps_its_torque_by_more_than_a_fifth_of_the_limit(controller):
     """The reference is C2 (quintic moves by default: issue 28), so no waypoint asks any controller for a
     torque step; with the paper's cubic moves OSC stepped 1.00 of J5's limit in one tick on this path."""
@@ -219,8 +247,8 @@ def test_a_real_loop_does_not_set_the_dynamic_mpc_ringing():
     (pos, ori), (pos_osc, ori_osc) = _errors("realistic", "dynamic_mpc"), _errors("realistic", "osc")
     assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc, f"{pos:.4g} / {ori:.4g} against {pos_osc:.4g} / {ori_osc:.4g}"
     assert mpc["solver_failures"] == 0 and np.isnan(mpc["diverged_at_s"])
-    kinematic = metrics("realistic", "kinematic_mpc")
-    assert kinematic["torque_hf_ratio"] <= max(2.0 * osc["torque_hf_ratio"], HF_FLOOR)
+    for other in ("kinematic_mpc", "qp_osc"):
+        assert metrics("realistic", other)["torque_hf_ratio"] <= max(2.0 * osc["torque_hf_ratio"], HF_FLOOR), other
 
 
 def test_the_settings_before_issue_27_limit_cycle_on_a_real_loop_and_the_bounds_see_it():
