@@ -38,7 +38,7 @@ def test_the_scaling_exponent_of_an_exact_power_law():
 def test_the_plan_covers_every_combination_and_the_baselines():
     jobs = bench.plan_bench([SHORT], ["dynamic_mpc,kinematic_mpc"], [5, 10], ["daqp", "clarabel"], None, 0.1, [])
     kinds = {(j.controller, j.formulation, j.solver) for j in jobs}
-    assert ("osc", "-", "-") in kinds and ("hierarchical_ik", "-", "-") in kinds
+    assert ("osc", "-", "-") in kinds and ("hierarchical_ik", "-", "-") in kinds and ("qp_osc", "-", "-") in kinds
     for form in ("sparse", "condensed"):
         for solver in ("daqp", "clarabel"):
             assert ("dynamic_mpc", form, solver) in kinds
@@ -49,7 +49,7 @@ def test_the_plan_covers_every_combination_and_the_baselines():
     assert (cfg.formulation, cfg.solver, cfg.nominal, cfg.horizon) == ("condensed", "quadprog", "fresh", 5)
     assert paper.config.simulation.duration_s == pytest.approx(0.1)
     n_mpc = 2 * (2 * 2 + 1) + (2 + 1) * 2  # dynamic: (2 forms × 2 solvers + paper) × 2 N; kinematic: (2 + paper) × 2
-    assert len(jobs) == n_mpc + 2
+    assert len(jobs) == n_mpc + 3  # and the scenario's baselines: OSC, the IK, the one-step QP
 
 
 def test_an_osc_baseline_is_added_where_a_scenario_has_none():
