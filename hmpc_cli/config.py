@@ -322,6 +322,44 @@ class QpOscConfig(_Strict):
         return self
 
 
+class CrocoddylMpcConfig(_Strict):
+    """The nonlinear MPC peer on Crocoddyl (``controllers.crocoddyl_mpc``; the optional extra ``crocoddyl``):
+    the tasks as costs over the horizon, the torque limits as Box-FDDP's control bounds."""
+
+    kind: Literal["crocoddyl_mpc"] = "crocoddyl_mpc"
+    horizon: int = Field(10, ge=1, le=1000, description="steps of dt planned ahead, as the MPCs'")
+    iterations: int = Field(
+        1,
+        ge=1,
+        le=1000,
+        description="Box-FDDP iterations per tick from the shifted last plan; 1: a real-time iteration",
+    )
+    task_weight_scale: float = Field(
+        1e4,
+        gt=0,
+        description="each task's cost weight is its mpc_weight times this (Crocoddyl's running costs are "
+        "integrated over dt; the MPCs' Q_e is on the error alone)",
+    )
+    terminal_weight: float = Field(
+        10.0, ge=0, description="the last stage's task costs, in running stages' worth (times dt)"
+    )
+    velocity_weight: float = Field(1e-2, ge=0, description="on the joint velocity, every running stage")
+    torque_weight: float = Field(
+        1e-6, ge=0, description="on the torque's departure from gravity's, every running stage"
+    )
+    posture_weight: float | None = Field(
+        None,
+        ge=0,
+        description="on q − robot.posture_rad (a redundant arm's null space); default: 1e-3 of the smallest task "
+        "weight on an arm with more joints than task rows, else 0; none where a posture task is given",
+    )
+    torque_limit_margin: float = Field(
+        1.0, gt=0, le=1, description="the plan's torques within this share of the limits"
+    )
+    stopping_tolerance: float = Field(1e-9, gt=0, description="Box-FDDP's th_stop, met before the iterations run out")
+    initial_regularisation: float = Field(1e-9, gt=0, description="Box-FDDP's initial regularisation of each solve")
+
+
 class HierarchicalIkConfig(_Strict):
     kind: Literal["hierarchical_ik"] = "hierarchical_ik"
     svd_threshold: float = Field(0.02, gt=0, description="singular values below are truncated")
@@ -379,6 +417,7 @@ CONTROLLER_MODELS = {
     "kinematic_mpc": KinematicMpcConfig,
     "dynamic_mpc": DynamicMpcConfig,
     "qp_osc": QpOscConfig,
+    "crocoddyl_mpc": CrocoddylMpcConfig,
 }
 ControllerConfig = Annotated[Union[tuple(CONTROLLER_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007
 CONTROLLER_KINDS = tuple(CONTROLLER_MODELS)

@@ -20,7 +20,14 @@ from hmpc_cli.rollout import Rollout
 PARALLEL_FROM_TICKS = 12_000
 # relative cost of one tick by controller kind (measured on the shipped payload scenario, riccati at N = 40
 # for the dynamic MPC), to start the longest simulation first; horizons scale the MPCs' part
-KIND_COST = {"dynamic_mpc": 1.0, "kinematic_mpc": 0.6, "hierarchical_ik": 0.3, "osc": 0.3, "qp_osc": 0.5}
+KIND_COST = {
+    "dynamic_mpc": 1.0,
+    "kinematic_mpc": 0.6,
+    "hierarchical_ik": 0.3,
+    "osc": 0.3,
+    "qp_osc": 0.5,
+    "crocoddyl_mpc": 1.5,
+}
 
 
 def watch_parent(parent: int) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmpc_cli.config import (
+    CrocoddylMpcConfig,
     DynamicMpcConfig,
     HierarchicalIkConfig,
     KinematicMpcConfig,
@@ -43,6 +44,10 @@ def build_controller(
     posture = np.array(rest, float) if rest is not None else np.zeros(model.n)  # a redundant arm's null space's
     if isinstance(cfg, OscConfig):
         return Osc(name, cfg, tasks, model, reference, posture)
+    if isinstance(cfg, CrocoddylMpcConfig):
+        from hmpc_cli.controllers.crocoddyl_mpc import CrocoddylMpc  # the optional extra: imported where used
+
+        return CrocoddylMpc(name, cfg, tasks, model, reference, limits, dt, posture)
     if isinstance(cfg, QpOscConfig):
         return QpOsc(name, cfg, tasks, model, reference, limits, dt, posture)
     if isinstance(cfg, HierarchicalIkConfig):
