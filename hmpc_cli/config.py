@@ -341,7 +341,14 @@ class CrocoddylMpcConfig(_Strict):
         "integrated over dt; the MPCs' Q_e is on the error alone)",
     )
     terminal_weight: float = Field(
-        10.0, ge=0, description="the last stage's task costs, in running stages' worth (times dt)"
+        100.0, ge=0, description="the last stage's task costs, in running stages' worth (times dt)"
+    )
+    task_velocity_weight: float = Field(
+        3e-3,
+        ge=0,
+        description="each task's velocity error (the task frame's against the reference's) weighted this share of "
+        "its position error: task-space damping, 1/ω² for a bandwidth ω (3e-3: 18 rad/s); 0: none (a 1 ms-step "
+        "horizon then rides its torque limits: docs/measurements/2026-12-22-baselines.md)",
     )
     velocity_weight: float = Field(1e-2, ge=0, description="on the joint velocity, every running stage")
     torque_weight: float = Field(

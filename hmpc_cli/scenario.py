@@ -201,12 +201,26 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
         config = config.model_copy(update={"robot": robot})
     check_joint_counts(config, path)
     check_solver_settings(config, path)
+    check_extras(config, path)
     needs_impedance = [n for n, c in config.controllers.items() if c.kind == "dynamic_mpc"]
     if needs_impedance and config.joint_impedance is None:
         raise ConfigError(
             f"{path}: joint_impedance: required by the dynamic MPC '{needs_impedance[0]}' (kp, kd per joint)"
         )
     return resolve_delays(config)
+
+
+def check_extras(config: ScenarioConfig, path: Path) -> None:
+    """A controller whose library is an optional extra (crocoddyl_mpc) needs it installed: one line that
+    names the extra, when the file is read."""
+    import importlib.util
+
+    for name, controller in config.controllers.items():
+        if controller.kind == "crocoddyl_mpc" and importlib.util.find_spec("crocoddyl") is None:
+            raise ConfigError(
+                f"{path}: controllers.{name}: kind: crocoddyl_mpc needs Crocoddyl, the optional extra 'crocoddyl': "
+                'pip install -c constraints.txt -e ".[crocoddyl]"'
+            )
 
 
 def check_solver_settings(config: ScenarioConfig, path: Path) -> None:

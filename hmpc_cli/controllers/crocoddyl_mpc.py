@@ -9,7 +9,8 @@ Each stage s of the horizon (the state x_s = (q_s, q̇_s) at t + s dt) costs
     ½ Σ_task w_task ‖e_task(q_s; reference at t + s dt)‖²            (position: the task point's world
                                                                        position; orientation: log(R_dᵀ R);
                                                                        height: its z; posture: q − target)
-    + ½ velocity_weight ‖q̇_s‖² + ½ torque_weight ‖u_s − g(q)‖²   (running stages; q the measured)
+    + ½ task_velocity_weight w_task ‖ė_task‖² (the task frame's velocity against the reference's)
+    + ½ velocity_weight ‖q̇_s‖² + ½ torque_weight ‖u_s − g(q_s)‖²   (running stages)
 
 with w_task each task's ``mpc_weight`` times ``task_weight_scale``, the last stage's tasks times
 ``terminal_weight`` (and dt: Crocoddyl integrates the running costs over dt, not the terminal one). The
@@ -86,18 +87,51 @@ class CrocoddylMpc:
             self.posture_weight = 0.0
         self.tau_max = limits.torque_nm.copy()
         self.u_max = config.torque_limit_margin * limits.torque_nm
+        import pinocchio
+
+        self._pin = pinocchio
+        self._world = pinocchio.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        velocity_tasks = [i for i, t in enumerate(tasks) if t.kind != "posture"]
+        self._velocity_costs = (
+            {f"task{i}_velocity" for i in velocity_tasks} if config.task_velocity_weight > 0 else set()
+        )
         self.state = croc.StateMultibody(model.model)
         self.actuation = croc.ActuationModelFull(self.state)
         self._t0 = float(reference.t[0])
         self._last = len(reference.t) - 1
         self._k0 = 0  # the reference index of the problem's first stage
+        self._check_build(model)
         running = [self._stage(k, terminal=False) for k in range(self.N)]
         self.problem = croc.ShootingProblem(np.zeros(2 * n), running, self._stage(self.N, terminal=True))
+        # one thread: OpenMP's workers spin, and a run's controllers are simulated side by side on the cores
+        # (measured: 20 ms a tick instead of 1.2 with two runs on two cores)
+        self.problem.nthreads = 1
         self.solver = croc.SolverBoxFDDP(self.problem)
         self.solver.th_stop = config.stopping_tolerance
         self.xs: list[np.ndarray] | None = None
         self.us: list[np.ndarray] | None = None
         self.last_stats = StepStats()
+
+    def _check_build(self, model: RobotModel) -> None:
+        """Crocoddyl's forward dynamics against Pinocchio's at one state: its wheels link Pinocchio without
+        a version, and built on another one they compute garbage (crocoddyl 3.2.1 on pin 4.1.0: ABA's
+        output 9e-310, then a segfault in the solver)."""
+        n = self.n
+        q = np.asarray(self.posture, float)
+        dq = np.linspace(-0.1, 0.1, n)
+        tau = model.gravity(q) + 0.5
+        action = self.croc.DifferentialActionModelFreeFwdDynamics(
+            self.state, self.actuation, self.croc.CostModelSum(self.state, self.actuation.nu)
+        )
+        data = action.createData()
+        action.calc(data, np.concatenate([q, dq]), tau)
+        expected = self._pin.aba(model.model, model.model.createData(), q, dq, tau)
+        if not np.allclose(data.xout, expected, rtol=1e-9, atol=1e-9):
+            raise ConfigError(
+                f"crocoddyl {getattr(self.croc, '__version__', '?')} does not compute pinocchio "
+                f"{self._pin.__version__}'s dynamics (built on another version): install the pins of "
+                'constraints.txt (pip install -c constraints.txt -e ".[crocoddyl]")'
+            )
 
     # -- the problem ------------------------------------------------------------------------------
     def _stage(self, k: int, terminal: bool):
@@ -128,6 +162,12 @@ class CrocoddylMpc:
                 residual = croc.ResidualModelState(state, x_ref, nu)
                 cost = croc.CostModelResidual(state, activation, residual)
             costs.addCost(f"task{i}", cost, weight)
+            if f"task{i}_velocity" in self._velocity_costs:  # its velocity error: task-space damping
+                rows = {"position": [1, 1, 1, 0, 0, 0], "height": [0, 0, 1, 0, 0, 0]}.get(task.kind, [0, 0, 0, 1, 1, 1])
+                activation = croc.ActivationModelWeightedQuad(np.array(rows, float))
+                residual = croc.ResidualModelFrameVelocity(state, frame, self._pin.Motion.Zero(), self._world, nu)
+                cost = croc.CostModelResidual(state, activation, residual)
+                costs.addCost(f"task{i}_velocity", cost, weight * cfg.task_velocity_weight)
         if self.posture_weight > 0:
             x_ref = np.concatenate([self.posture, np.zeros(self.n)])
             activation = croc.ActivationModelWeightedQuad(np.concatenate([np.ones(self.n), np.zeros(self.n)]))
@@ -140,9 +180,8 @@ class CrocoddylMpc:
                 activation = croc.ActivationModelWeightedQuad(weights)
                 residual = croc.ResidualModelState(state, np.zeros(2 * self.n), nu)
                 costs.addCost("velocity", croc.CostModelResidual(state, activation, residual), cfg.velocity_weight)
-            if cfg.torque_weight > 0:  # on u − g(q) with q the measured state's (set every tick, ``_hold``):
-                # Crocoddyl 3.2.1's ResidualModelControlGrav raises MemoryError from Python whatever its arguments
-                residual = croc.ResidualModelControl(state, nu)
+            if cfg.torque_weight > 0:
+                residual = croc.ResidualModelControlGrav(state, nu)
                 costs.addCost("torque", croc.CostModelResidual(state, residual), cfg.torque_weight)
         dynamics = croc.DifferentialActionModelFreeFwdDynamics(state, self.actuation, costs)
         if not terminal:
@@ -161,6 +200,9 @@ class CrocoddylMpc:
                 costs[f"task{i}"].cost.residual.reference = self.reference.position[k]
             elif task.kind == "orientation":
                 costs[f"task{i}"].cost.residual.reference = self.reference.rotation[k]
+            if f"task{i}_velocity" in self._velocity_costs:
+                twist = self._pin.Motion(self.reference.velocity[k], self.reference.angular_velocity[k])
+                costs[f"task{i}_velocity"].cost.residual.reference = twist
 
     def _move_to(self, k: int) -> None:
         """Make the problem's first stage the one of reference index k: the window moves on stage by
@@ -181,11 +223,6 @@ class CrocoddylMpc:
         self._set_references(problem.terminalModel, k + self.N)
         self._k0 = k
 
-    def _hold(self, gravity: np.ndarray) -> None:
-        """Every running stage's torque cost on u − g, g the gravity torque at the measured q."""
-        for model in self.problem.runningModels:
-            model.differential.costs.costs["torque"].cost.residual.reference = gravity
-
     # -- one tick ---------------------------------------------------------------------------------
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -201,8 +238,6 @@ class CrocoddylMpc:
         moved = k - self._k0
         self._move_to(k)
         self.problem.x0 = x0
-        if self.config.torque_weight > 0:
-            self._hold(self.model.gravity(q))
         if self.xs is None or moved < 0 or moved > self.N:  # cold: at rest where the robot is, gravity held
             xs = [x0.copy() for _ in range(self.N + 1)]
             us = list(self.problem.quasiStatic(xs[:-1]))
