@@ -29,12 +29,15 @@ def test_the_window_moves_on_with_the_reference_stage_by_stage():
     built = _build(", horizon: 7")
     c, ref = built.controller, built.controller.reference
     q, dq = built.state.q, np.zeros(6)
-    for k in [0, 1, 2, 5, 5, 12, 40, 41, 3]:  # by one, by three, not at all, by more than the horizon, back
+    moving = int(np.argmax(np.abs(np.diff(ref.position[:, 0])) > 1e-6)) + 100  # where the path moves
+    assert np.abs(np.diff(ref.position[moving : moving + 50, 0])).min() > 0
+    for k in moving + np.array([0, 1, 2, 5, 5, 12, 40, 41, 3]):  # by 1, 3, 0, more than the horizon, back
         c.compute_torque(k, q, dq)
         expected = ref.position[np.minimum(np.arange(k, k + 8), len(ref) - 1)]
         np.testing.assert_array_equal(_stage_positions(c), expected)
         velocity = c.problem.runningModels[2].differential.costs.costs["task0_velocity"].cost.residual.reference
         np.testing.assert_array_equal(velocity.linear, ref.velocity[k + 2])
+        assert np.abs(velocity.linear).max() > 0
 
 
 def test_at_rest_on_the_reference_the_plan_holds_gravity():
