@@ -19,7 +19,10 @@ KINDS = [
     "dynamic_mpc_riccati",
     "qp_osc",
     "qp_osc_weighted",
+    "crocoddyl_mpc",
 ]
+# a weighted cost with no priority (every task's error is one sum): the hierarchy is not its contract
+WEIGHTED_ONLY = {"crocoddyl_mpc"}
 # a QP solution is exact to the solver's tolerance (Clarabel's 1e-8 relative: tens of nanoradians)
 ZERO_COMMAND_ATOL = {"kinematic_mpc": (1e-7, 1e-4)}  # q_ref [rad], dq_ref [rad/s]
 # the higher task's share of the change the lower task's error makes: exact hierarchies, and the
@@ -40,6 +43,13 @@ CONTROLLERS = {
     "qp_osc": {"kind": "qp_osc"},
     "qp_osc_weighted": {"kind": "qp_osc", "hierarchy": "weighted"},
 }
+try:
+    import crocoddyl  # noqa: F401 - the optional extra
+except ImportError:  # pragma: no cover - the extra is in [dev]
+    KINDS.remove("crocoddyl_mpc")
+else:
+    CONTROLLERS["crocoddyl_mpc"] = {"horizon": 5}
+ZERO_TORQUE_ATOL = {"crocoddyl_mpc": 1e-6}  # Box-FDDP's one iteration from the quasi-static start
 
 
 @pytest.fixture
@@ -70,7 +80,7 @@ def test_zero_error_gives_no_correction(built, name):
     controller, state, model = built(name)
     command = controller.compute(0.0, state)  # at rest on the reference's first pose
     if controller.mode == "torque":
-        np.testing.assert_allclose(command.tau, model.gravity(state.q), atol=1e-8)
+        np.testing.assert_allclose(command.tau, model.gravity(state.q), atol=ZERO_TORQUE_ATOL.get(name, 1e-8))
     else:
         q_atol, dq_atol = ZERO_COMMAND_ATOL.get(name, (1e-12, 1e-10))
         np.testing.assert_allclose(command.dq_ref, 0.0, atol=dq_atol)
@@ -85,7 +95,7 @@ def _rotate_reference(reference):
     return dataclasses.replace(reference, rotation=extra @ reference.rotation)
 
 
-@pytest.mark.parametrize("name", KINDS)
+@pytest.mark.parametrize("name", [k for k in KINDS if k not in WEIGHTED_ONLY])
 def test_lower_task_leaves_the_higher_one_untouched(built, name):
     # a step in the reference at rest asks for an unbounded acceleration: the kinematic MPC's limits bind
     # and it trades the tasks within them (its unit tests check those); the hierarchy is that of the QP

@@ -151,5 +151,5 @@ def test_how_many_workers_a_run_takes():
     assert workers_for(short, names, 0) == 1 and workers_for(short, names, 2) == 2  # asked for: given
     with pytest.raises(ValueError, match="jobs -1"):
         workers_for(config, names, -1)
-    # the costliest first: the dynamic MPC at its horizon of 40, then the kinematic MPC, then OSC
-    assert sorted(names, key=lambda n: -cost(config, n)) == ["dynamic_mpc", "kinematic_mpc", "osc"]
+    # the costliest first: the dynamic MPC at its horizon of 40, the one-step QP, the kinematic MPC, OSC
+    assert sorted(names, key=lambda n: -cost(config, n)) == ["dynamic_mpc", "qp_osc", "kinematic_mpc", "osc"]

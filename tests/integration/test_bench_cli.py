@@ -28,6 +28,7 @@ def test_a_small_bench_writes_table_scaling_and_plot(tmp_path):
         "dynamic_mpc",
         "hierarchical_ik",
         "osc",
+        "qp_osc",
     ]
     mpc = table[table["controller"] == "dynamic_mpc"]
     assert sorted(zip(mpc["formulation"], mpc["horizon"])) == [
