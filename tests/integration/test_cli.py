@@ -178,7 +178,12 @@ def test_help_is_quick_to_import():
 def test_shipped_configs_expose_their_controllers():
     from hmpc_cli.scenario import load_scenario
 
-    assert list(load_scenario(CONFIGS / "payload.yaml").controllers) == ["osc", "qp_osc", "dynamic_mpc", "kinematic_mpc"]
+    assert list(load_scenario(CONFIGS / "payload.yaml").controllers) == [
+        "osc",
+        "qp_osc",
+        "dynamic_mpc",
+        "kinematic_mpc",
+    ]
     assert list(load_scenario(CONFIGS / "singularity.yaml").controllers) == ["hierarchical_ik", "kinematic_mpc"]
 
 

@@ -8,6 +8,7 @@ simulates the case once (apart, both workers simulated the 20 s realistic case: 
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import tempfile
 from functools import cache
@@ -24,10 +25,15 @@ from tests.conftest import CONFIGS
 
 ALL = ["osc", "hierarchical_ik", "kinematic_mpc", "dynamic_mpc"]
 BASELINES = ["qp_osc"]  # the shipped payload files' one-step QP (issue 34)
+# Crocoddyl's nonlinear MPC at the dynamic MPC's horizon, where the optional extra is installed (it is in
+# [dev]): claims only, no frozen references (its arithmetic is Crocoddyl's Eigen, outside the spread study)
+CROCODDYL = ["crocoddyl_mpc"] if importlib.util.find_spec("crocoddyl") else []
+CROCODDYL_OVERRIDES = ["controllers.crocoddyl_mpc={kind: crocoddyl_mpc, horizon: 40}"] if CROCODDYL else []
+UNREFERENCED = set(CROCODDYL)
 # case name -> (scenario file, overrides, controllers)
 CASES = {
     # the 12 kg parcel's saturating cycle
-    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", [], ALL + BASELINES),
+    "payload_short": (CONFIGS / "ci" / "payload_short.yaml", CROCODDYL_OVERRIDES, ALL + BASELINES + CROCODDYL),
     # the same path with a 1 kg parcel: nothing saturates, so each MPC must be as good as its nominal
     "easy_short": (CONFIGS / "ci" / "payload_short.yaml", ["payload.mass_kg=1"], ALL + BASELINES),
     "singularity": (CONFIGS / "singularity.yaml", [], ["hierarchical_ik", "kinematic_mpc"]),
@@ -314,5 +320,7 @@ def perturbed_metrics(case: str, offset_rad: float = 0.0) -> dict[str, dict]:
         q0[0] += offset_rad
         config = load_scenario(path, [*overrides, f"robot.initial_q_rad={q0!r}"])
     return {
-        c: {k: float(v) for k, v in compute_metrics(simulate(config, c)).items() if k in FIGURES} for c in controllers
+        c: {k: float(v) for k, v in compute_metrics(simulate(config, c)).items() if k in FIGURES}
+        for c in controllers
+        if c not in UNREFERENCED
     }

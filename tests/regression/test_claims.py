@@ -38,7 +38,7 @@ import pytest
 
 from hmpc_cli.metrics import compute_metrics
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
-from tests.regression.cases import ALL, BASELINES, CASES, grouped, metrics, on, rollout
+from tests.regression.cases import ALL, BASELINES, CASES, CROCODDYL, CROCODDYL_OVERRIDES, grouped, metrics, on, rollout
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
 
@@ -88,6 +88,42 @@ def test_the_one_step_qp_keeps_the_position_task_and_only_the_horizon_holds_the_
     assert qp["max_torque_ratio"] <= 1.0 + 1e-9 and qp["saturated_steps"] == 0  # it never asks beyond them
     assert qp["torque_step_max_ratio"] <= 3.0 * osc["torque_step_max_ratio"]
     assert mpc["solver_failures"] == qp["solver_failures"] == 0
+
+
+@grouped("payload_short")
+@pytest.mark.skipif(not CROCODDYL, reason="the optional extra crocoddyl is not installed")
+def test_the_linear_mpc_tracks_better_than_crocoddyls_nonlinear_one():
+    """Issue 34: how far is linearising along the nominal from solving the nonlinear problem? Crocoddyl's
+    Box-FDDP, one real-time iteration a tick over the same 40 steps of 1 ms, the same tasks as costs and
+    the torque limits as its bounds, holds the hierarchy OSC loses (measured 0.16 x and 0.02 x OSC's
+    errors), but the dynamic MPC, linearised along its OSC nominal, tracks better on both tasks (0.84 x
+    and 0.017 x Crocoddyl's; on the whole payload path 0.44 x and 0.017 x at 0.42 x its step time:
+    experiments/baselines.py)."""
+    croc = metrics("payload_short", "crocoddyl_mpc")
+    (pos, ori), (pos_osc, ori_osc) = _errors("payload_short", "crocoddyl_mpc"), _errors("payload_short", "osc")
+    pos_mpc, ori_mpc = _errors("payload_short", "dynamic_mpc")
+    assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc, f"{pos:.4g} / {ori:.4g} against {pos_osc:.4g} / {ori_osc:.4g}"
+    assert pos_mpc <= pos and ori_mpc <= 0.1 * ori, f"{pos_mpc:.4g} / {ori_mpc:.4g} against {pos:.4g} / {ori:.4g}"
+    assert croc["max_torque_ratio"] <= 1.0 + 1e-9 and croc["solver_failures"] == 0
+
+
+@pytest.mark.skipif(not CROCODDYL, reason="the optional extra crocoddyl is not installed")
+def test_crocoddyls_real_time_iteration_rings_on_a_real_loop():
+    """On the real loop (configs/payload_realistic.yaml: a tick of delay nobody is told of, a 200 Hz torque
+    loop, noise, friction) the nonlinear MPC, re-planned from each measurement with nothing on its
+    torque's rate, rings from the start as the dynamic MPC did before issue 27 (the wrist's torque content
+    above ~40 Hz 0.36 of its limit in the first 2 s, 0.41 over the run): the bounds that hold the dynamic
+    MPC catch it."""
+    from hmpc_cli.runner import simulate
+    from hmpc_cli.scenario import load_scenario
+
+    path, _, _ = CASES["realistic"]
+    window = ["simulation.duration_s=2", *CROCODDYL_OVERRIDES]
+    croc = compute_metrics(simulate(load_scenario(path, window), "crocoddyl_mpc"))
+    osc = compute_metrics(simulate(load_scenario(path, window), "osc"))
+    failed = _loop_bounds(croc, osc)
+    assert any(f.startswith("torque_hf_ratio") for f in failed), failed
+    assert croc["torque_hf_ratio"] > 0.1 and croc["solver_failures"] == 0
 
 
 @grouped("easy_short")

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.regression.cases import CASES, REFERENCE_CASES, metrics, on
+from tests.regression.cases import CASES, REFERENCE_CASES, UNREFERENCED, metrics, on
 
 REFERENCES = Path(__file__).with_name("references.json")
 TOLERANCE_FILE = Path(__file__).with_name("tolerances.json")
@@ -50,7 +50,7 @@ FIGURES = [
 
 
 def compute_case(name: str) -> dict[str, dict]:
-    return {c: {key: metrics(name, c)[key] for key in FIGURES} for c in CASES[name][2]}
+    return {c: {key: metrics(name, c)[key] for key in FIGURES} for c in CASES[name][2] if c not in UNREFERENCED}
 
 
 def _load() -> dict:
@@ -100,7 +100,7 @@ def test_the_references_cover_every_case():
     refs = _load()
     assert sorted(refs) == sorted(REFERENCE_CASES)
     for case in REFERENCE_CASES:
-        assert sorted(refs[case]) == sorted(CASES[case][2])
+        assert sorted(refs[case]) == sorted(c for c in CASES[case][2] if c not in UNREFERENCED)
         for controller in refs[case]:
             assert sorted(refs[case][controller]) == sorted(FIGURES)
 
