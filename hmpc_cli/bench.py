@@ -36,6 +36,7 @@ from hmpc_cli.scenario import load_scenario
 
 DEFAULT_CONFIGS = ("configs/payload.yaml", "configs/singularity.yaml")
 DEFAULT_CONTROLLERS = ("kinematic_mpc", "dynamic_mpc")
+PEER = "crocoddyl_mpc"  # -c crocoddyl_mpc: Crocoddyl's nonlinear MPC (the optional extra) at every --horizon
 DEFAULT_HORIZONS = (1, 5, 10, 20, 40)
 # every MPC formulation of the table (formulations.FORMULATIONS) and the paper's set-up
 FORMULATIONS = (*dict.fromkeys(f for forms in _TABLE.values() for f in forms), "paper")
@@ -151,6 +152,7 @@ def plan_bench(
     for path in config_paths:
         base = load_scenario(path, overrides)
         names = [n for n, c in base.controllers.items() if n in wanted and c.kind in MPC_KINDS]
+        names = [n for n in names if n != PEER]
         found.update(names)
         if not names:
             continue
@@ -160,6 +162,12 @@ def plan_bench(
             add_osc = [] if any(kind == "osc" for _, kind in baseline) else ["controllers.osc={}"]
             for name, kind in baseline + ([("osc", "osc")] if add_osc else []):
                 jobs.append(BenchJob(base.name, Path(path), name, kind, "-", "-", None, extra + add_osc))
+        if PEER in wanted:  # Crocoddyl's nonlinear MPC at every horizon, added where the scenario has none
+            found.add(PEER)
+            add = [] if PEER in base.controllers else [f"controllers.{PEER}={{kind: crocoddyl_mpc}}"]
+            for N in horizons:
+                o = [*extra, *add, f"controllers.{PEER}.horizon={N}"]
+                jobs.append(BenchJob(base.name, Path(path), PEER, PEER, "nonlinear", "box_fddp", N, o))
         for name in names:
             kind = base.controllers[name].kind
             for formulation in formulations:
@@ -180,7 +188,7 @@ def plan_bench(
     if missing:
         raise ConfigError(
             f"--controller: {', '.join(missing)} is in none of {', '.join(str(p) for p in config_paths)} "
-            "(MPC controllers only)"
+            f"(MPC controllers only; {PEER}: Crocoddyl's, added to each scenario)"
         )
     for job in jobs:
         job.config = load_scenario(job.config_path, job.overrides)

@@ -336,7 +336,9 @@ def bench(
             show_default=False,
         ),
     ] = None,
-    controller: _controllers_option("MPC controllers by name") = None,
+    controller: _controllers_option(
+        "MPC controllers by name (crocoddyl_mpc: Crocoddyl's nonlinear MPC, added at every horizon)"
+    ) = None,
     horizon: Annotated[
         str | None, typer.Option("--horizon", help="horizons: 1,5,10,20,40 (default) or a..b or a..b:step")
     ] = None,

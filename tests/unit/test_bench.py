@@ -95,3 +95,11 @@ def test_a_step_time_is_scaled_to_the_reference_machine_by_its_calibration():
     from hmpc_cli.calibration import REFERENCE_MS, scale_factor
 
     assert scale_factor(2 * REFERENCE_MS) == 0.5 and scale_factor(None) is None and scale_factor(0.0) is None
+
+
+def test_crocoddyl_is_benched_at_every_horizon_where_it_is_asked_for():
+    pytest.importorskip("crocoddyl")
+    jobs = bench.plan_bench([SHORT], ["dynamic_mpc,crocoddyl_mpc"], [5, 10], ["riccati"], ["stagewise"], 0.1, [])
+    peers = [(j.formulation, j.solver, j.horizon) for j in jobs if j.controller == "crocoddyl_mpc"]
+    assert peers == [("nonlinear", "box_fddp", 5), ("nonlinear", "box_fddp", 10)]
+    assert all(j.config.controllers["crocoddyl_mpc"].horizon == j.horizon for j in jobs if j.kind == "crocoddyl_mpc")
