@@ -217,10 +217,9 @@ def check_extras(config: ScenarioConfig, path: Path) -> None:
 
     for name, controller in config.controllers.items():
         if controller.kind == "crocoddyl_mpc" and importlib.util.find_spec("crocoddyl") is None:
-            raise ConfigError(
-                f"{path}: controllers.{name}: kind: crocoddyl_mpc needs Crocoddyl, the optional extra 'crocoddyl': "
-                'pip install -c constraints.txt -e ".[crocoddyl]"'
-            )
+            from hmpc_cli.controllers.crocoddyl_mpc import MISSING
+
+            raise ConfigError(f"{path}: controllers.{name}: {MISSING}")
 
 
 def check_solver_settings(config: ScenarioConfig, path: Path) -> None:

@@ -39,7 +39,11 @@ from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
 from hmpc_cli.trajectories import Reference
 
-EXTRA = "crocoddyl"  # pip install "hmpc_cli[crocoddyl]"
+EXTRA = "crocoddyl"  # pip install -c constraints.txt -e ".[crocoddyl]"
+MISSING = (
+    f"kind: crocoddyl_mpc needs Crocoddyl, the optional extra '{EXTRA}': "
+    f'pip install -c constraints.txt -e ".[{EXTRA}]"'
+)
 
 
 def require_crocoddyl():
@@ -47,10 +51,7 @@ def require_crocoddyl():
     try:
         import crocoddyl
     except ImportError:
-        raise ConfigError(
-            f"kind: crocoddyl_mpc needs Crocoddyl, the optional extra '{EXTRA}': pip install -c constraints.txt "
-            f'-e ".[{EXTRA}]"'
-        ) from None
+        raise ConfigError(MISSING) from None
     return crocoddyl
 
 
