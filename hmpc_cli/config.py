@@ -196,6 +196,11 @@ class SimulationConfig(_Strict):
         None, gt=0, le=MAX_DURATION_S, description=f"default: the trajectory's duration (at most {MAX_STEPS} ticks)"
     )
     gravity_m_s2: float = Field(9.81, ge=0, le=100, description="downwards (at most 100 m/s², ~10 g)")
+    engine: Literal["pybullet", "mujoco"] = Field(
+        "pybullet",
+        description="the physics engine of the plant: pybullet (the paper's) or mujoco (the optional extra "
+        "mujoco); both step the model's semi-implicit Euler, the joint limits hard stops in both",
+    )
 
 
 class WaypointConfig(_Strict):

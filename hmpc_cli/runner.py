@@ -231,8 +231,9 @@ def simulate(
         # counted failure, a non-finite state or torque ends the run as diverged), so not printed per tick
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             parts = LoopParts(
-                r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s
-            )
+                r, controller, loop, plant, reference, measure, setup, dt, K, progress, report_every, deadline_s,
+                config.simulation.engine,
+            )  # fmt: skip
             return _loop(parts)
     finally:
         if gc_was_enabled:
@@ -256,6 +257,7 @@ class LoopParts:
     progress: Callable[[int, int], None] | None
     report_every: int  # ticks between progress reports (and deadline checks)
     deadline_s: float | None
+    engine: str = "pybullet"  # simulation.engine
 
 
 def _loop(parts: LoopParts) -> Rollout:
@@ -264,12 +266,12 @@ def _loop(parts: LoopParts) -> Rollout:
     delay and lag, its friction acts on top of the actuators' torque; the rollout records the true
     state, the torque the drive is asked for (``tau_demanded``: after the delay, before the lag and
     the limits) and the actuators' torque (``tau_applied``)."""
-    from hmpc_cli.simulator import Simulator
+    from hmpc_cli.simulator import open_simulator
 
     r, controller, loop, plant = parts.rollout, parts.controller, parts.joint_loop, parts.plant
     reference, measure, setup, dt, K = parts.reference, parts.measure, parts.setup, parts.dt, parts.steps
     progress, report_every, deadline_s = parts.progress, parts.report_every, parts.deadline_s
-    with Simulator(setup, dt) as sim:
+    with open_simulator(setup, dt, parts.engine) as sim:
         if plant.coulomb.any():
             sim.set_joint_friction(plant.coulomb)
         q, dq = sim.state()

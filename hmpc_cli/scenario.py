@@ -211,10 +211,14 @@ def load_scenario(path: str | Path, overrides: list[str] | tuple[str, ...] = ())
 
 
 def check_extras(config: ScenarioConfig, path: Path) -> None:
-    """A controller whose library is an optional extra (crocoddyl_mpc) needs it installed: one line that
-    names the extra, when the file is read."""
+    """An engine or a controller whose library is an optional extra (simulation.engine: mujoco,
+    crocoddyl_mpc) needs it installed: one line that names the extra, when the file is read."""
     import importlib.util
 
+    if config.simulation.engine == "mujoco" and importlib.util.find_spec("mujoco") is None:
+        from hmpc_cli.mujoco_simulator import MISSING as NO_MUJOCO
+
+        raise ConfigError(f"{path}: {NO_MUJOCO}")
     for name, controller in config.controllers.items():
         if controller.kind == "crocoddyl_mpc" and importlib.util.find_spec("crocoddyl") is None:
             from hmpc_cli.controllers.crocoddyl_mpc import MISSING

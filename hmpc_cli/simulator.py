@@ -1,4 +1,5 @@
-"""The plant: PyBullet in DIRECT mode, torque controlled, at the scenario's time step.
+"""The plant: PyBullet in DIRECT mode, torque controlled, at the scenario's time step (``open_simulator``
+gives it, or MuJoCo's sibling, ``mujoco_simulator``, for ``simulation.engine: mujoco``).
 
 This is the only module that imports pybullet. The robot is loaded from the same URDF text as the
 controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``; PyBullet's
@@ -57,6 +58,16 @@ def import_pybullet():
     with open(os.devnull, "w") as devnull, _redirected(2, devnull.fileno()):
         import pybullet
     return pybullet
+
+
+def open_simulator(setup: RobotSetup, dt_s: float, engine: str = "pybullet"):
+    """The plant on ``engine`` (``simulation.engine``): this module's PyBullet ``Simulator`` or its
+    sibling's ``mujoco_simulator.MujocoSimulator``, the same interface."""
+    if engine == "mujoco":
+        from hmpc_cli.mujoco_simulator import MujocoSimulator
+
+        return MujocoSimulator(setup, dt_s)
+    return Simulator(setup, dt_s)
 
 
 class Simulator:

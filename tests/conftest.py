@@ -108,21 +108,23 @@ def pytest_addoption(parser):
     )
 
 
-def assert_plant_step_is_euler(setup, label: str, dq_scale, states: int = 3, seed: int = 7) -> None:
-    """One whole plant step (PyBullet's stepSimulation) from random states and torques (±30 % of the
-    limits; velocities up to ``dq_scale``) equals semi-implicit Euler on the plant model's forward
-    dynamics: the velocity to 1e-8 of its change, the position to 1e-10 rad."""
+def assert_plant_step_is_euler(
+    setup, label: str, dq_scale, states: int = 3, seed: int = 7, engine: str = "pybullet"
+) -> None:
+    """One whole plant step (PyBullet's stepSimulation, or MuJoCo's mj_step with ``engine``) from random
+    states and torques (±30 % of the limits; velocities up to ``dq_scale``) equals semi-implicit Euler on
+    the plant model's forward dynamics: the velocity to 1e-8 of its change, the position to 1e-10 rad."""
     import numpy as np
 
     from hmpc_cli.robots.model import RobotModel
-    from hmpc_cli.simulator import Simulator
+    from hmpc_cli.simulator import open_simulator
 
     model = RobotModel.plant_model(setup)
     rng = np.random.default_rng(seed)
     lo = np.maximum(setup.limits.lower_rad, -np.pi)
     hi = np.minimum(setup.limits.upper_rad, np.pi)
     dt = 1e-3
-    with Simulator(setup, dt) as sim:
+    with open_simulator(setup, dt, engine) as sim:
         for _ in range(states):
             q, dq = rng.uniform(lo, hi), rng.uniform(-1, 1, setup.n) * dq_scale
             tau = rng.uniform(-0.3, 0.3, setup.n) * setup.limits.torque_nm
