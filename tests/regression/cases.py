@@ -60,6 +60,21 @@ CASES = {
     "baxter": (CONFIGS / "examples" / "baxter.yaml", [], ALL),
     "tiago": (None, [], ALL),
 }
+# the paper's two claims on the second engine (issue 35), where the optional extra is installed
+MUJOCO = importlib.util.find_spec("mujoco") is not None
+if MUJOCO:
+    CASES["payload_short_mujoco"] = (
+        CONFIGS / "ci" / "payload_short.yaml",
+        ["simulation.engine=mujoco"],
+        ["osc", "dynamic_mpc"],
+    )
+    CASES["singularity_mujoco"] = (
+        CONFIGS / "singularity.yaml",
+        ["simulation.engine=mujoco"],
+        ["hierarchical_ik", "kinematic_mpc"],
+    )
+PAYLOAD_CASES = ["payload_short", *(["payload_short_mujoco"] if MUJOCO else [])]
+SINGULARITY_CASES = ["singularity", *(["singularity_mujoco"] if MUJOCO else [])]
 # the cases whose figures are frozen in references.json (the claim tests read every case)
 REFERENCE_CASES = ("payload_short", "singularity")
 

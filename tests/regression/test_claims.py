@@ -38,7 +38,20 @@ import pytest
 
 from hmpc_cli.metrics import compute_metrics
 from tests.conftest import DYNAMIC_MPC_BEFORE_ISSUE_27
-from tests.regression.cases import ALL, BASELINES, CASES, CROCODDYL, CROCODDYL_OVERRIDES, grouped, metrics, on, rollout
+from tests.regression.cases import (
+    ALL,
+    BASELINES,
+    CASES,
+    CROCODDYL,
+    CROCODDYL_OVERRIDES,
+    MUJOCO,
+    PAYLOAD_CASES,
+    SINGULARITY_CASES,
+    grouped,
+    metrics,
+    on,
+    rollout,
+)
 
 pytestmark = pytest.mark.slow  # every case is a closed-loop simulation of seconds
 
@@ -52,7 +65,7 @@ def test_no_controller_chatters_faults_or_fails(case, controller):
     m = metrics(case, controller)
     assert m["chatter_share"] <= CHATTER, f"{case}/{controller}: chatter on {m['chatter_share']:.1%} of ticks"
     assert np.isnan(m["diverged_at_s"])
-    if case != "singularity":  # where the IK's velocity fault is the point
+    if not case.startswith("singularity"):  # where the IK's velocity fault is the point
         assert not m["velocity_fault"], f"{case}/{controller}: velocity fault"
     assert m["solver_failures"] == 0, f"{case}/{controller}: {m['solver_failures']} failed QPs"
 
@@ -62,10 +75,10 @@ def _errors(case, controller):
     return m["accumulated_position_error_m"], m["accumulated_orientation_error_rad"]
 
 
-@grouped("payload_short")
-def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel():
-    mpc, osc = metrics("payload_short", "dynamic_mpc"), metrics("payload_short", "osc")
-    (pos, ori), (pos_osc, ori_osc) = _errors("payload_short", "dynamic_mpc"), _errors("payload_short", "osc")
+@pytest.mark.parametrize("case", [on(c) for c in PAYLOAD_CASES])
+def test_dynamic_mpc_holds_the_hierarchy_osc_loses_under_the_parcel(case):
+    mpc, osc = metrics(case, "dynamic_mpc"), metrics(case, "osc")
+    (pos, ori), (pos_osc, ori_osc) = _errors(case, "dynamic_mpc"), _errors(case, "osc")
     assert osc["saturated_steps"] > 0  # the case is one where OSC saturates
     assert pos <= 0.5 * pos_osc and ori <= 0.1 * ori_osc
     assert mpc["torque_step_mean_ratio"] <= 3.0 * osc["torque_step_mean_ratio"]
@@ -216,11 +229,11 @@ def test_the_posture_task_costs_osc_at_most_five_percent(case):
     )
 
 
-@grouped("singularity")
-def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik():
-    assert metrics("singularity", "hierarchical_ik")["velocity_fault"]
-    assert not metrics("singularity", "kinematic_mpc")["velocity_fault"]
-    ik, mpc = rollout("singularity", "hierarchical_ik"), rollout("singularity", "kinematic_mpc")
+@pytest.mark.parametrize("case", [on(c) for c in SINGULARITY_CASES])
+def test_kinematic_mpc_passes_the_singularity_that_faults_the_ik(case):
+    assert metrics(case, "hierarchical_ik")["velocity_fault"]
+    assert not metrics(case, "kinematic_mpc")["velocity_fault"]
+    ik, mpc = rollout(case, "hierarchical_ik"), rollout(case, "kinematic_mpc")
     t_pass = ik.t[np.argmin(np.abs(ik.q[:, 4]))]  # the IK's closest approach to q5 = 0
     away = np.abs(ik.t - t_pass) > 0.75
     for quantity in ("position_error", "orientation_error"):
@@ -240,6 +253,25 @@ def test_kinematic_mpc_keeps_its_acceleration_limits_through_the_singularity():
     settled = mpc.t[1:] >= mpc.t[-1] - 0.4
     acc = np.abs(np.diff(mpc.dq, axis=0) / mpc.dt)[settled] / limits
     assert acc.max() < 0.05, f"still {acc.max():.2f} of a limit in the final dwell: a limit cycle"
+
+
+@pytest.mark.skipif(not MUJOCO, reason="the optional extra mujoco is not installed")
+@pytest.mark.parametrize(
+    "case, reference", [on("payload_short_mujoco", "payload_short"), on("singularity_mujoco", "singularity")]
+)
+def test_on_mujoco_the_ideal_plant_gives_pybullets_figures(case, reference):
+    """Issue 35: both engines step the model's semi-implicit Euler, so on the ideal plant MuJoCo's closed
+    loops are PyBullet's (the frozen references) to far below any claim's margin (measured: at most 7e-13
+    relative over the guarded figures; the two part only where a joint limit or friction acts, which these
+    paths never reach)."""
+    import json
+    from pathlib import Path
+
+    refs = json.loads((Path(__file__).with_name("references.json")).read_text())[reference]
+    for controller in CASES[case][2]:
+        m = metrics(case, controller)
+        for key in ("accumulated_position_error_m", "accumulated_orientation_error_rad", "max_torque_ratio"):
+            assert m[key] == pytest.approx(refs[controller][key], rel=1e-8), f"{controller} {key}"
 
 
 def test_the_papers_explicit_euler_rings_and_the_metrics_show_it():
