@@ -22,7 +22,7 @@ the mean torque step over the limits, one line per controller; a cross marks a r
 ``table.md``, and ``timing.json`` (its wall time, the calibration rows before and after, the time scaled to a
 0.12 ms row). The folder appears only when everything is done (an interrupted study leaves nothing).
 
-    python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...]
+    python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...] [--engine mujoco]
     python experiments/robustness.py --replot RESULTS_DIR   (redraw a finished study's plot and table)
 """
 
@@ -218,6 +218,9 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="simulations at once (default 2)")
     parser.add_argument("--only", nargs="*", default=None, help="effects to run (the ideal plant always runs)")
     parser.add_argument("--results-dir", default=str(ROOT / "results"))
+    parser.add_argument(
+        "--engine", choices=["pybullet", "mujoco"], default=None, help="the plant's engine (default: the scenario's)"
+    )
     parser.add_argument("--replot", metavar="DIR", help="redraw robustness.png and table.md of a finished study")
     args = parser.parse_args()
     if args.replot:
@@ -237,12 +240,15 @@ def main() -> None:
     from hmpc_cli.robots.robot import build_robot_setup
 
     source = Path(args.scenario)
-    base = api.load(source)  # a wrong scenario is refused here, before anything is made
+    engine = [] if args.engine is None else [f"simulation.engine={args.engine}"]
+    base = api.load(
+        source, overrides=engine
+    )  # a wrong scenario (or a missing extra) is refused here, before anything is made
     limits = build_robot_setup(base).limits
     grid = points(list(limits.torque_nm), list(limits.velocity_rad_s))
     if args.only:
         grid = [p for p in grid if p[0] in ("ideal", *args.only)]
-    common = [] if args.duration is None else [f"simulation.duration_s={args.duration:g}"]
+    common = engine + ([] if args.duration is None else [f"simulation.duration_s={args.duration:g}"])
     from hmpc_cli import calibration
 
     row_start = calibration.measure()["median_ms"]  # the machine's speed, for a scaled wall time (issue 33)

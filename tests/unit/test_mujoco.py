@@ -118,3 +118,21 @@ def test_without_the_extra_the_scenario_names_it(monkeypatch):
         load_scenario(PAYLOAD, ["simulation.engine=mujoco"])
     message = str(info.value)
     assert "simulation.engine: mujoco" in message and "optional extra 'mujoco'" in message and "\n" not in message
+
+
+def test_a_sweep_over_the_engine_runs_both_and_they_agree(tmp_path):
+    from hmpc_cli import api
+
+    result = api.sweep(
+        CONFIGS / "ci" / "payload_short.yaml",
+        {"simulation.engine": ["pybullet", "mujoco"]},
+        overrides={"simulation.duration_s": 1.0},  # the start dwell and a move
+        controllers=["osc"],
+        jobs=1,
+        results_dir=tmp_path,
+        plots=False,
+    )
+    summary = result.summary
+    assert sorted(summary["simulation.engine"]) == ["mujoco", "pybullet"]
+    errors = summary.set_index("simulation.engine")["accumulated_position_error_m"]
+    assert errors["pybullet"] > 1e-3 and errors["mujoco"] == pytest.approx(errors["pybullet"], rel=1e-9)
