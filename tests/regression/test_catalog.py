@@ -1,5 +1,5 @@
 """Every fixed-base arm of the usual packages loads and runs every controller (issue 29): for each arm
-of tests/regression/catalog.py, one plant step is the model's semi-implicit Euler step to 1e-8, and the
+of tests/regression/catalog.py, one plant step (PyBullet's and MuJoCo's) is the model's semi-implicit Euler step to 1e-8, and the
 small Cartesian move gives no velocity fault, no chatter, no failed QP and no divergence with every
 controller. The table of what each needed and tracked: ``python experiments/catalog.py``
 (docs/catalog.md)."""
@@ -16,16 +16,17 @@ from hmpc_cli.robots.robot import build_robot_setup
 from hmpc_cli.runner import simulate
 from hmpc_cli.scenario import load_scenario
 from tests.conftest import assert_plant_step_is_euler
-from tests.regression.cases import ALL
+from tests.regression.cases import ALL, MUJOCO
 from tests.regression.catalog import CATALOG, catalog_scenario
 
 pytestmark = pytest.mark.slow
 
 
+@pytest.mark.parametrize("engine", ["pybullet", *(["mujoco"] if MUJOCO else [])])
 @pytest.mark.parametrize("robot", list(CATALOG))
-def test_one_plant_step_is_the_models_semi_implicit_euler_step(robot):
+def test_one_plant_step_is_the_models_semi_implicit_euler_step(robot, engine):
     setup = build_robot_setup(load_scenario(catalog_scenario(robot)))
-    assert_plant_step_is_euler(setup, robot, np.minimum(setup.limits.velocity_rad_s, 2.0))
+    assert_plant_step_is_euler(setup, robot, np.minimum(setup.limits.velocity_rad_s, 2.0), engine=engine)
 
 
 @cache
