@@ -99,6 +99,20 @@ def write_scenario(tmp_path: Path):
     return write
 
 
+@pytest.fixture
+def hide_modules(monkeypatch):
+    """``hide_modules("crocoddyl")``: importlib.util.find_spec answers None for these modules, as where
+    an optional extra is not installed."""
+    import importlib.util
+
+    real = importlib.util.find_spec
+
+    def hide(*names: str) -> None:
+        monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name in names else real(name, *a))
+
+    return hide
+
+
 def pytest_addoption(parser):
     parser.addoption(
         "--regen-references",

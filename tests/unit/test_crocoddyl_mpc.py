@@ -3,8 +3,6 @@ reference stage by stage, its plan keeps the torque limits, a build of Crocoddyl
 Pinocchio's dynamics is refused, and without the extra installed a scenario that asks for it gets one
 line naming the extra."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -66,9 +64,8 @@ def test_a_crocoddyl_that_does_not_compute_pinocchios_dynamics_is_refused(monkey
         _build()
 
 
-def test_without_the_extra_the_scenario_names_it(monkeypatch):
-    real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "crocoddyl" else real(name, *a))
+def test_without_the_extra_the_scenario_names_it(hide_modules):
+    hide_modules("crocoddyl")
     with pytest.raises(ConfigError) as info:
         load_scenario(SHORT, ["controllers.croc={kind: crocoddyl_mpc}"])
     message = str(info.value)

@@ -2,8 +2,6 @@
 Euler step; the same torques give the same motion as PyBullet's plant; friction and joint limits act
 as PyBullet's do; without the extra a scenario that asks for it gets one line naming it."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 
@@ -111,9 +109,8 @@ def test_a_joint_driven_into_its_limit_stops_there():
             assert q[5] >= setup.limits.upper_rad[5] - 2e-3 and abs(dq[5]) < 1e-2, engine
 
 
-def test_without_the_extra_the_scenario_names_it(monkeypatch):
-    real = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mujoco" else real(name, *a))
+def test_without_the_extra_the_scenario_names_it(hide_modules):
+    hide_modules("mujoco")
     with pytest.raises(ConfigError) as info:
         load_scenario(PAYLOAD, ["simulation.engine=mujoco"])
     message = str(info.value)
