@@ -23,6 +23,7 @@ the mean torque step over the limits, one line per controller; a cross marks a r
 0.12 ms row). The folder appears only when everything is done (an interrupted study leaves nothing).
 
     python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...] [--engine mujoco]
+                                     [-c osc,dynamic_mpc,...]
     python experiments/robustness.py --replot RESULTS_DIR   (redraw a finished study's plot and table)
 """
 
@@ -92,6 +93,13 @@ def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
         return names, []
     copy = {**(controllers[dynamic[0]] or {}), "kind": "dynamic_mpc"}
     return [*names, COMPENSATED], [f"controllers.{COMPENSATED}={json.dumps(copy)}"]
+
+
+def _is_dynamic(source: Path, name: str) -> bool:
+    from hmpc_cli import yamlio
+
+    controllers = (yamlio.loads(source.read_text()) or {}).get("controllers") or {}
+    return name in controllers and (controllers[name] or {}).get("kind", name) == "dynamic_mpc"
 
 
 def plot(path: Path, rows: list[dict]) -> None:
@@ -221,6 +229,13 @@ def main() -> None:
     parser.add_argument(
         "--engine", choices=["pybullet", "mujoco"], default=None, help="the plant's engine (default: the scenario's)"
     )
+    parser.add_argument(
+        "-c",
+        "--controllers",
+        default=None,
+        help="comma-separated: these of the scenario's controllers only (default: every one; the compensated "
+        "copy comes with the dynamic MPC)",
+    )
     parser.add_argument("--replot", metavar="DIR", help="redraw robustness.png and table.md of a finished study")
     args = parser.parse_args()
     if args.replot:
@@ -254,6 +269,13 @@ def main() -> None:
     row_start = calibration.measure()["median_ms"]  # the machine's speed, for a scaled wall time (issue 33)
     started = time.perf_counter()
     names, copy = compensated_copy(source)
+    if args.controllers:
+        wanted = args.controllers.split(",")
+        unknown = [c for c in wanted if c not in names]
+        if unknown:
+            raise SystemExit(f"--controllers: {', '.join(unknown)} not in {source} (it has {', '.join(names)})")
+        keep_copy = COMPENSATED in wanted or any(_is_dynamic(source, n) for n in wanted)  # with a dynamic MPC
+        names = [n for n in names if n in wanted or (n == COMPENSATED and keep_copy)]
     common += copy
     with RunDirectory(Path(args.results_dir) / "robustness" / base.name) as run:
         tasks = []
