@@ -162,8 +162,12 @@ class QpOsc:
     def tick_inputs(self, k: int, q: np.ndarray, dq: np.ndarray) -> tuple:
         """What a tick's QPs are made of, at reference index k and state (q, dq): OSC's torque, the
         stacked task Jacobian and acceleration targets, M = L Lᵀ's L and L⁻ᵀ, the posture's q̈, q̈'s box."""
-        stack = self.stack
         tau_osc = self.osc.compute_torque(k, q, dq)  # the model and every task updated at (q, dq)
+        return (tau_osc, *self._qp_parts(q, dq), *self._acceleration_box(q, dq))
+
+    def _qp_parts(self, q: np.ndarray, dq: np.ndarray) -> tuple:
+        """The task Jacobian and targets, L and L⁻ᵀ, the posture's q̈ (the model and the tasks updated)."""
+        stack = self.stack
         J = stack.J
         a = stack.acceleration + stack.stacked_kd * (stack.velocity - J @ dq) + stack.stacked_kp * stack.error
         a -= stack.drift
@@ -172,13 +176,13 @@ class QpOsc:
         a_post = -self.osc.null_space_damping * dq
         if self.osc.null_space_stiffness:
             a_post += self.osc.null_space_stiffness * (self.osc.posture - q)
-        return (tau_osc, J, a, L, L_inv_T, a_post, *self._acceleration_box(q, dq))
+        return J, a, L, L_inv_T, a_post
 
     def compute_torque(self, k: int, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         model = self.model
-        inputs = self.tick_inputs(k, q, dq)
-        tau_osc, lo_a, hi_a = inputs[0], inputs[-2], inputs[-1]
+        tau_osc = self.osc.compute_torque(k, q, dq)  # the model and every task updated at (q, dq)
+        lo_a, hi_a = self._acceleration_box(q, dq)
         t1 = time.perf_counter()
         if self.lexicographic:  # OSC's torque, where it keeps every limit, is the hierarchy's optimum
             ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
@@ -187,7 +191,7 @@ class QpOsc:
                 self.last_stats = StepStats(status=UNCONSTRAINED)
                 self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
                 return tau_osc
-        tau, stats = self.solve_levels(*inputs)
+        tau, stats = self.solve_levels(tau_osc, *self._qp_parts(q, dq), lo_a, hi_a)
         build = time.perf_counter() - t1 - stats.solve_time_s
         stats.timings_s = {"nominal": t1 - t0, "solve": stats.solve_time_s, "build": build}
         self.last_stats = stats
