@@ -95,13 +95,6 @@ def compensated_copy(source: Path) -> tuple[list[str], list[str]]:
     return [*names, COMPENSATED], [f"controllers.{COMPENSATED}={json.dumps(copy)}"]
 
 
-def _is_dynamic(source: Path, name: str) -> bool:
-    from hmpc_cli import yamlio
-
-    controllers = (yamlio.loads(source.read_text()) or {}).get("controllers") or {}
-    return name in controllers and (controllers[name] or {}).get("kind", name) == "dynamic_mpc"
-
-
 def plot(path: Path, rows: list[dict]) -> None:
     from hmpc_cli.plots import pyplot
 
@@ -274,7 +267,8 @@ def main() -> None:
         unknown = [c for c in wanted if c not in names]
         if unknown:
             raise SystemExit(f"--controllers: {', '.join(unknown)} not in {source} (it has {', '.join(names)})")
-        keep_copy = COMPENSATED in wanted or any(_is_dynamic(source, n) for n in wanted)  # with a dynamic MPC
+        kinds = {name: c.kind for name, c in base.controllers.items()}
+        keep_copy = COMPENSATED in wanted or any(kinds.get(n) == "dynamic_mpc" for n in wanted)  # with one
         names = [n for n in names if n in wanted or (n == COMPENSATED and keep_copy)]
     common += copy
     with RunDirectory(Path(args.results_dir) / "robustness" / base.name) as run:

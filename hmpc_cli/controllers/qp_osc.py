@@ -130,7 +130,6 @@ class QpOsc:
         self.h = float(horizon) if horizon is not None else LIMIT_HORIZON_TICKS * dt_s
         self.identity = np.eye(n)
         self.last_stats = StepStats()
-        self.ddq = np.zeros(n)  # the last tick's accelerations
 
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -187,7 +186,6 @@ class QpOsc:
         if self.lexicographic:  # OSC's torque, where it keeps every limit, is the hierarchy's optimum
             ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
             if np.all(np.abs(tau_osc) <= self.tau_box) and np.all(ddq_osc >= lo_a) and np.all(ddq_osc <= hi_a):
-                self.ddq = ddq_osc
                 self.last_stats = StepStats(status=UNCONSTRAINED)
                 self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
                 return tau_osc
@@ -251,7 +249,6 @@ class QpOsc:
                 N -= kept @ kept.T
         if stats.status == "ok":  # the last status a solver gave (a level it solved), else the shortcut's
             stats.status = solver_status or result.status
-        self.ddq = ddq
         tau = model.M @ ddq + model.b
         return tau.clip(-self.tau_max, self.tau_max), stats
 
