@@ -308,12 +308,6 @@ def _loop(parts: LoopParts) -> Rollout:
                 if phase not in r.timings_s:
                     r.timings_s[phase] = np.full(K, np.nan)
                 r.timings_s[phase][k] = seconds
-            p, R = measure.pose(q)
-            r.position[k] = p
-            quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, far cheaper per call)
-            r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
-            r.position_error[k] = reference.position[k] - p
-            r.orientation_error[k] = orientation_error(reference.rotation[k], R)
             r.q[k], r.dq[k] = q, dq
             r.tau_demanded[k] = tau
             if not math.isfinite(tau.dot(tau)):  # (a torque past 1e154 N·m counts as non-finite too)
@@ -329,6 +323,21 @@ def _loop(parts: LoopParts) -> Rollout:
                     r = r.truncated(k + 1)
                     r.stopped_at_s = (k + 1) * dt
                     break
+    record_poses(r, measure, reference)
     if progress is not None:
         progress(K, K)
     return r
+
+
+def record_poses(r: Rollout, measure: RobotModel, reference: Reference) -> None:
+    """The task frame's true pose and errors of every recorded tick, from its joint positions (after the
+    loop: the same figures as per tick, bit for bit, at ~14 µs a tick instead of ~30 inside the loop,
+    where each tick's controller step has pushed Pinocchio's and the interpreter's working set out of
+    the caches)."""
+    for k in range(r.steps):
+        p, R = measure.pose(r.q[k])
+        r.position[k] = p
+        quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, far cheaper per call)
+        r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
+        r.position_error[k] = reference.position[k] - p
+        r.orientation_error[k] = orientation_error(reference.rotation[k], R)
