@@ -266,6 +266,7 @@ def _camera(points: np.ndarray, path: np.ndarray | None = None, size: tuple[int,
     """A view from above, framing ``points``, from the side that shows ``path`` (the reference) the
     widest: of every 15° of yaw, the one where the path's projection spreads most (the sum of its
     two principal extents; seen edge-on a path is a line), ties to the front-right."""
+    points = np.vstack([points.min(axis=0), points.max(axis=0)])  # the views frame its box: reduced once, not per yaw
     if path is None or len(path) < 2:
         return _view(points, PREFERRED_YAW_DEG, size)
 
