@@ -221,8 +221,8 @@ def simulate(
         },
     )
     report_every = max(1, K // 200)
-    gc.collect()
-    gc.freeze()
+    gc.collect(1)  # the young generations: a full collection costs 60-70 ms a rollout in a process with
+    gc.freeze()  # hmpc's imports (more in a test run's), and old garbage frozen here is collected after
     gc_was_enabled = gc.isenabled()
     gc.disable()
     plant = Plant(config.plant, n, dt, config.robot.loop_delay_steps)
