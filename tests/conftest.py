@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +17,27 @@ DYNAMIC_MPC_BEFORE_ISSUE_27 = [
     f"controllers.dynamic_mpc.{key}"
     for key in ("horizon=10", "correction_rate_weight=0", "torque_limit_margin=1", "damping_reference=rest")
 ]
+
+
+def pytest_sessionstart(session) -> None:
+    """In a pytest-xdist worker, one of the compiled kernel modules warmed at the start, a different one on
+    each of the first two workers: in a fresh clone (numba's cache cold) the workers then compile riccati's
+    (~27 s on a 2-core machine) and the tasks' and stages' (~18 s) side by side, not one after the other
+    behind the compile lock (``hmpc_cli.kernels``) while the other worker waits on it. With the cache warm
+    this loads them (~1 s), as the first test that needs them would."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if not worker.startswith("gw"):
+        return
+    if int(worker[2:]) % 2 == 0:
+        from hmpc_cli.qp import riccati
+
+        riccati.warm_up()
+    else:
+        from hmpc_cli import tasks
+        from hmpc_cli.controllers import mpc
+
+        tasks.warm_up()
+        mpc.warm_up()
 
 
 @dataclass
