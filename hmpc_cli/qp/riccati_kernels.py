@@ -23,6 +23,10 @@ LAMBDA_FLOOR = 1e-20
 # tolerance on the input gradient (``solve_stagewise``): half an iteration's LQ solves, where nothing binds
 CORRECTOR_NEGLIGIBLE = 1e-3
 
+# a primal step this long is a full step: 0.995 × (1 / 0.995), the corrector-free step's length, is
+# 1 − 1.1e-16; it leaves (1 − α) of each residual
+FULL_STEP = 1.0 - 1e-12
+
 SOLVED, MAX_ITER, NOT_CONVEX, INFEASIBLE_BOX, NON_FINITE = 0, 1, 2, 3, 4
 
 if njit is not None:
@@ -443,6 +447,7 @@ if njit is not None:
             if not _factor(A, B, Q, S, R, Dx, Du, Pyy, Pyw, Pww, K, L, Y, Z, Rb, Sby, G, T, X):
                 return NOT_CONVEX, it
             sigma_mu = 0.0
+            exact = False  # this iteration's step is Newton's on a problem that is linear there (below)
             for corrector in range(2):
                 # the LQ step's gradient: the cost's, with the barrier's terms (module docstring)
                 for i in range(nz):
@@ -484,6 +489,7 @@ if njit is not None:
                 alpha_d = _max_step(lh, dlh, has_hi, _max_step(ll, dll, has_lo, cap))
                 if corrector == 0:
                     if m == 0:
+                        exact = True
                         break
                     gap_aff = 0.0
                     second = 0.0  # the largest |Δs Δλ| / s, and the smallest slack
@@ -507,25 +513,51 @@ if njit is not None:
                         cap = 1.0 / 0.995
                         alpha_p = _max_step(su, dsu, has_hi, _max_step(sl, dsl, has_lo, cap))
                         alpha_d = _max_step(lh, dlh, has_hi, _max_step(ll, dll, has_lo, cap))
+                        exact = True
                         break
             if m == 0:
                 alpha_p = alpha_d = 1.0
             else:
                 alpha_p = min(1.0, 0.995 * alpha_p)
                 alpha_d = min(1.0, 0.995 * alpha_d)
+            moved = 0.0  # the largest multiplier change of the step
             for i in range(nz):
                 z[i] += alpha_p * dz[i]
                 if has_lo[i]:
                     sl[i] += alpha_p * dsl[i]
                     ll[i] += alpha_d * dll[i]
+                    moved = max(moved, abs(dll[i]))
                 if has_hi[i]:
                     su[i] += alpha_p * dsu[i]
                     lh[i] += alpha_d * dlh[i]
+                    moved = max(moved, abs(dlh[i]))
             xs[0] = x0  # Δx_0 = 0: kept exact
             dsl[:] = 0.0
             dsu[:] = 0.0
             dll[:] = 0.0
             dlh[:] = 0.0
+            if (
+                exact
+                and alpha_p >= FULL_STEP
+                and (1.0 - alpha_p) * res_d + (1.0 - alpha_d) * moved <= CORRECTOR_NEGLIGIBLE * tol * scale_g
+                and (1.0 - alpha_p) * res_p <= CORRECTOR_NEGLIGIBLE * tol * scale_z
+            ):
+                # Newton's step where its second-order terms Δs Δλ are negligible (the corrector's test):
+                # the stationarity, the bounds' and the dynamics' residuals are linear in the step, so a
+                # step of length α leaves (1 − α) of them, (1 − α_d) Δλ of the multipliers' part (the dual
+                # step stops at 99.5 % of the far bounds' multipliers' way to 0: ~1e-17 here), nothing
+                # the stopping test sees; only the gap (Σ s λ, the complementarity) is not linear. Where
+                # it meets the test (against 1, not the objective: as strict or stricter) the next pass's
+                # residuals, a fifth of a one-iteration solve, would only confirm it (measured on the
+                # closed loops: ~1e-17 against the test's ~1e-8).
+                gap = 0.0
+                for i in range(nx, nz):
+                    if has_lo[i]:
+                        gap += sl[i] * ll[i]
+                    if has_hi[i]:
+                        gap += su[i] * lh[i]
+                if gap <= tol:
+                    break
         lam_start[0] = ll
         lam_start[1] = lh
         x_out[:] = xs[1:]
