@@ -186,7 +186,9 @@ def warm_up() -> None:
         x, u, none = np.zeros((N + 1, 2 * n)), np.zeros((N + 1, n)), np.zeros((0, 0))
         for nx in (2 * n, 3 * n):
             qp = StageQp(N, nx, n, nx - 2 * n)
-            for target, rho in ((none, none), (np.zeros((N, n)), np.zeros((N, n)))):
+            # the correction-rate term (rho) comes with the w-states (its weight is in the rate's), as in use
+            rho = np.zeros((N, n)) if nx > 2 * n else none
+            for target in (none, np.zeros((N, n))):
                 sk.dynamic_stagewise(
                     np.zeros((N + 1, n, n)), u, x, u, x, 1.0, np.ones(n), np.ones(n), target, rho, np.zeros(2 * n),
                     np.zeros(n), x[1:], x[1:], np.ones(n), qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu,
