@@ -20,7 +20,8 @@ every metric of ``hmpc run``, and the point's overrides, so any run can be repea
 SCENARIO`` and them), ``robustness.png`` (per effect: Σ‖e_pos‖, Σ‖e_ori‖ and
 the mean torque step over the limits, one line per controller; a cross marks a run that diverged) and
 ``table.md``, and ``timing.json`` (its wall time, the calibration rows before and after, the time scaled to a
-0.12 ms row). The folder appears only when everything is done (an interrupted study leaves nothing).
+0.12 ms row by the faster of them). The folder appears only when everything is done (an interrupted study
+leaves nothing).
 
     python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...] [--engine mujoco]
                                      [-c osc,dynamic_mpc,...]
@@ -291,7 +292,9 @@ def main() -> None:
         plot(run.tmp / "robustness.png", rows)
         wall = time.perf_counter() - started
         row_end = calibration.measure()["median_ms"]
-        factor = calibration.scale_factor(row_start)
+        # by the faster of the two rows: a row read in a passing slow moment (0.218 at the start of one run
+        # whose end read 0.150, 2026-12-22) would make the study look faster than it ran
+        factor = calibration.scale_factor(min(row_start, row_end))
         timing = {
             "wall_s": round(wall, 1),
             "workers": args.jobs,
@@ -302,7 +305,7 @@ def main() -> None:
         (run.tmp / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
     print(
         f"{run.final} ({wall:.0f} s on {args.jobs} workers; calibration row {row_start:.3f} / {row_end:.3f} ms at "
-        f"start / end: {timing['scaled_wall_s']} s scaled to a 0.12 ms row by the start's)"
+        f"start / end: {timing['scaled_wall_s']} s scaled to a 0.12 ms row by the faster)"
     )
 
 
