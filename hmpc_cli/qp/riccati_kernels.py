@@ -256,7 +256,7 @@ if njit is not None:
     @njit(cache=True, error_model="numpy")
     def _step(Ay, By, bk, x, u, out, tmp):
         """out = A' x + B' u + b: the y-states by A and B, the w-states (if any) the input."""
-        ny, nu = By.shape[0], By.shape[1]
+        ny = By.shape[0]
         _a_v(Ay, x[:ny], out[:ny])
         _a_v(By, u, tmp[:ny])
         for i in range(ny):
@@ -570,7 +570,7 @@ if njit is not None:
     @njit(cache=True, error_model="numpy")
     def recentre_stagewise(A, B, b, Q, S, R, q, r, x0, lx, ux, lu, uu, x_bar, u_bar):
         """``StageQp.recentre`` in place (see there)."""
-        N, ny, nu = B.shape[0], B.shape[1], B.shape[2]
+        N, nu = B.shape[0], B.shape[2]
         nx = Q.shape[1]
         tx = np.empty(nx)
         t2 = np.empty(nx)
