@@ -171,6 +171,41 @@ def test_warm_starts_keep_the_far_bounds_multipliers_out_of_the_denormals():
     assert abs(qp.objective(solver.x, solver.u) - f_ref) <= 1e-9 * max(1.0, abs(f_ref))
 
 
+@pytest.mark.parametrize("nw", [0, 2], ids=["general", "previous-input states"])
+@pytest.mark.parametrize("box", [1e3, 0.6], ids=["far boxes", "binding boxes"])
+def test_warm_started_ticks_end_where_the_full_stopping_test_would(box, nw):
+    """Closed-loop warm starts, tick after tick. The kernel stops after a full Newton step whose
+    second-order terms are negligible without the last residual pass (the residuals are linear in the
+    step): what it returns must be what the full test accepts. Far boxes (nothing binds, the short exit
+    every tick): handed back as a start with no iteration allowed, each solution passes the full test
+    (gradients, costates, the bounds' and dynamics' residuals and the gap evaluated afresh). Binding
+    boxes (a start is pulled 1 % inside a box, so that check does not apply there): every tenth tick
+    reaches Clarabel's optimum."""
+    from hmpc_cli.qp import riccati_kernels as rk
+
+    qp = random_qp(11, N=12, state_box=box, input_box=box, nx=4 + nw, nw=nw)
+    solver = RiccatiSolver(qp)
+    u_start, lam = np.zeros_like(solver.u_start), np.zeros_like(solver.lam)  # the kernel's own warm start
+    bound = False
+    for tick in range(100):
+        qp.x0[: qp.nx - nw] = 0.5 * np.sin(0.05 * tick + np.arange(qp.nx - nw))
+        if box > 1.0:
+            x, u = np.zeros_like(solver.x), np.zeros_like(solver.u)
+            status, _ = rk.solve_stagewise(*qp.arrays, u_start, lam, solver.tolerance, 50, x, u)
+            assert status == rk.SOLVED, (tick, status)
+            again = rk.solve_stagewise(*qp.arrays, u.copy(), lam.copy(), solver.tolerance, 0, x.copy(), u.copy())
+            assert again == (rk.SOLVED, 0), f"tick {tick}: returned as solved, but the full test fails"
+            rk.shift_warm_start(u, u_start, lam, qp.nx)
+        else:
+            status, solved, _ = solver.solve()
+            assert solved, (tick, status)
+            if tick % 10 == 0:
+                x_ref, u_ref, f_ref = reference(qp)
+                assert abs(qp.objective(solver.x, solver.u) - f_ref) <= 1e-6 * max(1.0, abs(f_ref)), tick
+                bound = bound or np.isclose(np.abs(u_ref), box, atol=1e-6).any()
+    assert box > 1.0 or bound  # the binding boxes do bind
+
+
 def test_the_solution_layout_is_states_then_inputs():
     qp = random_qp(8)
     result = QpSolver(qp, "riccati").solve()
