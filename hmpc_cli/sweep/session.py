@@ -115,7 +115,7 @@ def run_sweep(
         elif todo:
             sw.run_jobs(definition.config, names, todo, sweep_dir, workers, advance)
     except HmpcError as exc:
-        _discard_if_empty(state, created, made)
+        _discard_if_empty(state, created, made, all_jobs)
         if state["done"]:
             import shlex
 
@@ -125,20 +125,27 @@ def run_sweep(
             ) from None
         raise
     except BaseException:
-        _discard_if_empty(state, created, made)
+        _discard_if_empty(state, created, made, all_jobs)
         raise
     summary = sw.summarise(sweep_dir, definition, all_jobs)
     sw.write_sweep_plots(sweep_dir, summary, list(definition.axes), base.simulation.dt_s)
     return SweepResult(summary, sweep_dir)
 
 
-def _discard_if_empty(state: dict, created: bool, made: list[Path]) -> None:
-    """A sweep this call created that completed no run: removed (nothing to resume)."""
+def _discard_if_empty(state: dict, created: bool, made: list[Path], jobs: list) -> None:
+    """A sweep this call created that completed no run: removed (nothing to resume). The runs complete
+    are counted on disk too: a worker may have put a point in place that this process had not heard of
+    when the sweep was stopped (a Ctrl-C in that window removed a finished point with the folder)."""
+    import contextlib
     import shutil
 
+    from hmpc_cli import sweep as sw
     from hmpc_cli.results import remove_empty
 
-    if created and state["done"] == 0:
+    if "sweep_dir" in state:
+        with contextlib.suppress(OSError):
+            state["done"] = max(state.get("done", 0), len(sw.completed(state["sweep_dir"], jobs)))
+    if created and state.get("done", 0) == 0:
         shutil.rmtree(state["sweep_dir"], ignore_errors=True)
         remove_empty(made)
 

@@ -464,6 +464,28 @@ def test_workers_exit_when_the_sweep_is_killed(scenario, tmp_path):
     _wait_for(lambda: not any(_alive(p) for p in workers), 30)  # they see it and exit (else: timed out)
 
 
+def test_a_stopped_sweep_keeps_a_point_a_worker_finished_before_the_main_process_heard_of_it(tmp_path):
+    """A Ctrl-C between a worker putting a point in place and the main process hearing of it: the point
+    is counted on disk, the folder kept for a resume (it was removed with the finished point, seen once
+    in CI); a folder with no finished point is still removed."""
+    from types import SimpleNamespace
+
+    from hmpc_cli.sweep import session
+
+    jobs = [SimpleNamespace(name="mass-0"), SimpleNamespace(name="mass-1")]
+    kept = tmp_path / "kept"
+    (kept / "mass-0").mkdir(parents=True)
+    (kept / "mass-0" / "metrics.csv").write_text("controller\nosc\n")
+    state = {"sweep_dir": kept, "total": 2, "done": 0}
+    session._discard_if_empty(state, True, [], jobs)
+    assert kept.is_dir() and state["done"] == 1
+    empty = tmp_path / "empty"
+    (empty / ".partial-mass-1-123").mkdir(parents=True)
+    state = {"sweep_dir": empty, "total": 2, "done": 0}
+    session._discard_if_empty(state, True, [], jobs)
+    assert not empty.exists() and state["done"] == 0
+
+
 @pytest.mark.slow
 def test_an_interrupted_sweep_prints_its_folder_and_the_resume_command(scenario, tmp_path):
     # four points one after the other: the signal lands while some are left (with two, the second
