@@ -27,13 +27,13 @@ import numpy as np
 
 from hmpc_cli.errors import ConfigError, SimulationError
 from hmpc_cli.robots.robot import RobotSetup
+from hmpc_cli.robots.urdf import without_geometry
 
 EXTRA = "mujoco"
 MISSING = (
     f"simulation.engine: mujoco needs MuJoCo, the optional extra '{EXTRA}': "
     f'pip install -c constraints.txt -e ".[{EXTRA}]"'
 )
-_GEOMETRY = re.compile(r"<(visual|collision)\b.*?</\1>|<(visual|collision)\b[^>]*/>", re.S)
 
 
 def import_mujoco():
@@ -49,7 +49,7 @@ def mujoco_urdf(urdf: str) -> str:
     fused, none rebalanced, none taken from geometry; an inertia component below 1e-12 kg m² raised to
     it: the prepared URDF zeroes the tensors that break the triangle inequality, as PyBullet does, and
     MuJoCo refuses a moving body without inertia, the xArm6's link2 and TIAGo's arm_1_link)."""
-    text = _GEOMETRY.sub("", urdf)
+    text = without_geometry(urdf)
     extension = (
         '<mujoco><compiler discardvisual="true" fusestatic="false" balanceinertia="false" '
         'inertiafromgeom="false" boundinertia="1e-12" angle="radian"/></mujoco>'

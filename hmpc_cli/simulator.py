@@ -2,7 +2,8 @@
 gives it, or MuJoCo's sibling, ``mujoco_simulator``, for ``simulation.engine: mujoco``).
 
 This is the only module that imports pybullet. The robot is loaded from the same URDF text as the
-controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``; PyBullet's
+controller model (payload included as a fixed link) with ``URDF_USE_INERTIA_FROM_FILE``, its visual
+and collision geometry left out (nothing here touches anything; ``urdf.without_geometry``); PyBullet's
 default link damping is zeroed and its default velocity motors are switched off (they come back as
 the plant's Coulomb friction when a scenario asks for it: ``set_joint_friction``), so the dynamics are
 the rigid-body dynamics Pinocchio computes plus the URDF's viscous joint damping, which PyBullet
@@ -26,6 +27,7 @@ import numpy as np
 
 from hmpc_cli.errors import SimulationError
 from hmpc_cli.robots.robot import RobotSetup
+from hmpc_cli.robots.urdf import without_geometry
 
 
 @contextlib.contextmanager
@@ -86,7 +88,7 @@ class Simulator:
         fd, path = tempfile.mkstemp(suffix=".urdf", prefix="hmpc_plant_")
         try:
             with os.fdopen(fd, "w") as fh:
-                fh.write(setup.plant_urdf)
+                fh.write(without_geometry(setup.plant_urdf))
             self.body = p.loadURDF(
                 path, useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client
             )

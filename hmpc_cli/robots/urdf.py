@@ -146,6 +146,18 @@ def urdf_links(root: ET.Element) -> list[ET.Element]:
     return root.findall("link")
 
 
+def without_geometry(xml: str) -> str:
+    """The URDF without its links' ``<visual>`` and ``<collision>`` elements: what a simulator of the
+    joints needs (no contacts: a fixed base, no self-collision, nothing else in the world; inertias
+    from the ``<inertial>`` elements). Loading an arm's meshes took PyBullet 0.3–1.4 s a rollout
+    (UR5 0.28 s, Kinova 0.51, Baxter 1.36), its dynamics 4–6 ms."""
+    root = ET.fromstring(xml)
+    for link in urdf_links(root):
+        for element in link.findall("visual") + link.findall("collision"):
+            link.remove(element)
+    return ET.tostring(root, encoding="unicode")
+
+
 def _parse(xml: str) -> ET.Element:
     try:
         root = ET.fromstring(xml)

@@ -490,3 +490,31 @@ def test_a_mesh_outside_the_urdfs_package_is_never_read(tmp_path, caplog):
     assert "elsewhere" not in escaped.plant_urdf and "mesh file(s) not found" in caplog.text
     inside = build_robot_setup(load_scenario(scenario_for(package, "inside.urdf")))
     assert str((package.parent / "meshes" / "ok.stl").resolve()) in inside.plant_urdf
+
+
+def test_the_plant_loads_without_the_meshes_and_moves_as_with_them(tmp_path, monkeypatch):
+    """The simulator leaves the links' visual and collision geometry out (loading a meshed arm's meshes
+    was 0.3–1.4 s a rollout): nothing touches anything in it, so every step is what the same URDF
+    with its meshes steps, bit for bit."""
+    import hmpc_cli.simulator as simulator
+
+    spec = _robots_from_other_packages()["ur5"]
+    setup = build_robot_setup(load_scenario(scenario_for(tmp_path, spec["urdf"], ee_frame=spec["ee_frame"],
+                                                         initial_q_rad=[0.3, -1.3, 1.6, -1.9, -1.57, 0.2])))  # fmt: skip
+    assert "<mesh" in setup.plant_urdf
+    rng = np.random.default_rng(5)
+    torques = rng.uniform(-0.3, 0.3, (300, setup.n)) * setup.limits.torque_nm
+    runs = []
+    for strip in (simulator.without_geometry, lambda text: text):
+        monkeypatch.setattr(simulator, "without_geometry", strip)
+        with Simulator(setup, 1e-3) as sim:
+            shapes = sum(len(sim._p.getCollisionShapeData(sim.body, j, physicsClientId=sim.client)) for j in sim.joints)
+            states = []
+            for tau in torques:
+                sim.step(tau)
+                states.append(np.concatenate(sim.state()))
+        runs.append((shapes, np.array(states)))
+    (stripped_shapes, stripped), (meshed_shapes, meshed) = runs
+    assert stripped_shapes == 0 and meshed_shapes > 0
+    assert np.ptp(meshed[:, : setup.n], axis=0).min() > 1e-3  # every joint moved
+    np.testing.assert_array_equal(stripped, meshed)
