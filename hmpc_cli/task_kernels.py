@@ -2,7 +2,12 @@
 velocity level (truncated SVD) and at the acceleration level (truncated eigen-decomposition), on the
 tasks' stacked Jacobian. Every controller resolves its stack once a tick, and an MPC's nominal once
 more per stage: at these sizes (3 × 6) numpy's dispatch was most of the cost (~90 µs a resolution of
-two tasks against ~5 µs here). In a module of their own: numba's cache is invalidated whenever the
+two tasks against ~5 µs here). The decompositions are Jacobi's (one-sided for the SVD, cyclic for the
+symmetric eigenproblem), written out here rather than numba's LAPACK calls: at 3 × 3 and 3 × 6 those
+were ~3 µs each hot and several times that inside a control step (dispatch, workspace, and a code path
+the step had pushed out of the caches); the OSC step went 75 → 66 µs a tick, the kinematic MPC's
+nominal 77 → 54 (payload_realistic). Equal to LAPACK's to the condition number's rounding
+(tests/unit/test_tasks.py). In a module of their own: numba's cache is invalidated whenever the
 source file changes (see ``tasks`` for the maths and the conventions).
 
 A task's rows are ``J[start:end]``, the tasks' ends in ``ends`` (priority order). A non-finite input
@@ -48,16 +53,128 @@ if njit is not None:
                     for j in range(right.shape[0]):
                         out[i, j] += li * right[j, k]
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _rotation(alpha, beta, gamma):
+        """(c, s) of the Jacobi rotation that zeroes the off-diagonal entry γ of the symmetric 2 × 2
+        [[α, γ], [γ, β]] (the smaller of the two angles)."""
+        zeta = (beta - alpha) / (2.0 * gamma)
+        t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + np.sqrt(1.0 + zeta * zeta))
+        c = 1.0 / np.sqrt(1.0 + t * t)
+        return c, c * t
+
+    @njit(cache=True, error_model="numpy")
+    def _jacobi_rows(B, U) -> None:
+        """One-sided (Hestenes) Jacobi: rotate the rows of B (d × n) in pairs until they are orthogonal,
+        the rotations accumulated in U (d × d, from the identity): B as given = U B as left, U orthonormal
+        and the rows left σ_i v_iᵀ, an SVD (σ_i = ‖row i‖). Compact code, no LAPACK call: at 3 × 6
+        LAPACK's dispatch and the size of its code were most of the cost, the more so inside a control
+        step that has pushed it out of the caches. Stops when every pair is orthogonal to rounding
+        (|b_i·b_j| ≤ 1e-15 ‖b_i‖ ‖b_j‖), after 30 sweeps at most."""
+        d, n = B.shape
+        for i in range(d):
+            for j in range(d):
+                U[i, j] = 1.0 if i == j else 0.0
+        for _ in range(30):
+            rotated = False
+            for i in range(d - 1):
+                for j in range(i + 1, d):
+                    alpha = 0.0
+                    beta = 0.0
+                    gamma = 0.0
+                    for k in range(n):
+                        alpha += B[i, k] * B[i, k]
+                        beta += B[j, k] * B[j, k]
+                        gamma += B[i, k] * B[j, k]
+                    if abs(gamma) <= 1e-15 * np.sqrt(alpha * beta) or gamma == 0.0:
+                        continue
+                    rotated = True
+                    c, s = _rotation(alpha, beta, gamma)
+                    for k in range(n):
+                        bi = B[i, k]
+                        bj = B[j, k]
+                        B[i, k] = c * bi - s * bj
+                        B[j, k] = s * bi + c * bj
+                    for k in range(d):
+                        ui = U[k, i]
+                        uj = U[k, j]
+                        U[k, i] = c * ui - s * uj
+                        U[k, j] = s * ui + c * uj
+            if not rotated:
+                return
+
     @njit(cache=True, error_model="numpy")
     def _truncated_pinv(A, threshold, out) -> bool:
         """out = A⁺ (A: d × n), singular values at or below ``threshold`` dropped; False (out NaN) for a
-        non-finite A."""
+        non-finite A. By one-sided Jacobi on A's rows (on Aᵀ's when d > n): A = U B, B's rows
+        σ_i v_iᵀ, so A⁺ = Σ_i v_i u_iᵀ / σ_i = Σ_i b_i u_iᵀ / σ_i²."""
         if not _finite(A):
             out[:] = np.nan
             return False
-        U, s, Vt = np.linalg.svd(A, full_matrices=False)
-        _kept_sum(Vt.T, s, U, threshold, out)  # A⁺ = Σ v_k u_kᵀ / σ_k
+        d, n = A.shape
+        wide = d <= n
+        B = A.copy() if wide else A.T.copy()
+        m = B.shape[0]
+        U = np.empty((m, m))
+        _jacobi_rows(B, U)
+        out[:] = 0.0
+        for i in range(m):
+            s2 = 0.0
+            for k in range(B.shape[1]):
+                s2 += B[i, k] * B[i, k]
+            if not np.sqrt(s2) > threshold:
+                continue
+            inv = 1.0 / s2
+            for k in range(B.shape[1]):  # wide: out (n × d) += b_i u_iᵀ / σ²; tall: out (n × d) += u_i b_iᵀ / σ²
+                bk = B[i, k] * inv
+                for a in range(m):
+                    if wide:
+                        out[k, a] += bk * U[a, i]
+                    else:
+                        out[a, k] += U[a, i] * bk
         return True
+
+    @njit(cache=True, error_model="numpy")
+    def _jacobi_eigh(S, w, V) -> None:
+        """The eigen-decomposition of a symmetric S (d × d, its lower triangle read) by cyclic Jacobi
+        rotations: eigenvalues in w (unordered), eigenvectors in V's columns. Compact code, as
+        ``_jacobi_rows``; stops when every off-diagonal entry is negligible against its diagonal pair
+        (|a_pq| ≤ 1e-15 √|a_pp a_qq|, or 0), after 30 sweeps at most."""
+        d = S.shape[0]
+        A = np.empty((d, d))
+        for i in range(d):
+            for j in range(i + 1):
+                A[i, j] = S[i, j]
+                A[j, i] = S[i, j]
+            for j in range(d):
+                V[i, j] = 1.0 if i == j else 0.0
+        for _ in range(30):
+            rotated = False
+            for p in range(d - 1):
+                for q in range(p + 1, d):
+                    apq = A[p, q]
+                    if apq == 0.0 or abs(apq) <= 1e-15 * np.sqrt(abs(A[p, p] * A[q, q])):
+                        continue
+                    rotated = True
+                    c, s = _rotation(A[p, p], A[q, q], apq)
+                    for k in range(d):
+                        akp = A[k, p]
+                        akq = A[k, q]
+                        A[k, p] = c * akp - s * akq
+                        A[k, q] = s * akp + c * akq
+                    for k in range(d):
+                        apk = A[p, k]
+                        aqk = A[q, k]
+                        A[p, k] = c * apk - s * aqk
+                        A[q, k] = s * apk + c * aqk
+                    for k in range(d):
+                        vkp = V[k, p]
+                        vkq = V[k, q]
+                        V[k, p] = c * vkp - s * vkq
+                        V[k, q] = s * vkp + c * vkq
+            if not rotated:
+                break
+        for i in range(d):
+            w[i] = A[i, i]
 
     @njit(cache=True, error_model="numpy")
     def _truncated_inv_psd(S, threshold, out) -> bool:
@@ -67,12 +184,9 @@ if njit is not None:
             out[:] = np.nan
             return False
         d = S.shape[0]
-        lower = np.empty((d, d))
-        for i in range(d):
-            for j in range(i + 1):
-                lower[i, j] = S[i, j]
-                lower[j, i] = S[i, j]
-        w, V = np.linalg.eigh(lower)
+        w = np.empty(d)
+        V = np.empty((d, d))
+        _jacobi_eigh(S, w, V)
         _kept_sum(V, w, V, threshold, out)  # S⁻¹ = Σ v_k v_kᵀ / λ_k
         return True
 

@@ -259,3 +259,39 @@ def test_a_hierarchy_reuses_its_arrays_and_the_ik_command_is_not_overwritten_by_
     commands = [ik.compute(t, RobotState(state.q, state.dq)) for t in (0.5, 0.501, 0.502)]
     assert np.abs(commands[2].ddq_ref).max() > 0.0
     np.testing.assert_allclose(commands[2].ddq_ref, (commands[2].dq_ref - commands[1].dq_ref) / 1e-3)
+
+
+@pytest.mark.parametrize("shape", [(3, 6), (3, 7), (1, 6), (6, 6), (7, 7), (6, 3), (2, 2)])
+def test_the_compiled_jacobi_decompositions_are_lapacks_to_rounding(shape):
+    """The kernels' truncated pseudo-inverse (one-sided Jacobi) and truncated PSD inverse (Jacobi
+    rotations) against LAPACK's SVD and eigh, wide and tall, rank-deficient, badly scaled, thresholds
+    away from every singular value: equal to the condition number's rounding."""
+    from hmpc_cli import task_kernels
+
+    d, n = shape
+    rng = np.random.default_rng(d * 10 + n)
+    for trial in range(300):
+        A = rng.standard_normal((d, n)) * 10.0 ** rng.uniform(-3, 2)
+        if trial % 5 == 0 and d > 1:
+            A[-1] = 0.5 * A[0] + A[1]  # rank-deficient
+        if trial % 7 == 0:
+            A[0] *= 1e-4  # one tiny row
+        U, s, Vt = np.linalg.svd(A, full_matrices=False)
+        threshold = 10 ** rng.uniform(-4, -1) * np.abs(A).max()
+        keep = s > threshold
+        if np.any(np.abs(s - threshold) < 1e-3 * threshold) or not keep.any():
+            continue
+        condition = s.max() / s[keep].min()
+        pinv = np.empty((n, d))
+        assert task_kernels._truncated_pinv(A, threshold, pinv)
+        expected = (Vt[keep].T / s[keep]) @ U[:, keep].T
+        assert np.abs(pinv - expected).max() <= 1e-13 * condition * np.abs(expected).max()
+        S = A @ A.T
+        inverse = np.empty((d, d))
+        assert task_kernels._truncated_inv_psd(S, threshold**2, inverse)
+        w, V = np.linalg.eigh(S)
+        kept = w > threshold**2
+        expected = (V[:, kept] / w[kept]) @ V[:, kept].T
+        assert np.abs(inverse - expected).max() <= 1e-13 * condition**2 * np.abs(expected).max()
+    zero = np.empty((n, d))
+    assert task_kernels._truncated_pinv(np.zeros((d, n)), 1e-6, zero) and not zero.any()
