@@ -287,20 +287,55 @@ if njit is not None:
         _resolve(J, ends, targets, threshold, M_inv, True, ddq, P, projected)
 
     @njit(cache=True, error_model="numpy")
+    def _spd_inverse(M, out) -> bool:
+        """out = M⁻¹ of a symmetric positive definite M (its lower triangle read) by its Cholesky factor
+        L: M⁻¹ = L⁻ᵀ L⁻¹; False (out NaN) where M is not positive definite or not finite."""
+        n = M.shape[0]
+        L = np.zeros((n, n))
+        for j in range(n):
+            s = M[j, j]
+            for k in range(j):
+                s -= L[j, k] * L[j, k]
+            if not s > 0.0:  # (NaN included)
+                out[:] = np.nan
+                return False
+            L[j, j] = np.sqrt(s)
+            for i in range(j + 1, n):
+                s = M[i, j]
+                for k in range(j):
+                    s -= L[i, k] * L[j, k]
+                L[i, j] = s / L[j, j]
+        inv = np.zeros((n, n))  # L⁻¹, lower triangular
+        for j in range(n):
+            inv[j, j] = 1.0 / L[j, j]
+            for i in range(j + 1, n):
+                s = 0.0
+                for k in range(j, i):
+                    s -= L[i, k] * inv[k, j]
+                inv[i, j] = s / L[i, i]
+        for i in range(n):
+            for j in range(i, n):
+                s = 0.0
+                for k in range(j, n):
+                    s += inv[k, i] * inv[k, j]
+                out[i, j] = s
+                out[j, i] = s
+        return True
+
+    @njit(cache=True, error_model="numpy")
     def osc_torque(
-        J, ends, acceleration, velocity, error, drift, kp, kd, q, dq, M, b, M_inv, threshold, null_kp, null_kd,
-        posture, ddq, P, projected, tau,
+        J, ends, acceleration, velocity, error, drift, kp, kd, q, dq, M, b, threshold, null_kp, null_kd, posture,
+        M_inv, ddq, P, projected, tau,
     ):  # fmt: skip
         """The OSC torque (``controllers.osc``): each task's PD law on the reference with feed-forward
         minus the drift, a = ẍ_d + k_d (ẋ_d − J q̇) + k_p e − J̇q̇, resolved hierarchically (ddq, the
         final projector P, the projected Jacobians), τ = M ddq + b, plus the posture task's
         acceleration −k_d q̇ + k_p (posture − q) through M in the null space (Pᵀ M ·) when either gain
-        is positive. ``M_inv``: its upper triangle is read and mirrored into the lower in place
-        (Pinocchio's computeMinverse fills the upper one alone)."""
+        is positive. ``M_inv`` receives M⁻¹ (by Cholesky, ``_spd_inverse``: Pinocchio's computeMinverse
+        cost ~4 µs a call hot and ~10 inside a control step; NaN where M is not positive definite).
+        Every output is written in place."""
         m, n = J.shape
-        for i in range(n):
-            for j in range(i):
-                M_inv[i, j] = M_inv[j, i]
+        _spd_inverse(M, M_inv)
         a = np.empty(m)
         for r in range(m):
             a[r] = acceleration[r] + kd[r] * (velocity[r] - _row_dot(J, r, dq)) + kp[r] * error[r] - drift[r]

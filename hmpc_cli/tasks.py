@@ -267,5 +267,5 @@ def _resolve_tiny() -> None:
     task_kernels.hierarchical_velocity(J, ends, targets, 1e-6, np.ones(3), True, out, P, projected)
     task_kernels.hierarchical_acceleration(J, ends, targets, np.eye(3), 1e-6, out, P, projected)
     ones, M = np.ones(3), np.eye(3)
-    task_kernels.osc_torque(J, ends, ones, ones, ones, ones, ones, ones, ones, ones, M, ones, M, 1e-6, 1.0, 1.0, ones,
-                            out, P, projected, np.zeros(3))  # fmt: skip
+    task_kernels.osc_torque(J, ends, ones, ones, ones, ones, ones, ones, ones, ones, M, ones, 1e-6, 1.0, 1.0, ones,
+                            np.zeros((3, 3)), out, P, projected, np.zeros(3))  # fmt: skip

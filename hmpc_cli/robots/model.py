@@ -136,12 +136,6 @@ class RobotModel:
         np.copyto(M, M.T, where=self._lower)
         return M
 
-    def inverse_mass_matrix_upper(self, q: np.ndarray) -> np.ndarray:
-        """M(q)⁻¹'s upper triangle as Pinocchio's ABA-based inverse computes it (the rest undefined; in
-        Pinocchio's data, overwritten by the next call), for a compiled caller that mirrors it itself
-        (``task_kernels.osc_torque``; a numpy mirror by mask costs ~2.7 µs a call)."""
-        return pin.computeMinverse(self.model, self.data, q)
-
     def gravity(self, q: np.ndarray) -> np.ndarray:
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
