@@ -50,7 +50,7 @@ class Osc:
         self.last_stats = StepStats()
         self.hierarchy = Hierarchy([t.dim for t in self.stack.tasks], model.n)
         self.projected = self.hierarchy.projected  # J^(j|pre) of the last compute_torque, stacked (MPC linearisation)
-        self._M_inv = np.zeros((model.n, model.n))  # M⁻¹ of the last compute_torque (the kernel's)
+        self.mass_inverse = np.zeros((model.n, model.n))  # M⁻¹ at the last compute_torque's q (the kernel's)
 
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -73,7 +73,7 @@ class Osc:
         osc_torque(
             stack.J, h.ends, stack.acceleration, stack.velocity, stack.error, stack.drift, stack.stacked_kp,
             stack.stacked_kd, q, dq, model.M, model.b, float(self.config.svd_threshold), self.null_space_stiffness,
-            self.null_space_damping, self.posture, self._M_inv, h.result, h.P_null, h.projected, tau,
+            self.null_space_damping, self.posture, self.mass_inverse, h.result, h.P_null, h.projected, tau,
         )  # fmt: skip
         self.last_stats = StepStats(solve_time_s=time.perf_counter() - t0)
         return tau

@@ -184,7 +184,7 @@ class QpOsc:
         lo_a, hi_a = self._acceleration_box(q, dq)
         t1 = time.perf_counter()
         if self.lexicographic:  # OSC's torque, where it keeps every limit, is the hierarchy's optimum
-            ddq_osc = np.linalg.solve(model.M, tau_osc - model.b)
+            ddq_osc = self.osc.mass_inverse @ (tau_osc - model.b)  # (np.linalg.solve: ~8 µs more a tick)
             if np.all(np.abs(tau_osc) <= self.tau_box) and np.all(ddq_osc >= lo_a) and np.all(ddq_osc <= hi_a):
                 self.last_stats = StepStats(status=UNCONSTRAINED)
                 self.last_stats.timings_s = {"nominal": t1 - t0, "solve": 0.0, "build": time.perf_counter() - t1}
