@@ -17,7 +17,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from hmpc_cli.config import ScenarioConfig
 from hmpc_cli.controllers import RobotState, build_controller
@@ -330,14 +329,22 @@ def _loop(parts: LoopParts) -> Rollout:
 
 
 def record_poses(r: Rollout, measure: RobotModel, reference: Reference) -> None:
-    """The task frame's true pose and errors of every recorded tick, from its joint positions (after the
-    loop: the same figures as per tick, bit for bit, at ~14 µs a tick instead of ~30 inside the loop,
-    where each tick's controller step has pushed Pinocchio's and the interpreter's working set out of
-    the caches)."""
-    for k in range(r.steps):
-        p, R = measure.pose(r.q[k])
-        r.position[k] = p
-        quat = pin.Quaternion(R).coeffs()  # x, y, z, w (as SciPy's as_quat, far cheaper per call)
-        r.quaternion[k] = quat if quat @ r.quaternion_desired[k] >= 0 else -quat
-        r.position_error[k] = reference.position[k] - p
-        r.orientation_error[k] = orientation_error(reference.rotation[k], R)
+    """The task frame's true pose and errors of every recorded tick, from its joint positions, after the
+    loop: the forward kinematics tick by tick (~3 µs a tick), the quaternions and the orientation errors
+    log(R_d Rᵀ) for all ticks at once (SciPy's ``Rotation``, vectorised). Per tick inside the loop the same
+    figures cost ~30 µs (each controller step pushes Pinocchio's and the interpreter's working set out
+    of the caches), per tick after it ~14."""
+    from scipy.spatial.transform import Rotation
+
+    K = r.steps
+    if K == 0:
+        return
+    rotations = np.empty((K, 3, 3))
+    measure.poses(r.q[:K], r.position[:K], rotations)
+    quat = Rotation.from_matrix(rotations).as_quat()  # x, y, z, w
+    flip = np.einsum("ij,ij->i", quat, r.quaternion_desired[:K]) < 0.0
+    quat[flip] *= -1.0
+    r.quaternion[:K] = quat
+    np.subtract(reference.position[:K], r.position[:K], out=r.position_error[:K])
+    relative = np.matmul(reference.rotation[:K], rotations.transpose(0, 2, 1))
+    r.orientation_error[:K] = Rotation.from_matrix(relative).as_rotvec()

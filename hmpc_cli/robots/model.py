@@ -130,6 +130,16 @@ class RobotModel:
         oMf = pin.updateFramePlacement(self.model, self.data, self.frame_id)  # this frame's alone
         return oMf.translation.copy(), oMf.rotation.copy()
 
+    def poses(self, q: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
+        """The task frame's position and rotation matrix at each row of q (K × n), into ``positions``
+        (K × 3) and ``rotations`` (K × 3 × 3)."""
+        model, data, frame = self.model, self.data, self.frame_id
+        for k in range(len(q)):
+            pin.forwardKinematics(model, data, q[k])
+            oMf = pin.updateFramePlacement(model, data, frame)
+            positions[k] = oMf.translation
+            rotations[k] = oMf.rotation
+
     # -- dynamics ---------------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         M = pin.crba(self.model, self.data, q).copy()

@@ -42,3 +42,29 @@ def test_osc_loses_tracking_when_the_payload_is_unknown(write_scenario):
         )
     )
     assert unknown["accumulated_position_error_m"] > 3 * known["accumulated_position_error_m"]
+
+
+def test_the_recorded_pose_and_errors_are_the_plants_kinematics_of_the_recorded_joints(slow_config):
+    """``runner.record_poses`` (after the loop, vectorised) against the plant model's forward kinematics
+    and the tasks' log(R_d Rᵀ), tick by tick; the quaternion on the desired one's side."""
+    import pinocchio as pin
+
+    from hmpc_cli.robots.model import RobotModel
+    from hmpc_cli.robots.robot import build_robot_setup
+    from hmpc_cli.runner import build_reference
+    from hmpc_cli.tasks import orientation_error
+
+    rollout = simulate(slow_config, "osc")
+    setup = build_robot_setup(slow_config)
+    plant = RobotModel.plant_model(setup)
+    reference = build_reference(slow_config, setup, ["osc"], RobotModel.controller_model(setup))[0]
+    for k in range(0, rollout.steps, 97):
+        p, R = plant.pose(rollout.q[k])
+        np.testing.assert_allclose(rollout.position[k], p, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(rollout.position_error[k], reference.position[k] - p, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            rollout.orientation_error[k], orientation_error(reference.rotation[k], R), atol=1e-13
+        )
+        quat = pin.Quaternion(R).coeffs()
+        assert rollout.quaternion[k] @ rollout.quaternion_desired[k] >= 0.0
+        np.testing.assert_allclose(abs(rollout.quaternion[k] @ quat), 1.0, atol=1e-14)
