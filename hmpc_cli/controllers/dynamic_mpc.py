@@ -65,22 +65,49 @@ from hmpc_cli.vectors import finite, max_abs_difference
 
 
 class Linearisation:
-    """The nominal over stages 0..N and its discrete linear model, kept in arrays that shift."""
+    """The nominal over stages 0..N and its discrete linear model: arrays of N + 1 stages (``x``, ``u``,
+    ``A``, ``B``, ``r``, ``J``, ``residual``, ``P_q``, ``lin_q``) that move on by one stage per ``shift``.
+
+    Each array is a window of N + 1 rows into a buffer of twice that many; a shift advances the window
+    one row (the arrays are re-pointed: hold them across a shift and they are stale), and once it
+    reaches the buffer's end its first N rows are copied back to the start, so a shift copies one stage
+    on average instead of N (the nine arrays are ~108 KB at N = 40, n = 6: ~15 µs a tick). The new last
+    stage holds whatever the buffer held there: the MPC writes it whole (``DynamicMpc._stage``)."""
+
+    NAMES = ("x", "u", "A", "B", "r", "J", "residual", "P_q", "lin_q")
 
     def __init__(self, N: int, n: int, task_rows: int) -> None:
-        self.x = np.zeros((N + 1, 2 * n))
-        self.u = np.zeros((N + 1, n))
-        self.A = np.zeros((N + 1, 2 * n, 2 * n))
-        self.B = np.zeros((N + 1, 2 * n, n))
-        self.r = np.zeros((N + 1, 2 * n))
-        self.J = np.zeros((N + 1, task_rows, n))
-        self.residual = np.zeros((N + 1, task_rows))
-        self.P_q = np.zeros((N + 1, n, n))  # the stage's task cost: q-block of P and linear term
-        self.lin_q = np.zeros((N + 1, n))
+        self.stages = N + 1
+        shapes = {
+            "x": (2 * n,),
+            "u": (n,),
+            "A": (2 * n, 2 * n),
+            "B": (2 * n, n),
+            "r": (2 * n,),
+            "J": (task_rows, n),
+            "residual": (task_rows,),
+            "P_q": (n, n),  # the stage's task cost: q-block of P and linear term
+            "lin_q": (n,),
+        }
+        self._buffers = {name: np.zeros((2 * self.stages, *shape)) for name, shape in shapes.items()}
+        self.offset = 0
+        self._point()
+
+    def _point(self) -> None:
+        o, rows = self.offset, self.stages
+        for name, buffer in self._buffers.items():
+            setattr(self, name, buffer[o : o + rows])
 
     def shift(self) -> None:
-        for a in (self.x, self.u, self.A, self.B, self.r, self.J, self.residual, self.P_q, self.lin_q):
-            a[:-1] = a[1:]
+        """Stage k + 1 becomes stage k; the last stage is left to be written."""
+        rows = self.stages
+        if self.offset + rows == 2 * rows:  # at the buffer's end: the window's later N stages to its start
+            for buffer in self._buffers.values():
+                buffer[: rows - 1] = buffer[self.offset + 1 :]
+            self.offset = 0
+        else:
+            self.offset += 1
+        self._point()
 
 
 class DynamicMpc(RecedingHorizon):

@@ -191,8 +191,8 @@ class StagewiseForm(Form):
         nw = n if cost.rate_weighted else 0
         self.nz = N * (3 * n + nw)
         qp = self.qp = StageQp(N, 2 * n + nw, n, nw)  # A and B: the [q; q̇] rows; w_{k+1} = u_k
-        # A_k and B_k are the nominal's stages 0..N−1 as they are (views: the nominal shifts in place,
-        # and nothing downstream writes them), not copied every tick
+        # A_k and B_k are the nominal's stages 0..N−1 as they are (views of the linearisation's windows,
+        # re-pointed by each build as the nominal shifts; nothing downstream writes them), not copied
         qp.A, qp.B = self.lin.A[:N], self.lin.B[:N]
         qp.R[:] = np.diag(2.0 * (cost.Q_u + cost.Q_n + cost.Q_r) * c)
         qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * cost.Q_d * c)
@@ -215,6 +215,7 @@ class StagewiseForm(Form):
         # (w̄: the torques before them, w̄_0 = u_{−1}); the state bounds and |u_k| ≤ u_max
         target = tick.damping_target
         rho = tick.rate_reference
+        qp.A, qp.B = lin.A[:N], lin.B[:N]  # (the linearisation's windows move as it shifts)
         dynamic_stagewise(
             lin.P_q, lin.lin_q, lin.x, lin.u, lin.r, cost.cost_scale, self._Q_d, self._Q_n,
             self._none if target is None else np.ascontiguousarray(target), self._none if rho is None else rho,
