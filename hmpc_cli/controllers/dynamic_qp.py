@@ -194,36 +194,43 @@ class StagewiseForm(Form):
         # A_k and B_k are the nominal's stages 0..N−1 as they are (views of the linearisation's windows,
         # re-pointed by each build as the nominal shifts; nothing downstream writes them), not copied
         qp.A, qp.B = self.lin.A[:N], self.lin.B[:N]
-        qp.R[:] = np.diag(2.0 * (cost.Q_u + cost.Q_n + cost.Q_r) * c)
-        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(2.0 * cost.Q_d * c)
+
+        # the constant blocks, diagonal (the build's kernel recentres with these very vectors)
+        def diagonal(value) -> np.ndarray:
+            return np.broadcast_to(np.asarray(value, float), (n,)).copy()
+
+        self._R_diag = diagonal(2.0 * (cost.Q_u + cost.Q_n + cost.Q_r) * c)
+        self._Q_v = diagonal(2.0 * cost.Q_d * c)
+        self._S_w = diagonal(-2.0 * cost.Q_r * c) if nw else np.zeros(n)
+        self._Q_w = diagonal(2.0 * cost.Q_r * c) if nw else np.zeros(n)
+        qp.R[:] = np.diag(self._R_diag)
+        qp.Q[1:, n : 2 * n, n : 2 * n] = np.diag(self._Q_v)
         if nw:
-            qp.S[:, :, 2 * n :] = np.diag(-2.0 * cost.Q_r * c)
-            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(2.0 * cost.Q_r * c)  # x_N has no next torque
+            qp.S[:, :, 2 * n :] = np.diag(self._S_w)
+            qp.Q[1:N, 2 * n :, 2 * n :] = np.diag(self._Q_w)  # x_N has no next torque
         self._stage_centre = np.zeros((N + 1, qp.nx))  # the nominal's x̄_k (and w̄_k), recentred on
         self._Q_d = np.broadcast_to(np.asarray(cost.Q_d, float), (n,)).copy()
         self._Q_n = np.broadcast_to(np.asarray(cost.Q_n, float), (n,)).copy()
         self._none = np.zeros((0, 0))  # an absent damping target or rate reference
 
     def build(self, x0: np.ndarray, tick: TickTerms) -> None:
-        """The QP in x and u, then recentred on the nominal (``StageQp.recentre``: its unknowns are
-        the deviations from the nominal's states, torques and, for the rate term, previous torques,
-        as the other formulations' δ)."""
+        """The QP in x and u recentred on the nominal (as ``StageQp.recentre`` would make it: its
+        unknowns are the deviations from the nominal's states, torques and, for the rate term,
+        previous torques, as the other formulations' δ), written so at once."""
         cost, N, lin, qp = self.cost, self.N, self.lin, self.qp
-        # compiled (``stage_kernels.dynamic_stagewise``), term by term: b_k = r_k (the w rows: 0); the
-        # task blocks c P_q and c lin_q on stages 1..N; −2 c Q_d v̂ (damping to the nominal's velocity);
-        # r_k = −2 c Q_n û_k; −c ρ_k on u_k and +c ρ_k on w_k (the rate term); x̄ = the nominal's states
-        # (w̄: the torques before them, w̄_0 = u_{−1}); the state bounds and |u_k| ≤ u_max
+        # compiled (``stage_kernels.dynamic_stagewise``), term by term: the task blocks c P_q and c lin_q
+        # on stages 1..N; −2 c Q_d v̂ (damping to the nominal's velocity); r_k = −2 c Q_n û_k; −c ρ_k on u_k
+        # and +c ρ_k on w_k (the rate term); x̄ = the nominal's states (w̄: the torques before them, w̄_0 =
+        # u_{−1}); the state bounds and |u_k| ≤ u_max; then each in the deviations from x̄ and û
         target = tick.damping_target
         rho = tick.rate_reference
         qp.A, qp.B = lin.A[:N], lin.B[:N]  # (the linearisation's windows move as it shifts)
         dynamic_stagewise(
-            lin.P_q, lin.lin_q, lin.x, lin.u, lin.r, cost.cost_scale, self._Q_d, self._Q_n,
+            lin.P_q, lin.lin_q, lin.x, lin.u, cost.cost_scale, self._Q_d, self._Q_n,
             self._none if target is None else np.ascontiguousarray(target), self._none if rho is None else rho,
-            x0, tick.tau_prev, tick.state_lo, tick.state_hi, self.u_max,
-            qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, self._stage_centre,
+            x0, tick.tau_prev, tick.state_lo, tick.state_hi, self.u_max, self._R_diag, self._S_w, self._Q_v,
+            self._Q_w, qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, self._stage_centre,
         )  # fmt: skip
-        x_bar = self._stage_centre
-        qp.recentre(x_bar, lin.u[:N])
         self.z_bar = None
 
     def unpack(self, delta: np.ndarray, x0: np.ndarray, G_delta: np.ndarray | None = None):

@@ -190,9 +190,9 @@ def warm_up() -> None:
             rho = np.zeros((N, n)) if nx > 2 * n else none
             for target in (none, np.zeros((N, n))):
                 sk.dynamic_stagewise(
-                    np.zeros((N + 1, n, n)), u, x, u, x, 1.0, np.ones(n), np.ones(n), target, rho, np.zeros(2 * n),
-                    np.zeros(n), x[1:], x[1:], np.ones(n), qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu,
-                    np.zeros((N + 1, nx)),
+                    np.zeros((N + 1, n, n)), u, x, u, 1.0, np.ones(n), np.ones(n), target, rho, np.zeros(2 * n),
+                    np.zeros(n), x[1:], x[1:], np.ones(n), np.ones(n), np.ones(n), np.ones(n), np.ones(n), qp.Q, qp.q,
+                    qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, np.zeros((N + 1, nx)),
                 )  # fmt: skip
 
     kernels.warm_up(sk, exercise)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hmpc_cli.qp.riccati_kernels import INFINITY
+
 try:  # numba is a core dependency
     from numba import njit
 except ImportError:  # pragma: no cover - exercised only on an incomplete install
@@ -165,58 +167,75 @@ if njit is not None:
 
     @njit(cache=True, error_model="numpy")
     def dynamic_stagewise(
-        P_q, lin_q, x_nom, u_nom, r_nom, c, Q_d, Q_n, damping_target, rho, x0_now, tau_prev, state_lo, state_hi,
-        u_max, Q, qv, r, b, x0, lx, ux, lu, uu, x_bar,
+        P_q, lin_q, x_nom, u_nom, c, Q_d, Q_n, damping_target, rho, x0_now, tau_prev, state_lo, state_hi, u_max,
+        R_diag, S_w, Q_v, Q_w, Q, qv, r, b, x0, lx, ux, lu, uu, x_bar,
     ):  # fmt: skip
-        """The dynamic MPC's stage-wise QP of a tick before recentring (``StagewiseForm.build`` of
-        ``dynamic_qp``, which documents each term), its A_k and B_k the nominal's own: the scaled task
-        costs and their linear terms, the damping towards ``damping_target`` (empty: rest), the pull to
-        the nominal torque (Q_n), the correction-rate term's linear part (``rho``, empty: none), the
-        state (with w = u_{k−1} when the state is wider than 2n) and input bounds, and the centre x̄."""
+        """The dynamic MPC's stage-wise QP of a tick (``StagewiseForm.build`` of ``dynamic_qp``, which
+        documents each term), its A_k and B_k the nominal's own, written already recentred on the
+        nominal: in the deviations from x̄ (its states and, with w = u_{k−1} when the state is wider
+        than 2n, the torques before them; written into ``x_bar``) and ū (its torques), what
+        ``StageQp.recentre`` makes of the plain terms (the scaled task costs and their linear terms,
+        the damping towards ``damping_target`` (empty: rest), the pull to the nominal torque (Q_n), the
+        correction-rate term's linear part (``rho``, empty: none), the state and input bounds) without
+        its general pass: the cost's constant blocks are the form's diagonals (R = diag ``R_diag``,
+        S_k's w block diag ``S_w``, Q_k's velocity block diag ``Q_v`` and, before stage N, its w block
+        diag ``Q_w``; the task block c P_q), and b = 0: the nominal satisfies its own linear model
+        (r_k = x̂_{k+1} − A_k x̂_k − B_k û_k; the w rows: w̄_{k+1} = û_k)."""
         N, n = r.shape[0], u_max.shape[0]
         nx = Q.shape[1]
-        for k in range(N):
+        wide = nx > 2 * n
+        for s in range(N + 1):
             for i in range(2 * n):
-                b[k, i] = r_nom[k, i]
-            for i in range(2 * n, nx):
+                x_bar[s, i] = x_nom[s, i]
+        if wide:
+            for i in range(n):
+                x_bar[0, 2 * n + i] = tau_prev[i]
+            for s in range(1, N + 1):
+                for i in range(n):
+                    x_bar[s, 2 * n + i] = u_nom[s - 1, i]
+        for k in range(N):
+            for i in range(nx):
                 b[k, i] = 0.0
         for i in range(nx):
             qv[0, i] = 0.0
         for s in range(1, N + 1):
-            for i in range(n):
+            for i in range(n):  # c P_q and its linear term, plus the task block's gradient at x̄
+                acc = 0.0
                 for j in range(n):
-                    Q[s, i, j] = P_q[s, i, j] * c
-                qv[s, i] = lin_q[s, i] * c
-            for i in range(n, nx):
-                qv[s, i] = 0.0
-            if damping_target.size:
+                    v = P_q[s, i, j] * c
+                    Q[s, i, j] = v
+                    acc += v * x_bar[s, j]
+                qv[s, i] = lin_q[s, i] * c + acc
+            for i in range(n):
+                v = Q_v[i] * x_bar[s, n + i]
+                if damping_target.size:
+                    v += damping_target[s - 1, i] * (-2.0 * Q_d[i] * c)
+                qv[s, n + i] = v
+            if wide:
                 for i in range(n):
-                    qv[s, n + i] = damping_target[s - 1, i] * (-2.0 * Q_d[i] * c)
+                    qv[s, 2 * n + i] = Q_w[i] * x_bar[s, 2 * n + i] + S_w[i] * u_nom[s, i] if s < N else 0.0
         for k in range(N):
             for i in range(n):
-                r[k, i] = u_nom[k, i] * (-2.0 * Q_n[i] * c)
+                v = u_nom[k, i] * (-2.0 * Q_n[i] * c) + R_diag[i] * u_nom[k, i]
+                if wide:
+                    v += S_w[i] * x_bar[k, 2 * n + i]
+                r[k, i] = v
         if rho.size:  # −ρ_kᵀ (u_k − w_k)
             for k in range(N):
                 for i in range(n):
                     r[k, i] -= c * rho[k, i]
                     qv[k, 2 * n + i] += c * rho[k, i]
-        for s in range(N + 1):
-            for i in range(2 * n):
-                x_bar[s, i] = x_nom[s, i]
         for i in range(2 * n):
-            x0[i] = x0_now[i]
-        if nx > 2 * n:
-            for i in range(n):
-                x0[2 * n + i] = tau_prev[i]
-                x_bar[0, 2 * n + i] = tau_prev[i]
-            for s in range(1, N + 1):
-                for i in range(n):
-                    x_bar[s, 2 * n + i] = u_nom[s - 1, i]
+            x0[i] = x0_now[i] - x_bar[0, i]
+        for i in range(2 * n, nx):
+            x0[i] = 0.0  # w_0 is the torque applied at the last tick, its own centre
         for s in range(1, N + 1):
             for i in range(2 * n):
-                lx[s, i] = state_lo[s - 1, i]
-                ux[s, i] = state_hi[s - 1, i]
+                lo = state_lo[s - 1, i]
+                hi = state_hi[s - 1, i]
+                lx[s, i] = lo - x_bar[s, i] if abs(lo) < INFINITY else lo
+                ux[s, i] = hi - x_bar[s, i] if abs(hi) < INFINITY else hi
         for k in range(N):
             for i in range(n):
-                lu[k, i] = -u_max[i]
-                uu[k, i] = u_max[i]
+                lu[k, i] = -u_max[i] - u_nom[k, i] if u_max[i] < INFINITY else -u_max[i]
+                uu[k, i] = u_max[i] - u_nom[k, i] if u_max[i] < INFINITY else u_max[i]

@@ -414,5 +414,10 @@ def test_the_compiled_stagewise_build_writes_the_numpy_qp(overrides):
         expected = _numpy_stagewise_build(mpc.form, x0, tick)
         mpc.form.build(x0, tick)
         names = ["A", "B", "b", "Q", "S", "R", "q", "r", "x0", "lx", "ux", "lu", "uu"]
+        # the kernel writes the recentred QP at once; the numpy build recentres the plain one, where the
+        # task block's gradient at the nominal is c (P_q x̂ + lin_q), a difference of terms ~1e7 times it:
+        # the two agree to those terms' rounding
+        cancelled = mpc.cost.cost_scale * max(np.abs(mpc.lin.lin_q).max(), 1.0)
         for name, a, b in zip(names, mpc.qp.arrays, expected.arrays):
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9, err_msg=name)
+            atol = max(1e-9, 8 * np.finfo(float).eps * cancelled) if name == "q" else 1e-9
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=atol, err_msg=name)
