@@ -19,6 +19,8 @@ import numpy as np
 
 from hmpc_cli.config import PlantConfig
 
+NOISE_BLOCK = 1024  # ticks of sensor noise drawn at once (``Plant.measure``)
+
 
 def _per_joint(value: float | list[float], n: int) -> np.ndarray:
     return np.full(n, float(value)) if np.isscalar(value) else np.asarray(value, dtype=float)
@@ -44,6 +46,8 @@ class Plant:
         self._steps = np.where(self.resolution > 0, self.resolution, 1.0)  # joints without a step: untouched
         self.noisy = bool(self.sigma_q.any() or self.sigma_dq.any())
         self.rng = np.random.default_rng(config.seed)
+        self._noise = np.empty((0, 2, n))  # drawn ahead, NOISE_BLOCK ticks at a time
+        self._noise_next = 0
 
     @property
     def ideal(self) -> bool:
@@ -80,8 +84,16 @@ class Plant:
         """What the encoders report: the true state plus seeded white noise, the position then rounded
         to the encoder's step (joints whose step is 0 are not rounded)."""
         if self.noisy:
-            q = q + self.sigma_q * self.rng.standard_normal(self.n)
-            dq = dq + self.sigma_dq * self.rng.standard_normal(self.n)
+            # n positions' then n velocities' draws a tick, drawn ahead NOISE_BLOCK ticks at a time: the
+            # same stream as two draws per tick (a Generator's values do not depend on how its draws
+            # are split), two calls of ~2 µs a tick fewer
+            if self._noise_next == len(self._noise):
+                self._noise = self.rng.standard_normal((NOISE_BLOCK, 2, self.n))
+                self._noise_next = 0
+            e = self._noise[self._noise_next]
+            self._noise_next += 1
+            q = q + self.sigma_q * e[0]
+            dq = dq + self.sigma_dq * e[1]
         if self.quantised:
             q = np.where(self.resolution > 0, np.round(q / self._steps) * self._steps, q)
         return q, dq

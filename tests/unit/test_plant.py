@@ -104,6 +104,20 @@ def test_the_noise_is_seeded_and_has_its_standard_deviation():
     assert not np.array_equal(other.measure(np.zeros(2), np.zeros(2))[0], samples[0][0])
 
 
+def test_the_noise_is_the_seeds_stream_in_tick_order_across_its_blocks():
+    """Drawn ahead in blocks, the noise is what two draws a tick of the seed's generator give (the
+    figures of any earlier run on the same seed), past the end of a block too."""
+    from hmpc_cli.plant import NOISE_BLOCK
+
+    n, ticks = 3, NOISE_BLOCK + 5
+    plant = Plant(PlantConfig(sensor_noise={"q_rad": 2.0, "dq_rad_s": 3.0}, seed=11), n, DT)
+    rng = np.random.default_rng(11)
+    for _ in range(ticks):
+        q, dq = plant.measure(np.ones(n), np.zeros(n))
+        np.testing.assert_array_equal(q, np.ones(n) + 2.0 * rng.standard_normal(n))
+        np.testing.assert_array_equal(dq, 3.0 * rng.standard_normal(n))
+
+
 def test_the_encoder_rounds_the_measured_position_to_its_step_and_leaves_the_velocity():
     step = 2 * np.pi / 2**17
     plant = Plant(PlantConfig(sensor_noise={"encoder_resolution_rad": [step, 0.0]}), 2, DT)
