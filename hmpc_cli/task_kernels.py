@@ -62,6 +62,20 @@ if njit is not None:
         c = 1.0 / np.sqrt(1.0 + t * t)
         return c, c * t
 
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _rotate_rows(M, i, j, c, s) -> None:
+        """Rows i and j of M ← (c row_i − s row_j, s row_i + c row_j)."""
+        for k in range(M.shape[1]):
+            mi = M[i, k]
+            mj = M[j, k]
+            M[i, k] = c * mi - s * mj
+            M[j, k] = s * mi + c * mj
+
+    @njit(cache=True, error_model="numpy", inline="always")
+    def _rotate_columns(M, i, j, c, s) -> None:
+        """Columns i and j of M ← (c col_i − s col_j, s col_i + c col_j)."""
+        _rotate_rows(M.T, i, j, c, s)
+
     @njit(cache=True, error_model="numpy")
     def _jacobi_rows(B, U) -> None:
         """One-sided (Hestenes) Jacobi: rotate the rows of B (d × n) in pairs until they are orthogonal,
@@ -89,16 +103,8 @@ if njit is not None:
                         continue
                     rotated = True
                     c, s = _rotation(alpha, beta, gamma)
-                    for k in range(n):
-                        bi = B[i, k]
-                        bj = B[j, k]
-                        B[i, k] = c * bi - s * bj
-                        B[j, k] = s * bi + c * bj
-                    for k in range(d):
-                        ui = U[k, i]
-                        uj = U[k, j]
-                        U[k, i] = c * ui - s * uj
-                        U[k, j] = s * ui + c * uj
+                    _rotate_rows(B, i, j, c, s)
+                    _rotate_columns(U, i, j, c, s)
             if not rotated:
                 return
 
@@ -156,21 +162,9 @@ if njit is not None:
                         continue
                     rotated = True
                     c, s = _rotation(A[p, p], A[q, q], apq)
-                    for k in range(d):
-                        akp = A[k, p]
-                        akq = A[k, q]
-                        A[k, p] = c * akp - s * akq
-                        A[k, q] = s * akp + c * akq
-                    for k in range(d):
-                        apk = A[p, k]
-                        aqk = A[q, k]
-                        A[p, k] = c * apk - s * aqk
-                        A[q, k] = s * apk + c * aqk
-                    for k in range(d):
-                        vkp = V[k, p]
-                        vkq = V[k, q]
-                        V[k, p] = c * vkp - s * vkq
-                        V[k, q] = s * vkp + c * vkq
+                    _rotate_columns(A, p, q, c, s)  # Gᵀ A G
+                    _rotate_rows(A, p, q, c, s)
+                    _rotate_columns(V, p, q, c, s)
             if not rotated:
                 break
         for i in range(d):
