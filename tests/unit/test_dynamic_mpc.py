@@ -421,3 +421,27 @@ def test_the_compiled_stagewise_build_writes_the_numpy_qp(overrides):
         for name, a, b in zip(names, mpc.qp.arrays, expected.arrays):
             atol = max(1e-9, 8 * np.finfo(float).eps * cancelled) if name == "q" else 1e-9
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=atol, err_msg=name)
+
+
+def test_the_linearisations_windows_shift_as_copies_would_past_the_buffers_end():
+    """``Linearisation`` advances windows into a buffer twice as long and copies back at its end: after
+    any number of shifts (three wraps here) every array holds what shifting a plain array in place
+    (``a[:-1] = a[1:]``) and writing the last stage would."""
+    from hmpc_cli.controllers.dynamic_mpc import Linearisation
+
+    N, n, rows = 4, 2, 3
+    lin = Linearisation(N, n, rows)
+    rng = np.random.default_rng(0)
+    plain = {name: rng.normal(size=getattr(lin, name).shape) for name in Linearisation.NAMES}
+    for name, value in plain.items():
+        getattr(lin, name)[:] = value
+    for _ in range(3 * (N + 1) + 2):
+        lin.shift()
+        for name, value in plain.items():
+            value[:-1] = value[1:].copy()
+            value[-1] = rng.normal(size=value.shape[1:])
+            getattr(lin, name)[-1] = value[-1]
+        for name, value in plain.items():
+            array = getattr(lin, name)
+            assert array.shape == value.shape and array.flags.c_contiguous
+            np.testing.assert_array_equal(array, value, err_msg=name)
