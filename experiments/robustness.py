@@ -23,6 +23,13 @@ the mean torque step over the limits, one line per controller; a cross marks a r
 0.12 ms row by the faster of them). The folder appears only when everything is done (an interrupted study
 leaves nothing).
 
+Reproducibility: the same code on the same machine gives the same table to the last digit. Under any
+change of arithmetic (another BLAS or CPU, or a code change at rounding level) most figures move by
+~1e-12 relative, but two kinds of row move more, and are reproducible only to that: the encoder rows
+(~1 %: rounding a position to an encoder step turns a 1e-16 difference into a whole count where a joint
+sits on a step's edge) and loops that ring or lose QPs (the uncompensated dynamic MPC on 3 ticks of
+delay: Σ‖e_pos‖ ~1 %, its count of failed QPs ~20 %; docs/measurements/2026-12-22-meshes-jacobi-poses.md).
+
     python experiments/robustness.py [SCENARIO] [--duration S] [--jobs J] [--only EFFECT ...] [--engine mujoco]
                                      [-c osc,dynamic_mpc,...]
     python experiments/robustness.py --replot RESULTS_DIR   (redraw a finished study's plot and table)
