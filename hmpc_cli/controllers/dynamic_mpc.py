@@ -56,7 +56,7 @@ from hmpc_cli.controllers.dynamic_qp import FORMS
 from hmpc_cli.controllers.estimation import DelayPredictor, StateObserver
 from hmpc_cli.controllers.mpc import RecedingHorizon, box_about, fill_task_jacobians
 from hmpc_cli.controllers.osc import Osc
-from hmpc_cli.controllers.stage_kernels import linear_stage, task_cost
+from hmpc_cli.controllers.stage_kernels import correction_rate_reference, linear_stage, task_cost
 from hmpc_cli.qp import INFINITY, QpData, QpSolver
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
@@ -140,6 +140,7 @@ class DynamicMpc(RecedingHorizon):
         self.lin = Linearisation(N, n, self.osc.stack.size)
         self.nominal_step = 0
         self.cost = DynamicCost.from_config(config, n, dt_s, self.osc.stack.weights)  # every weight, once
+        self._two_Q_c = np.broadcast_to(2.0 * self.cost.Q_c, (n,)).astype(float)  # the rate reference's weight
         self._u_hat_prev: np.ndarray | None = None  # the nominal's torque at the last tick (û_{−1})
         self.semi_implicit = config.discretization == "semi_implicit"
         self.full_jacobians = config.task_jacobians == "full"
@@ -223,10 +224,9 @@ class DynamicMpc(RecedingHorizon):
         if not self.cost.correction_weighted:
             return None
         u_hat = self.lin.u[: self.N]
+        before = self._u_hat_prev if self._u_hat_prev is not None else u_hat[0]
         rho = np.empty_like(u_hat)
-        rho[0] = u_hat[0] - (self._u_hat_prev if self._u_hat_prev is not None else u_hat[0])
-        np.subtract(u_hat[1:], u_hat[:-1], out=rho[1:])
-        rho *= 2.0 * self.cost.Q_c
+        correction_rate_reference(u_hat, before, self._two_Q_c, rho)  # (four numpy calls: ~10 µs in the loop)
         return rho
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:

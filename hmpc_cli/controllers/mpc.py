@@ -184,6 +184,7 @@ def warm_up() -> None:
                 qp.Q, qp.q, qp.r, qp.b, qp.x0, qp.lx, qp.ux, qp.lu, qp.uu, centre, u_centre,
             )  # fmt: skip
         x, u, none = np.zeros((N + 1, 2 * n)), np.zeros((N + 1, n)), np.zeros((0, 0))
+        sk.correction_rate_reference(u[:N], u[0], np.ones(n), np.zeros((N, n)))
         for nx in (2 * n, 3 * n):
             qp = StageQp(N, nx, n, nx - 2 * n)
             # the correction-rate term (rho) comes with the w-states (its weight is in the rate's), as in use

@@ -166,6 +166,16 @@ if njit is not None:
                 u_centre[s, i] = v_nom[s, i] - v_nom[s - 1, i]
 
     @njit(cache=True, error_model="numpy")
+    def correction_rate_reference(u_hat, u_before, weight, out) -> None:
+        """out_k = weight ∘ (û_k − û_{k−1}) for k = 0..N−1 (û: N × n, û_{−1} = ``u_before``)."""
+        N, n = out.shape
+        for i in range(n):
+            out[0, i] = (u_hat[0, i] - u_before[i]) * weight[i]
+        for k in range(1, N):
+            for i in range(n):
+                out[k, i] = (u_hat[k, i] - u_hat[k - 1, i]) * weight[i]
+
+    @njit(cache=True, error_model="numpy")
     def dynamic_stagewise(
         P_q, lin_q, x_nom, u_nom, c, Q_d, Q_n, damping_target, rho, x0_now, tau_prev, state_lo, state_hi, u_max,
         R_diag, S_w, Q_v, Q_w, Q, qv, r, b, x0, lx, ux, lu, uu, x_bar,
