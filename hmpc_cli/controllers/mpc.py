@@ -185,6 +185,8 @@ def warm_up() -> None:
             )  # fmt: skip
         x, u, none = np.zeros((N + 1, 2 * n)), np.zeros((N + 1, n)), np.zeros((0, 0))
         sk.correction_rate_reference(u[:N], u[0], np.ones(n), np.zeros((N, n)))
+        for a_max in (np.zeros(0), np.ones(n)):
+            sk.acceleration_box(lin, lin, -np.ones(n), np.ones(n), np.ones(n), 0.01, a_max, np.zeros(n), np.zeros(n))
         for nx in (2 * n, 3 * n):
             qp = StageQp(N, nx, n, nx - 2 * n)
             # the correction-rate term (rho) comes with the w-states (its weight is in the rate's), as in use

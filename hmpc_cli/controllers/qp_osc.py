@@ -39,7 +39,9 @@ from scipy.linalg import solve_triangular
 
 from hmpc_cli.config import OscConfig, QpOscConfig, TaskConfig
 from hmpc_cli.controllers.base import Command, RobotState, StepStats
+from hmpc_cli.controllers.mpc import warm_up
 from hmpc_cli.controllers.osc import Osc
+from hmpc_cli.controllers.stage_kernels import acceleration_box
 from hmpc_cli.qp import INFINITY, QpData, QpResult, QpSolver
 from hmpc_cli.robots.model import RobotModel
 from hmpc_cli.robots.robot import JointLimits
@@ -126,10 +128,12 @@ class QpOsc:
         self.q_hi = np.clip(limits.upper_rad, -INFINITY, INFINITY)
         accelerations = limits.acceleration_rad_s2 if config.acceleration_limits else None
         self.a_max = None if accelerations is None else np.asarray(accelerations, float)
+        self._a_max = np.zeros(0) if self.a_max is None else self.a_max  # (the kernel's: empty for none)
         horizon = config.limit_horizon_s
         self.h = float(horizon) if horizon is not None else LIMIT_HORIZON_TICKS * dt_s
         self.identity = np.eye(n)
         self.last_stats = StepStats()
+        warm_up()  # the acceleration box's kernel (stage_kernels) compiled or loaded before any timed step
 
     def reset(self, state: RobotState) -> None:
         self.last_stats = StepStats()
@@ -146,17 +150,9 @@ class QpOsc:
         the next tick's velocity and position within their limits) it takes a joint's whole acceleration
         away in one tick, a torque step. The acceleration limits if asked for. Where the position bounds
         would cross (a joint past a limit) the velocity's hold."""
-        h = self.h
-        v_lo = np.maximum(-self.v_max, (self.q_lo - q) / h)
-        v_hi = np.minimum(self.v_max, (self.q_hi - q) / h)
-        crossed = v_lo > v_hi
-        v_lo = np.where(crossed, -self.v_max, v_lo)
-        v_hi = np.where(crossed, self.v_max, v_hi)
-        lo, hi = (v_lo - dq) / h, (v_hi - dq) / h
-        if self.a_max is not None:
-            lo, hi = np.maximum(lo, -self.a_max), np.minimum(hi, self.a_max)
-            lo = np.minimum(lo, hi)  # a velocity past its limit: brake at the acceleration limit
-        return lo, hi
+        lo, hi = np.empty(self.n), np.empty(self.n)  # compiled (stage_kernels; in numpy ~10 calls, ~10 µs)
+        acceleration_box(q, dq, self.q_lo, self.q_hi, self.v_max, self.h, self._a_max, lo, hi)
+        return lo, hi  # (with acceleration limits, a velocity past its limit brakes at the acceleration limit)
 
     def tick_inputs(self, k: int, q: np.ndarray, dq: np.ndarray) -> tuple:
         """What a tick's QPs are made of, at reference index k and state (q, dq): OSC's torque, the

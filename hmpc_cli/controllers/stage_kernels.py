@@ -1,7 +1,8 @@
 """The compiled per-stage arithmetic of the MPCs' nominals (numba, ``cache=True``): the dynamic MPC's
 discrete linear model of a stage from Pinocchio's ABA derivatives, and a stage's task cost (2 ĴᵀWĴ and
-its linear term). Each runs once a tick for the nominal's new stage (N + 1 times for a fresh rollout);
-written in numpy they were ~20 small array operations of ~1 µs dispatch each. In a module of their
+its linear term); the stage-wise QPs' builds; and the one-step QP's acceleration box. Each runs once a
+tick (the nominal's for its new stage, N + 1 times for a fresh rollout); written in numpy they were
+~10–20 small array operations of ~1 µs dispatch each. In a module of their
 own, as ``riccati_kernels`` (numba's cache follows the source file); the maths is in the callers'
 docstrings (``DynamicMpc._stage``, ``_stage_task_terms``)."""
 
@@ -164,6 +165,27 @@ if njit is not None:
         for s in range(1, N):
             for i in range(n):
                 u_centre[s, i] = v_nom[s, i] - v_nom[s - 1, i]
+
+    @njit(cache=True, error_model="numpy")
+    def acceleration_box(q, dq, q_lo, q_hi, v_max, h, a_max, lo, hi) -> None:
+        """The one-step QP's bounds on q̈ (``qp_osc.QpOsc._acceleration_box``, which gives the reasons),
+        into lo and hi: the velocity bound v_max or what reaches the position limit in h, the velocity's
+        own where those cross, q̈ what brings the velocity to its bound in h, within ±``a_max`` (empty:
+        none; then lo ≤ hi kept). np.maximum / np.minimum as numpy's: a NaN propagates."""
+        for i in range(q.size):
+            v_lo = np.maximum(-v_max[i], (q_lo[i] - q[i]) / h)
+            v_hi = np.minimum(v_max[i], (q_hi[i] - q[i]) / h)
+            if v_lo > v_hi:
+                v_lo = -v_max[i]
+                v_hi = v_max[i]
+            low = (v_lo - dq[i]) / h
+            high = (v_hi - dq[i]) / h
+            if a_max.size:
+                low = np.maximum(low, -a_max[i])
+                high = np.minimum(high, a_max[i])
+                low = np.minimum(low, high)
+            lo[i] = low
+            hi[i] = high
 
     @njit(cache=True, error_model="numpy")
     def correction_rate_reference(u_hat, u_before, weight, out) -> None:
