@@ -74,7 +74,7 @@ class Linearisation:
     on average instead of N (the nine arrays are ~108 KB at N = 40, n = 6: ~15 µs a tick). The new last
     stage holds whatever the buffer held there: the MPC writes it whole (``DynamicMpc._stage``)."""
 
-    NAMES = ("x", "u", "A", "B", "r", "J", "residual", "P_q", "lin_q")
+    NAMES = ("x", "u", "A", "B", "r", "J", "residual", "P_q", "lin_q")  # the arrays (their shapes: __init__)
 
     def __init__(self, N: int, n: int, task_rows: int) -> None:
         self.stages = N + 1
@@ -89,7 +89,7 @@ class Linearisation:
             "P_q": (n, n),  # the stage's task cost: q-block of P and linear term
             "lin_q": (n,),
         }
-        self._buffers = {name: np.zeros((2 * self.stages, *shape)) for name, shape in shapes.items()}
+        self._buffers = {name: np.zeros((2 * self.stages, *shapes[name])) for name in self.NAMES}
         self.offset = 0
         self._point()
 
